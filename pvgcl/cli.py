@@ -1,0 +1,178 @@
+"""The ``pvgcl`` command line.
+
+::
+
+    pvgcl demo [-o OUT_DIR]                 vectorize the built-in astronaut portrait
+    pvgcl vectorize in.png -o out.pvg [...] photo -> .pvg (see --help)
+    pvgcl render in.pvg -o out.png [--levels base+top] [--scale 2] [--device 0:0]
+    pvgcl info in.pvg                       size, primitive counts, DC pixel ratio
+    pvgcl svg in.pvg -o out.svg             base curves and middle regions as SVG
+    pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / SSIM / KL / Hellinger
+    pvgcl devices                           OpenCL platforms and devices
+
+Errors print one line (``pvgcl: error: …``) and exit with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from .errors import PVGError
+
+EXIT_ERROR = 2
+
+
+def _add_device(parser):
+    parser.add_argument("--device", default=None,
+                        help="OpenCL device: 'P:D' index from `pvgcl devices`, 'gpu', 'cpu' or part "
+                             "of a device name (default: PYOPENCL_CTX, else first GPU, else CPU)")
+
+
+def cmd_devices(args):
+    from .device import describe, get_context, list_devices
+    default = get_context(None).device
+    for index, platform, dev in list_devices():
+        star = "*" if dev.int_ptr == default.int_ptr else " "
+        print(f"{star} {index}  {describe(dev)}")
+    print("(* = default device; choose another with --device P:D or PYOPENCL_CTX=P:D)")
+
+
+def cmd_render(args):
+    from .io.images import write_image
+    from .io.pvgfile import load
+    from .renderer import Renderer
+    pvg = load(args.input)
+    start = time.perf_counter()
+    renderer = Renderer(pvg, device=args.device)
+    image = renderer.render(levels=args.levels, scale=args.scale)
+    elapsed = time.perf_counter() - start
+    write_image(args.output, image)
+    if args.verbose:
+        print(f"rendered {image.shape[1]}×{image.shape[0]} ({args.levels or 'all levels'}) "
+              f"in {elapsed:.3f} s on {renderer.ctx.name}")
+
+
+def info_lines(pvg, path=None):
+    """The lines `pvgcl info` prints for a PVG."""
+    from .rasterize import rasterize_base
+    mask, _ = rasterize_base(pvg)
+    counts = pvg.counts()
+    lines = []
+    if path is not None:
+        lines.append(f"file:      {path} ({os.path.getsize(path) / 1024:.1f} KiB)")
+    lines += [
+        f"size:      {pvg.width}×{pvg.height}",
+        f"base:      {counts['dc']} diffusion curves ({counts['dc_in_mask']} in the DC mask), "
+        f"{mask.sum()} DC pixels = {100 * mask.mean():.2f}% of the image",
+        f"middle:    {counts['hpr']} highlight regions, {counts['spr']} shadow regions",
+    ]
+    top = []
+    for name in ("fine", "residual"):
+        field = pvg.fields.get(name)
+        if field is None:
+            top.append(f"{name}: absent")
+        else:
+            top.append(f"{name}: {'on' if field.enabled else 'off'} ×{field.coefficient:g}")
+    lines.append("top:       " + ", ".join(top))
+    labels = {}
+    for c in pvg.curves:
+        labels[c.label or "unlabelled"] = labels.get(c.label or "unlabelled", 0) + 1
+    if labels:
+        lines.append("labels:    " + ", ".join(f"{k} {v}" for k, v in sorted(labels.items())))
+    return lines
+
+
+def cmd_info(args):
+    from .io.pvgfile import load
+    pvg = load(args.input)
+    print("\n".join(info_lines(pvg, args.input)))
+
+
+def cmd_svg(args):
+    from .io.pvgfile import load
+    from .io.svg import export_svg
+    pvg = load(args.input)
+    background = None
+    if args.background:
+        from .renderer import render
+        background = render(pvg, levels=args.background, device=args.device)
+    export_svg(pvg, args.output, background=background)
+
+
+def cmd_demo(args):
+    """Vectorize scikit-image's astronaut portrait with previews and timings."""
+    from skimage import data
+    from .vectorization.cli import vectorize_command
+    os.makedirs(args.output, exist_ok=True)
+    source = os.path.join(args.output, "astronaut.png")
+    from .io.images import write_image
+    write_image(source, data.astronaut())
+    ns = argparse.Namespace(input=source, output=os.path.join(args.output, "astronaut.pvg"),
+                            retouched=None, parsing=None, edge_model=None,
+                            preview=args.output, timings=True, device=args.device)
+    vectorize_command(ns)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pvgcl", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("devices", help="list OpenCL platforms and devices")
+    p.set_defaults(func=cmd_devices)
+
+    p = sub.add_parser("render", help="render a .pvg to a PNG")
+    p.add_argument("input", help=".pvg file")
+    p.add_argument("-o", "--output", required=True, help="output PNG")
+    p.add_argument("--levels", default=None,
+                   help="levels to render: base, middle, top, all or kinds dc,hpr,spr,fpr,rpr "
+                        "joined by + or , (default all)")
+    p.add_argument("--scale", type=float, default=1.0, help="resolution factor (default 1)")
+    p.add_argument("-v", "--verbose", action="store_true", help="print size, time and device")
+    _add_device(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("info", help="summarise a .pvg")
+    p.add_argument("input", help=".pvg file")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("svg", help="export base curves and middle regions as SVG")
+    p.add_argument("input", help=".pvg file")
+    p.add_argument("-o", "--output", required=True, help="output SVG")
+    p.add_argument("--background", default=None, metavar="LEVELS",
+                   help="underlay a render of these levels (e.g. base)")
+    _add_device(p)
+    p.set_defaults(func=cmd_svg)
+
+    p = sub.add_parser("demo", help="vectorize the built-in astronaut portrait (skimage.data)")
+    p.add_argument("-o", "--output", default="demo_out", help="output folder (default demo_out)")
+    _add_device(p)
+    p.set_defaults(func=cmd_demo)
+
+    from .vectorization.cli import add_vectorize_parser
+    add_vectorize_parser(sub)
+    from .metrics.cli import add_metric_parser
+    add_metric_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.func(args)
+    except (PVGError, OSError) as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"pvgcl: error: {message}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("pvgcl: interrupted", file=sys.stderr)
+        return 130
+    return int(result or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""OpenCL device selection and the per-context program cache.
+
+The default device is the first GPU of any platform, else the first CPU device
+(PoCL from ``pocl-binary-distribution``), else whatever exists.  pyopencl's own
+``PYOPENCL_CTX`` variable and an explicit ``device=`` argument override it.
+
+Kernel sources are the ``.cl`` files of the top-level ``kernels/`` folder,
+installed as the package ``pvgcl.kernels``.  Each program is built once per
+context and per set of build options, then reused.
+"""
+from __future__ import annotations
+
+import os
+import threading
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DeviceError
+
+try:  # pyopencl is a hard dependency, but give a readable message if broken
+    import pyopencl as cl
+except Exception as exc:  # pragma: no cover - exercised only on broken installs
+    cl = None
+    _IMPORT_ERROR = exc
+else:
+    _IMPORT_ERROR = None
+
+NO_PLATFORM_MESSAGE = (
+    "no OpenCL platform found: install a CPU OpenCL driver with "
+    "`pip install pocl-binary-distribution` (or a GPU vendor's OpenCL driver)"
+)
+
+
+def _require_cl():
+    if cl is None:
+        raise DeviceError(f"pyopencl cannot be imported ({_IMPORT_ERROR}); "
+                          "reinstall it with `pip install pyopencl pocl-binary-distribution`")
+
+
+def _platforms():
+    _require_cl()
+    try:
+        platforms = cl.get_platforms()
+    except cl.LogicError:  # PLATFORM_NOT_FOUND_KHR
+        platforms = []
+    if not platforms:
+        raise DeviceError(NO_PLATFORM_MESSAGE)
+    return platforms
+
+
+def list_devices():
+    """All OpenCL devices, as ``(index, platform_name, device)`` rows.
+
+    ``index`` is ``"P:D"``, the form ``PYOPENCL_CTX`` and ``--device`` accept.
+    """
+    rows = []
+    for p_index, platform in enumerate(_platforms()):
+        try:
+            devices = platform.get_devices()
+        except cl.Error:
+            devices = []
+        for d_index, dev in enumerate(devices):
+            rows.append((f"{p_index}:{d_index}", platform.name, dev))
+    if not rows:
+        raise DeviceError(NO_PLATFORM_MESSAGE)
+    return rows
+
+
+def describe(dev) -> str:
+    """One line naming a device: type, name, compute units, memory."""
+    kind = cl.device_type.to_string(dev.type).replace("ALL | ", "")
+    return (f"{kind} {dev.name.strip()} ({dev.platform.name.strip()}), "
+            f"{dev.max_compute_units} compute units, {dev.global_mem_size >> 20} MiB")
+
+
+def _select(spec):
+    """Resolve a device specification to a ``cl.Device``."""
+    rows = list_devices()
+    if spec is None:
+        spec = os.environ.get("PYOPENCL_CTX") or None
+    if spec is None:
+        for wanted in (cl.device_type.GPU, cl.device_type.CPU):
+            for _, _, dev in rows:
+                if dev.type & wanted:
+                    return dev
+        return rows[0][2]
+    if cl is not None and isinstance(spec, cl.Device):
+        return spec
+    text = str(spec).strip()
+    lowered = text.lower()
+    if lowered in ("gpu", "cpu"):
+        wanted = cl.device_type.GPU if lowered == "gpu" else cl.device_type.CPU
+        for _, _, dev in rows:
+            if dev.type & wanted:
+                return dev
+        raise DeviceError(f"no OpenCL {lowered.upper()} device; available: "
+                          + "; ".join(f"{i} {describe(d)}" for i, _, d in rows))
+    if ":" in text or text.isdigit():
+        p_text, _, d_text = text.partition(":")
+        p_index = int(p_text) if p_text.isdigit() else 0
+        d_index = int(d_text) if d_text.isdigit() else 0
+        for index, _, dev in rows:
+            if index == f"{p_index}:{d_index}":
+                return dev
+    for _, _, dev in rows:
+        if lowered in dev.name.lower():
+            return dev
+    raise DeviceError(f"no OpenCL device matches {text!r}; available: "
+                      + "; ".join(f"{i} {describe(d)}" for i, _, d in rows))
+
+
+def kernel_source(name: str) -> str:
+    """The text of ``kernels/<name>.cl`` (installed or in a source checkout)."""
+    filename = f"{name}.cl"
+    try:
+        path = resources.files("pvgcl.kernels") / filename
+        if path.is_file():
+            return path.read_text()
+    except ModuleNotFoundError:
+        pass
+    path = Path(__file__).resolve().parent.parent / "kernels" / filename
+    if not path.is_file():
+        raise DeviceError(f"kernel source {filename} not found (broken installation)")
+    return path.read_text()
+
+
+@dataclass(eq=False)
+class DeviceContext:
+    """An OpenCL context, one in-order queue and the programs built for it.
+
+    Attributes
+    ----------
+    device : pyopencl.Device
+    context : pyopencl.Context
+    queue : pyopencl.CommandQueue
+    """
+
+    device: object
+    context: object
+    queue: object
+    _programs: dict = field(default_factory=dict, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    @property
+    def name(self) -> str:
+        return describe(self.device)
+
+    @property
+    def is_gpu(self) -> bool:
+        return bool(self.device.type & cl.device_type.GPU)
+
+    def program(self, name: str, options: tuple = ()):
+        """The built program for ``kernels/<name>.cl``, compiled once per options.
+
+        ``options`` are OpenCL build options such as ``("-DRADIUS=10",)``.
+        """
+        key = (name, tuple(options))
+        with self._lock:
+            prog = self._programs.get(key)
+            if prog is None:
+                source = kernel_source(name)
+                try:
+                    prog = cl.Program(self.context, source).build(options=list(options))
+                except cl.RuntimeError as exc:
+                    raise DeviceError(f"building kernels/{name}.cl for {self.name} failed:\n{exc}") from None
+                self._programs[key] = prog
+        return prog
+
+    def kernel(self, program_name: str, kernel_name: str, options: tuple = ()):
+        """A kernel object; pyopencl caches these per program."""
+        return getattr(self.program(program_name, options), kernel_name)
+
+    # -- buffer helpers: thin wrappers so host code reads as data movement --
+    def to_device(self, array: np.ndarray):
+        """Upload a contiguous copy of ``array``; returns a ``pyopencl.array.Array``."""
+        import pyopencl.array as cla
+        return cla.to_device(self.queue, np.ascontiguousarray(array))
+
+    def empty(self, shape, dtype=np.float32):
+        import pyopencl.array as cla
+        return cla.empty(self.queue, shape, dtype)
+
+    def zeros(self, shape, dtype=np.float32):
+        import pyopencl.array as cla
+        return cla.zeros(self.queue, shape, dtype)
+
+
+_CONTEXTS: dict = {}
+_CONTEXTS_LOCK = threading.Lock()
+
+
+def get_context(device=None) -> DeviceContext:
+    """The shared :class:`DeviceContext` for a device specification.
+
+    Parameters
+    ----------
+    device : None, str, int, pyopencl.Device or DeviceContext
+        ``None`` picks the default (``PYOPENCL_CTX`` if set, else the first
+        GPU, else the first CPU).  A string is ``"P:D"`` (platform and device
+        index as listed by ``pvgcl devices``), ``"gpu"``, ``"cpu"`` or part
+        of a device name.
+
+    Raises
+    ------
+    DeviceError
+        If no OpenCL platform exists or nothing matches ``device``.
+    """
+    if isinstance(device, DeviceContext):
+        return device
+    dev = _select(device)
+    key = dev.int_ptr
+    with _CONTEXTS_LOCK:
+        ctx = _CONTEXTS.get(key)
+        if ctx is None:
+            context = cl.Context([dev])
+            queue = cl.CommandQueue(context)
+            ctx = DeviceContext(dev, context, queue)
+            _CONTEXTS[key] = ctx
+    return ctx

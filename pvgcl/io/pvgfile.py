@@ -1,0 +1,366 @@
+"""The ``.pvg`` file format: a zip container with a JSON manifest and arrays.
+
+Layout (format ``"pvgcl.pvg"``, version 1)::
+
+    manifest.json          format, version, width, height, curves, regions,
+                           field settings, metadata
+    fields/fine.npy        quantized potential of the fPR field (int16/int32)
+    fields/residual.npy    quantized potential of the rPR field
+
+Curves and regions are stored exactly (JSON numbers round-trip float64).
+A top-level field ``f`` (H×W×3 Laplacian) is stored through a *potential*
+``φ`` with ``Δφ = f − mean(f)`` (the Neumann 5-point Laplacian, solved exactly
+with a DCT), quantized to ``round(φ / step)`` with ``step =`` :data:`FIELD_STEP`
+and deflated.  Loading rebuilds ``f = Δ(step·q) + mean``.
+
+Error bound: the quantization error ``d = φ' − φ`` has ``|d| ≤ step/2``.  The
+render error ``e`` solves ``Le = Ld`` off the DC mask with ``e = 0`` on it, so
+``e − d`` is discrete-harmonic there and, by the maximum principle,
+``|e| ≤ 2·max|d| ≤ step`` per unit of the field's coefficient.  With
+``step = 1/2040`` a PVG with both fields at coefficient 1 renders within
+``2/2040 = 0.25/255`` of the original (plus float32 rounding).
+
+:func:`load` accepts only what :func:`save` writes: anything else raises
+:class:`~pvgcl.errors.PVGFormatError` naming the problem, before any large
+allocation.  Arrays are read with ``allow_pickle=False`` semantics (object
+dtypes are refused from the header).
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+from scipy import fft
+
+from ..errors import InputError, PVGFormatError
+from ..laplacian import laplacian_numpy
+from ..model import FIELD_NAMES, HierarchicalPVG, check_size
+
+FORMAT_NAME = "pvgcl.pvg"
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+#: Quantization step of the field potentials, in colour units (see module doc).
+FIELD_STEP = 1.0 / 2040.0
+#: Refuse members or manifests larger than these before reading them.
+MAX_MANIFEST_BYTES = 256 * 1024 * 1024
+MAX_MEMBERS = 64
+_FIELD_DTYPES = (np.dtype("<i2"), np.dtype("<i4"))
+
+
+# ------------------------------------------------------------------ fields
+def field_potential(f: np.ndarray):
+    """Potential ``φ`` and mean ``m`` with ``Δφ = f − m`` (Neumann 5-point Δ).
+
+    The Neumann 5-point Laplacian is diagonalised by the type-II DCT, with
+    eigenvalues ``2cos(πk/H) + 2cos(πl/W) − 4``; the constant mode (zero
+    eigenvalue) is the mean, kept separately.
+
+    Parameters
+    ----------
+    f : (H, W, 3) array
+
+    Returns
+    -------
+    phi : (H, W, 3) float64
+    mean : (3,) float64
+    """
+    f = np.asarray(f, dtype=np.float64)
+    h, w = f.shape[:2]
+    mean = f.mean(axis=(0, 1))
+    lam = (2 * np.cos(np.pi * np.arange(h) / h) - 2)[:, None] + \
+          (2 * np.cos(np.pi * np.arange(w) / w) - 2)[None, :]
+    lam[0, 0] = 1.0  # the constant mode carries no potential
+    spectrum = fft.dctn(f - mean, type=2, axes=(0, 1), norm="ortho") / lam[..., None]
+    spectrum[0, 0] = 0.0
+    return fft.idctn(spectrum, type=2, axes=(0, 1), norm="ortho"), mean
+
+
+def encode_field(f: np.ndarray, step: float = FIELD_STEP):
+    """Quantized potential (int16 where it fits, else int32) and its mean."""
+    phi, mean = field_potential(f)
+    q = np.rint(phi / step)
+    if q.min() >= np.iinfo(np.int16).min and q.max() <= np.iinfo(np.int16).max:
+        return q.astype("<i2"), mean
+    if q.min() < np.iinfo(np.int32).min or q.max() > np.iinfo(np.int32).max:
+        raise InputError("a field's potential exceeds the int32 range; it is not a Laplacian of colours")
+    return q.astype("<i4"), mean
+
+
+def decode_field(q: np.ndarray, mean, step: float = FIELD_STEP) -> np.ndarray:
+    """Inverse of :func:`encode_field`: ``Δ(step·q) + mean`` as float32."""
+    f = laplacian_numpy(q.astype(np.float64) * step) + np.asarray(mean, dtype=np.float64)
+    return f.astype(np.float32)
+
+
+# -------------------------------------------------------------- manifest
+def _colors_json(colors: np.ndarray):
+    if len(colors) and np.all(colors == colors[0]):
+        return colors[0].tolist()
+    return colors.tolist()
+
+
+def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
+    curves = [{
+        "points": c.points.tolist(),
+        "left": _colors_json(c.left),
+        "right": _colors_json(c.right),
+        "label": c.label,
+        "in_mask": c.in_mask,
+    } for c in pvg.curves]
+    regions = []
+    for r in pvg.regions:
+        origin = None
+        if r.origin is not None:
+            o = r.origin
+            origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
+                      "laplacian": o["laplacian"].tolist(), "opacity": o["opacity"], "delta": o["delta"]}
+        regions.append({
+            "polygon": r.polygon.tolist(),
+            "holes": [h.tolist() for h in r.holes],
+            "laplacian": r.laplacian.tolist(),
+            "kind": r.kind,
+            "blend": r.blend,
+            "opacity": r.opacity,
+            "delta": r._delta,
+            "label": r.label,
+            "origin": origin,
+        })
+    fields = {}
+    for name, field in pvg.fields.items():
+        q, mean = encode_field(field.laplacian)
+        member = f"fields/{name}.npy"
+        arrays[member] = q
+        fields[name] = {"array": member, "encoding": "potential", "step": FIELD_STEP,
+                        "mean": mean.tolist(), "enabled": field.enabled,
+                        "coefficient": field.coefficient}
+    return {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "width": pvg.width,
+        "height": pvg.height,
+        "curves": curves,
+        "regions": regions,
+        "fields": fields,
+        "metadata": pvg.metadata,
+    }
+
+
+def save(pvg: HierarchicalPVG, path) -> None:
+    """Write ``pvg`` to ``path`` atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+    path : str or path-like
+        Destination; an existing file is replaced only once the new one is
+        complete.
+    """
+    if not isinstance(pvg, HierarchicalPVG):
+        raise InputError(f"save() needs a HierarchicalPVG, got {type(pvg).__name__}")
+    arrays: dict = {}
+    try:
+        text = json.dumps(_manifest(pvg, arrays), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
+    atomic_write(path, lambda handle: _write_zip(handle, text, arrays))
+
+
+def _write_zip(handle, manifest_text: str, arrays: dict):
+    with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+        zf.writestr(MANIFEST, manifest_text)
+        for member, array in arrays.items():
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
+            zf.writestr(member, buffer.getvalue())
+
+
+def atomic_write(path, write) -> None:
+    """Call ``write(binary_handle)`` on a temporary file beside ``path``, then rename it over ``path``.
+
+    Nothing is left behind if ``write`` fails, and an existing ``path`` is
+    untouched until the new content is complete on disk.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise InputError(f"cannot write {path}: folder {directory} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# ------------------------------------------------------------------ load
+def load(path) -> HierarchicalPVG:
+    """Read a ``.pvg`` file written by :func:`save`.
+
+    Raises
+    ------
+    PVGFormatError
+        If the file is not a valid ``.pvg`` (empty, truncated, not a zip,
+        unknown format or version, missing or inconsistent members, arrays of
+        the wrong shape or dtype, absurd sizes, invalid primitives).
+    FileNotFoundError
+        If ``path`` does not exist.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {path}")
+    if path.is_dir():
+        raise PVGFormatError(f"{path} is a folder, not a .pvg file")
+    if path.stat().st_size == 0:
+        raise PVGFormatError(f"{path} is empty, not a .pvg file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return _load_zip(zf, path)
+    except PVGFormatError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError,
+            NotImplementedError, RuntimeError) as exc:
+        raise PVGFormatError(f"{path} is not a readable .pvg file (damaged or not a zip container: {exc})") from None
+
+
+def _member(zf: zipfile.ZipFile, name: str, limit: int) -> bytes:
+    try:
+        info = zf.getinfo(name)
+    except KeyError:
+        raise PVGFormatError(f"the file has no {name} member") from None
+    if info.file_size > limit:
+        raise PVGFormatError(f"member {name} declares {info.file_size} bytes, more than the {limit} allowed")
+    with zf.open(info) as handle:
+        data = handle.read(limit + 1)
+    if len(data) > limit:
+        raise PVGFormatError(f"member {name} is larger than the {limit} bytes allowed")
+    return data
+
+
+def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
+    if len(zf.infolist()) > MAX_MEMBERS:
+        raise PVGFormatError(f"{path} has {len(zf.infolist())} members, more than a .pvg holds")
+    try:
+        manifest = json.loads(_member(zf, MANIFEST, MAX_MANIFEST_BYTES).decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PVGFormatError(f"the manifest is not valid JSON: {exc}") from None
+    if not isinstance(manifest, dict):
+        raise PVGFormatError("the manifest must be a JSON object")
+    if manifest.get("format") != FORMAT_NAME:
+        raise PVGFormatError(f"not a pvgcl file: format is {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
+    version = manifest.get("version")
+    if version != FORMAT_VERSION:
+        raise PVGFormatError(f"unsupported .pvg version {version!r}; this pvgcl reads version {FORMAT_VERSION}")
+    try:
+        width, height = check_size(manifest.get("width"), manifest.get("height"))
+    except InputError as exc:
+        raise PVGFormatError(f"invalid size in the manifest: {exc}") from None
+    pvg = HierarchicalPVG(width, height)
+    curves, regions = manifest.get("curves", []), manifest.get("regions", [])
+    fields, metadata = manifest.get("fields", {}), manifest.get("metadata", {})
+    for name, value, kind in (("curves", curves, list), ("regions", regions, list),
+                              ("fields", fields, dict), ("metadata", metadata, dict)):
+        if not isinstance(value, kind):
+            raise PVGFormatError(f"manifest entry {name!r} must be a JSON {'array' if kind is list else 'object'}")
+    pvg.metadata = metadata
+    for i, c in enumerate(curves):
+        with _context(f"curve {i}"):
+            _require_keys(c, ("points", "left", "right"))
+            pvg.add_curve(c["points"], c["left"], c["right"], label=c.get("label"),
+                          in_mask=c.get("in_mask", True))
+    for i, r in enumerate(regions):
+        with _context(f"region {i}"):
+            _require_keys(r, ("polygon", "laplacian", "kind"))
+            pvg.add_region(r["polygon"], r["laplacian"], kind=r["kind"], blend=r.get("blend"),
+                           opacity=r.get("opacity", 1.0), holes=r.get("holes") or None,
+                           delta=r.get("delta"), label=r.get("label"), origin=r.get("origin"))
+    for name, spec in fields.items():
+        if name not in FIELD_NAMES:
+            raise PVGFormatError(f"unknown field {name!r}; fields are {', '.join(FIELD_NAMES)}")
+        with _context(f"field {name!r}"):
+            _require_keys(spec, ("array", "step", "mean"))
+            q = _read_field_array(zf, spec["array"], (height, width, 3))
+            step, mean = spec["step"], spec["mean"]
+            if not isinstance(step, (int, float)) or not 0 < step < 1:
+                raise PVGFormatError(f"invalid quantization step {step!r}")
+            mean = np.asarray(mean, dtype=np.float64) if isinstance(mean, list) else None
+            if mean is None or mean.shape != (3,) or not np.all(np.isfinite(mean)):
+                raise PVGFormatError("'mean' must be three finite numbers")
+            pvg.set_field(name, decode_field(q, mean, step), enabled=spec.get("enabled", True),
+                          coefficient=spec.get("coefficient", 1.0))
+    return pvg
+
+
+class _context:
+    """Turn model validation errors into format errors that say where."""
+
+    def __init__(self, where):
+        self.where = where
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if exc is None:
+            return False
+        if isinstance(exc, (PVGFormatError, InputError, TypeError, ValueError, AttributeError, KeyError)):
+            raise PVGFormatError(f"{self.where}: {exc}") from None
+        return False
+
+
+def _require_keys(entry, keys):
+    if not isinstance(entry, dict):
+        raise PVGFormatError(f"must be a JSON object, got {type(entry).__name__}")
+    missing = [k for k in keys if k not in entry]
+    if missing:
+        raise PVGFormatError(f"missing {', '.join(map(repr, missing))}")
+
+
+def _read_field_array(zf: zipfile.ZipFile, member, shape) -> np.ndarray:
+    if not isinstance(member, str):
+        raise PVGFormatError("'array' must name a member of the file")
+    expected_items = int(np.prod(shape))
+    limit = expected_items * 4 + 4096
+    try:
+        info = zf.getinfo(member)
+    except KeyError:
+        raise PVGFormatError(f"the file has no {member} member") from None
+    if info.file_size > limit:
+        raise PVGFormatError(f"{member} declares {info.file_size} bytes, too many for a {shape} field")
+    with zf.open(info) as handle:
+        try:
+            version = np.lib.format.read_magic(handle)
+            if version == (1, 0):
+                header = np.lib.format.read_array_header_1_0(handle)
+            elif version in ((2, 0), (3, 0)):
+                header = np.lib.format.read_array_header_2_0(handle)
+            else:
+                raise PVGFormatError(f"{member} has an unsupported .npy version {version}")
+        except ValueError as exc:
+            raise PVGFormatError(f"{member} is not a valid .npy array: {exc}") from None
+        array_shape, fortran, dtype = header
+        if dtype.hasobject:
+            raise PVGFormatError(f"{member} holds Python objects (a pickle); only integer arrays are allowed")
+        if dtype not in _FIELD_DTYPES:
+            raise PVGFormatError(f"{member} has dtype {dtype}; expected little-endian int16 or int32")
+        if tuple(array_shape) != tuple(shape):
+            raise PVGFormatError(f"{member} has shape {tuple(array_shape)}, the manifest says {tuple(shape)}")
+        if fortran:
+            raise PVGFormatError(f"{member} is stored in Fortran order; expected C order")
+        nbytes = expected_items * dtype.itemsize
+        data = handle.read(nbytes)
+    if len(data) != nbytes:
+        raise PVGFormatError(f"{member} is truncated: {len(data)} of {nbytes} bytes")
+    return np.frombuffer(data, dtype=dtype).reshape(shape)

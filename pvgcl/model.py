@@ -1,0 +1,625 @@
+"""The hierarchical Poisson vector graphic (PVG): primitives of three levels.
+
+Coordinates
+-----------
+Points are ``(x, y)`` in pixels of the PVG's own ``width`` × ``height`` grid:
+``x`` grows to the right, ``y`` downwards, and the centre of pixel
+``image[row, col]`` is the point ``(x=col, y=row)``.  The image therefore
+covers ``[-0.5, width - 0.5] × [-0.5, height - 0.5]``.  Rendering at
+``scale = s`` maps a point ``p`` to ``(p + 0.5)·s − 0.5``.
+
+Levels
+------
+- **base** – :class:`Curve`: two-sided diffusion curves (Dirichlet colours).
+- **middle** – :class:`Region`: highlight / shadow Poisson regions (paper §5.1).
+- **top** – :class:`Field`: per-pixel Laplacian fields ``"fine"`` (fPR) and
+  ``"residual"`` (rPR).
+
+Every edit goes through a public method or property so that the per-level
+change counter (:meth:`HierarchicalPVG.version`) moves and a
+:class:`pvgcl.Renderer` knows what to re-upload.  Arrays handed out are
+read-only views for the same reason.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+LEVELS = ("base", "middle", "top")
+REGION_KINDS = ("highlight", "shadow")
+BLEND_MODES = ("alpha", "dodge", "burn")
+FIELD_NAMES = ("fine", "residual")
+#: Semantic labels the vectorizer assigns; any other string is allowed too.
+CURVE_LABELS = ("background", "skin", "hair", "eye", "brow", "nose", "lip", "mouth",
+                "ear", "neck", "cloth", "hat", "eyeglasses", "earring", "necklace")
+#: Default shrink distance δ of a region, as a fraction of its bounding-box diagonal.
+DEFAULT_DELTA_FRACTION = 0.05
+#: Size limits that keep a file or a typo from asking for absurd memory.
+MAX_SIDE = 16384
+MAX_PIXELS = 64 * 1024 * 1024
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, copy=True)
+    array.setflags(write=False)
+    return array
+
+
+def _as_points(points, name="points", closed_ok=False) -> np.ndarray:
+    try:
+        pts = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be an N×2 array of (x, y) pixel coordinates") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InputError(f"{name} must be an N×2 array of (x, y) pixel coordinates, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise InputError(f"{name} contain NaN or infinite coordinates")
+    return pts
+
+
+def _as_colors(colors, n: int, name: str) -> np.ndarray:
+    try:
+        c = np.asarray(colors, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be one RGB colour or one RGB colour per vertex") from None
+    if c.shape == (3,):
+        c = np.broadcast_to(c, (n, 3))
+    if c.shape != (n, 3):
+        raise InputError(f"{name} must be one RGB colour or one per vertex ({n}×3), got shape {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise InputError(f"{name} contain NaN or infinite values")
+    if c.min(initial=0.0) < 0.0 or c.max(initial=0.0) > 1.0:
+        raise InputError(f"{name} must be float RGB in [0, 1], got values in "
+                         f"[{c.min():.4g}, {c.max():.4g}]")
+    return c
+
+
+def _as_rgb(value, name: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be three numbers (r, g, b)") from None
+    if v.shape == ():
+        v = np.repeat(v, 3)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InputError(f"{name} must be three finite numbers (r, g, b), got {value!r}")
+    return v
+
+
+def _choice(value, allowed, name):
+    if value not in allowed:
+        raise InputError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+    return value
+
+
+class _Primitive:
+    """Something that belongs to one level of one PVG and reports its edits."""
+
+    level = ""
+
+    def __init__(self):
+        self._owner = None
+
+    def _changed(self):
+        if self._owner is not None:
+            self._owner._bump(self.level)
+
+
+class Curve(_Primitive):
+    """A two-sided diffusion curve: a polyline with a colour on each side.
+
+    Parameters
+    ----------
+    points : (N, 2) array_like of float
+        Vertices ``(x, y)`` in pixels, N ≥ 2.  A curve whose last vertex equals
+        its first is closed.
+    left, right : (3,) or (N, 3) array_like of float in [0, 1]
+        Colour on each side, one RGB for the whole curve or one per vertex,
+        linearly interpolated along the curve.  *Left* is the side on your left
+        when walking from the first vertex to the last in image coordinates
+        (``y`` down), i.e. along the normal ``(dy, −dx)``.
+    label : str, optional
+        Semantic part (``"hair"``, ``"skin"``, ``"eye"``, …) for semantic edits.
+    in_mask : bool
+        Whether the curve lies in the DC mask I_m (paper §4): the
+        illumination-free subset used for colour and light edits.
+    """
+
+    level = "base"
+
+    def __init__(self, points, left, right, label=None, in_mask=True):
+        super().__init__()
+        pts = _as_points(points)
+        if len(pts) < 2:
+            raise InputError(f"a curve needs at least 2 points, got {len(pts)}")
+        self._points = _readonly(pts)
+        self._left = _readonly(_as_colors(left, len(pts), "left colours"))
+        self._right = _readonly(_as_colors(right, len(pts), "right colours"))
+        self._label = None if label is None else str(label)
+        self._in_mask = bool(in_mask)
+
+    # -- read-only views ---------------------------------------------------
+    @property
+    def points(self) -> np.ndarray:
+        """(N, 2) float64 vertices, read-only."""
+        return self._points
+
+    @property
+    def left(self) -> np.ndarray:
+        """(N, 3) float64 left colours, read-only."""
+        return self._left
+
+    @property
+    def right(self) -> np.ndarray:
+        """(N, 3) float64 right colours, read-only."""
+        return self._right
+
+    @property
+    def closed(self) -> bool:
+        return len(self._points) > 2 and bool(np.all(self._points[0] == self._points[-1]))
+
+    @property
+    def length(self) -> float:
+        """Polyline length in pixels."""
+        return float(np.hypot(*np.diff(self._points, axis=0).T).sum())
+
+    @property
+    def label(self):
+        return self._label
+
+    @label.setter
+    def label(self, value):
+        self._label = None if value is None else str(value)
+        self._changed()
+
+    @property
+    def in_mask(self) -> bool:
+        return self._in_mask
+
+    @in_mask.setter
+    def in_mask(self, value):
+        self._in_mask = bool(value)
+        self._changed()
+
+    # -- edits -------------------------------------------------------------
+    def set_colors(self, left=None, right=None):
+        """Replace the left and/or right colours (one RGB or one per vertex)."""
+        n = len(self._points)
+        if left is not None:
+            self._left = _readonly(_as_colors(left, n, "left colours"))
+        if right is not None:
+            self._right = _readonly(_as_colors(right, n, "right colours"))
+        self._changed()
+
+    def set_points(self, points):
+        """Move the vertices; the vertex count must stay the same (colours are per vertex)."""
+        pts = _as_points(points)
+        if pts.shape != self._points.shape:
+            raise InputError(f"set_points needs {len(self._points)} points like the curve has, "
+                             f"got {len(pts)}; use HierarchicalPVG.add_curve for a new curve")
+        self._points = _readonly(pts)
+        self._changed()
+
+    def translate(self, dx: float, dy: float):
+        """Move the whole curve by ``(dx, dy)`` pixels."""
+        self.set_points(self._points + np.array([dx, dy], dtype=np.float64))
+
+    def __repr__(self):
+        return (f"Curve({len(self._points)} points, length {self.length:.1f} px, "
+                f"label={self._label!r}, in_mask={self._in_mask})")
+
+
+class Region(_Primitive):
+    """A middle-level Poisson region (paper §5.1).
+
+    The region Ω is a closed polygon (with optional holes).  Ω′ is Ω shrunk
+    inwards by ``delta`` pixels.  The region carries an integral Laplacian
+    ``P`` per channel on Ω′, and ``−P`` spread evenly over the ring Ω∖Ω′, so
+    its Laplacian integrates to zero and its effect stays local.
+
+    Sign convention (the paper's): ``P > 0`` brightens (highlights, Table 1:
+    "PRs with positive Laplacians"), ``P < 0`` darkens (shadows).  The
+    paper's Laplacian is the negative of the renderer's 5-point operator
+    ``Σ neighbours − deg·u`` (which is negative on a bright peak), so a region
+    adds ``−P/|Ω′|`` per pixel of Ω′ and ``+P/|Ω∖Ω′|`` per pixel of the ring to
+    the rasterized ``laplacian`` (see :func:`pvgcl.rasterize`).
+
+    Parameters
+    ----------
+    polygon : (N, 2) array_like
+        Outer boundary, ``(x, y)`` pixels, N ≥ 3, implicitly closed.
+    laplacian : (3,) array_like
+        Integral Laplacian ``P`` (colour units × pixels², i.e. a sum over pixels).
+    kind : {"highlight", "shadow"}
+    blend : {"alpha", "dodge", "burn"}
+        How the region composes with what lies beneath (paper Eqs. 3–5).
+    opacity : float in [0, 1]
+    holes : list of (M, 2) array_like, optional
+    delta : float, optional
+        Shrink distance in pixels; default 5 % of the bounding-box diagonal.
+    label : str, optional
+    origin : dict, optional
+        The state the vectorizer extracted (``polygon``, ``holes``,
+        ``laplacian``, ``opacity``, ``delta``).  When the top level is
+        rendered with the middle level, the origin's contribution is taken out
+        of the top-level fields so that an unedited PVG still reproduces the
+        photo and only edits show (see :func:`pvgcl.rasterize`).  ``None`` for
+        regions a user adds.
+    """
+
+    level = "middle"
+
+    def __init__(self, polygon, laplacian, kind="highlight", blend="dodge", opacity=1.0,
+                 holes=None, delta=None, label=None, origin=None):
+        super().__init__()
+        self._polygon = self._check_polygon(polygon, "polygon")
+        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+        self._kind = _choice(kind, REGION_KINDS, "kind")
+        self._blend = _choice(blend, BLEND_MODES, "blend")
+        self._opacity = self._check_opacity(opacity)
+        self._delta = self._check_delta(delta)
+        self._label = None if label is None else str(label)
+        self._origin = None if origin is None else self._check_origin(origin)
+
+    @staticmethod
+    def _check_polygon(polygon, name):
+        pts = _as_points(polygon, name)
+        if len(pts) < 3:
+            raise InputError(f"a region {name} needs at least 3 points, got {len(pts)}")
+        return _readonly(pts)
+
+    @staticmethod
+    def _check_opacity(value):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"opacity must be a number in [0, 1], got {value!r}") from None
+        if not 0.0 <= value <= 1.0:
+            raise InputError(f"opacity must be in [0, 1], got {value}")
+        return value
+
+    @staticmethod
+    def _check_delta(value):
+        if value is None:
+            return None
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"delta must be a positive number of pixels, got {value!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"delta must be a positive number of pixels, got {value}")
+        return value
+
+    def _check_origin(self, origin):
+        try:
+            return {
+                "polygon": self._check_polygon(origin["polygon"], "origin polygon"),
+                "holes": tuple(self._check_polygon(h, "origin hole") for h in origin.get("holes", ())),
+                "laplacian": _readonly(_as_rgb(origin["laplacian"], "origin laplacian")),
+                "opacity": self._check_opacity(origin.get("opacity", 1.0)),
+                "delta": self._check_delta(origin.get("delta")),
+            }
+        except (KeyError, TypeError, AttributeError):
+            raise InputError("origin must be a dict with 'polygon' and 'laplacian' "
+                             "(and optionally 'holes', 'opacity', 'delta')") from None
+
+    # -- read-only views ---------------------------------------------------
+    polygon = property(lambda self: self._polygon, doc="(N, 2) outer boundary, read-only.")
+    holes = property(lambda self: self._holes, doc="Tuple of (M, 2) hole boundaries.")
+    laplacian = property(lambda self: self._laplacian, doc="(3,) integral Laplacian P.")
+    kind = property(lambda self: self._kind)
+    origin = property(lambda self: self._origin, doc="Extracted state, or None.")
+
+    @property
+    def delta(self) -> float:
+        """Shrink distance δ in pixels (explicit, or 5 % of the bounding-box diagonal)."""
+        if self._delta is not None:
+            return self._delta
+        return default_delta(self._polygon)
+
+    @property
+    def blend(self):
+        return self._blend
+
+    @blend.setter
+    def blend(self, value):
+        self._blend = _choice(value, BLEND_MODES, "blend")
+        self._changed()
+
+    @property
+    def opacity(self) -> float:
+        return self._opacity
+
+    @opacity.setter
+    def opacity(self, value):
+        self._opacity = self._check_opacity(value)
+        self._changed()
+
+    @property
+    def label(self):
+        return self._label
+
+    @label.setter
+    def label(self, value):
+        self._label = None if value is None else str(value)
+        self._changed()
+
+    # -- edits -------------------------------------------------------------
+    def set_laplacian(self, laplacian):
+        """Set the integral Laplacian P (three numbers, or one for all channels)."""
+        self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+        self._changed()
+
+    def scale_laplacian(self, factor: float):
+        """Multiply P by ``factor`` (strengthen or weaken the highlight/shadow)."""
+        self.set_laplacian(self._laplacian * float(factor))
+
+    def set_polygon(self, polygon, holes=None, delta=None):
+        """Replace the geometry (``holes=None`` keeps no holes)."""
+        self._polygon = self._check_polygon(polygon, "polygon")
+        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._delta = self._check_delta(delta)
+        self._changed()
+
+    def translate(self, dx: float, dy: float):
+        """Move the region by ``(dx, dy)`` pixels."""
+        shift = np.array([dx, dy], dtype=np.float64)
+        self._polygon = _readonly(self._polygon + shift)
+        self._holes = tuple(_readonly(h + shift) for h in self._holes)
+        self._changed()
+
+    def __repr__(self):
+        return (f"Region({self._kind}, {len(self._polygon)} points, P={self._laplacian.round(3).tolist()}, "
+                f"blend={self._blend!r}, opacity={self._opacity:g})")
+
+
+def default_delta(polygon) -> float:
+    """5 % of the diagonal of the polygon's bounding box, at least one pixel."""
+    span = np.ptp(np.asarray(polygon, dtype=np.float64), axis=0)
+    return max(1.0, DEFAULT_DELTA_FRACTION * float(np.hypot(*span)))
+
+
+class Field(_Primitive):
+    """A top-level per-pixel Laplacian field (fPR or rPR).
+
+    Attributes
+    ----------
+    name : {"fine", "residual"}
+    laplacian : (H, W, 3) float32, read-only
+        The 5-point Laplacian contributed to the rendered system (renderer
+        convention: ``Σ neighbours − deg·u``).
+    enabled : bool
+        Paper Table 1: fPRs can be switched off (retouching).
+    coefficient : float
+        Global multiplier (Table 1: "multiplying the Laplacians of all fPRs by
+        a global coefficient").
+    """
+
+    level = "top"
+
+    def __init__(self, name, laplacian, enabled=True, coefficient=1.0):
+        super().__init__()
+        self.name = _choice(name, FIELD_NAMES, "field name")
+        self._laplacian = self._check(laplacian)
+        self._enabled = bool(enabled)
+        self._coefficient = self._check_coefficient(coefficient)
+
+    @staticmethod
+    def _check(laplacian):
+        try:
+            arr = np.asarray(laplacian, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise InputError("a field must be an H×W×3 array of Laplacian values") from None
+        if arr.ndim != 3 or arr.shape[2] != 3:
+            raise InputError(f"a field must be an H×W×3 array of Laplacian values, got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InputError("a field contains NaN or infinite values")
+        return _readonly(arr)
+
+    @staticmethod
+    def _check_coefficient(value):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"coefficient must be a number, got {value!r}") from None
+        if not math.isfinite(value):
+            raise InputError(f"coefficient must be finite, got {value}")
+        return value
+
+    laplacian = property(lambda self: self._laplacian)
+
+    @property
+    def enabled(self) -> bool:
+        return self._enabled
+
+    @enabled.setter
+    def enabled(self, value):
+        self._enabled = bool(value)
+        self._changed()
+
+    @property
+    def coefficient(self) -> float:
+        return self._coefficient
+
+    @coefficient.setter
+    def coefficient(self, value):
+        self._coefficient = self._check_coefficient(value)
+        self._changed()
+
+    def set_laplacian(self, laplacian):
+        arr = self._check(laplacian)
+        if arr.shape != self._laplacian.shape:
+            raise InputError(f"field shape {arr.shape} differs from {self._laplacian.shape}")
+        self._laplacian = arr
+        self._changed()
+
+    def __repr__(self):
+        return f"Field({self.name!r}, enabled={self._enabled}, coefficient={self._coefficient:g})"
+
+
+@dataclass(frozen=True)
+class _Versions:
+    base: int = 0
+    middle: int = 0
+    top: int = 0
+
+
+class HierarchicalPVG:
+    """A portrait as a 3-level Poisson vector graphic.
+
+    Parameters
+    ----------
+    width, height : int
+        Size of the pixel grid the primitives live on.
+
+    Examples
+    --------
+    >>> pvg = HierarchicalPVG(width=64, height=48)
+    >>> c = pvg.add_curve([(5, 5), (60, 40)], left=(1, 0, 0), right=(0, 0, 1), label="skin")
+    >>> r = pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(20, 20, 20), kind="highlight")
+    >>> len(pvg.curves), len(pvg.regions)
+    (1, 1)
+    """
+
+    def __init__(self, width: int, height: int):
+        self.width, self.height = check_size(width, height)
+        self._curves: list[Curve] = []
+        self._regions: list[Region] = []
+        self._fields: dict[str, Field] = {}
+        self._versions = {level: 0 for level in LEVELS}
+        self.metadata: dict = {}
+
+    # -- change tracking ---------------------------------------------------
+    def _bump(self, level):
+        self._versions[level] += 1
+
+    def version(self, level: str) -> int:
+        """Change counter of one level (``"base"``, ``"middle"`` or ``"top"``)."""
+        return self._versions[_choice(level, LEVELS, "level")]
+
+    @property
+    def shape(self):
+        """``(height, width)``."""
+        return (self.height, self.width)
+
+    # -- read-only collections ---------------------------------------------
+    @property
+    def curves(self) -> tuple:
+        """The base-level diffusion curves, in drawing order."""
+        return tuple(self._curves)
+
+    @property
+    def regions(self) -> tuple:
+        """The middle-level Poisson regions, in blending order (first is lowest)."""
+        return tuple(self._regions)
+
+    @property
+    def fields(self) -> dict:
+        """The top-level fields by name (a copy of the mapping)."""
+        return dict(self._fields)
+
+    def _adopt(self, primitive, collection):
+        if primitive._owner is not None and primitive._owner is not self:
+            raise InputError("this primitive already belongs to another PVG")
+        primitive._owner = self
+        collection.append(primitive)
+        self._bump(primitive.level)
+        return primitive
+
+    # -- base --------------------------------------------------------------
+    def add_curve(self, points, left, right, label=None, in_mask=True) -> Curve:
+        """Add a two-sided diffusion curve; see :class:`Curve` for the arguments."""
+        return self._adopt(Curve(points, left, right, label=label, in_mask=in_mask), self._curves)
+
+    def remove_curve(self, curve: Curve):
+        self._remove(curve, self._curves)
+
+    # -- middle ------------------------------------------------------------
+    def add_region(self, polygon, laplacian, kind="highlight", blend=None, opacity=1.0,
+                   holes=None, delta=None, label=None, origin=None) -> Region:
+        """Add a Poisson region; see :class:`Region`.
+
+        ``blend=None`` picks linear dodge for highlights and linear burn for
+        shadows, the paper's light-editing modes.
+        """
+        if blend is None:
+            blend = "dodge" if kind == "highlight" else "burn"
+        region = Region(polygon, laplacian, kind=kind, blend=blend, opacity=opacity,
+                        holes=holes, delta=delta, label=label, origin=origin)
+        return self._adopt(region, self._regions)
+
+    def remove_region(self, region: Region):
+        self._remove(region, self._regions)
+
+    def _remove(self, primitive, collection):
+        for i, item in enumerate(collection):
+            if item is primitive:
+                del collection[i]
+                primitive._owner = None
+                self._bump(primitive.level)
+                return
+        raise InputError(f"{primitive!r} is not part of this PVG")
+
+    # -- top ---------------------------------------------------------------
+    def set_field(self, name: str, laplacian, enabled=True, coefficient=1.0) -> Field:
+        """Set a top-level field (``"fine"`` = fPR, ``"residual"`` = rPR).
+
+        ``laplacian`` is H×W×3 on this PVG's grid, in the renderer's 5-point
+        convention.
+        """
+        field = Field(name, laplacian, enabled=enabled, coefficient=coefficient)
+        if field.laplacian.shape[:2] != self.shape:
+            raise InputError(f"field {name!r} has shape {field.laplacian.shape[:2]}, "
+                             f"the PVG is {self.height}×{self.width}")
+        old = self._fields.get(name)
+        if old is not None:
+            old._owner = None
+        field._owner = self
+        self._fields[name] = field
+        self._bump("top")
+        return field
+
+    def remove_field(self, name: str):
+        field = self._fields.pop(_choice(name, FIELD_NAMES, "field name"), None)
+        if field is None:
+            raise InputError(f"this PVG has no {name!r} field")
+        field._owner = None
+        self._bump("top")
+
+    # -- summaries ---------------------------------------------------------
+    def counts(self) -> dict:
+        """Primitive counts per kind: dc, hpr, spr, fpr, rpr (fields: 0 or 1)."""
+        return {
+            "dc": len(self._curves),
+            "dc_in_mask": sum(c.in_mask for c in self._curves),
+            "hpr": sum(r.kind == "highlight" for r in self._regions),
+            "spr": sum(r.kind == "shadow" for r in self._regions),
+            "fpr": int("fine" in self._fields),
+            "rpr": int("residual" in self._fields),
+        }
+
+    def __repr__(self):
+        c = self.counts()
+        return (f"HierarchicalPVG({self.width}×{self.height}: {c['dc']} curves, "
+                f"{c['hpr']} hPR, {c['spr']} sPR, fields={sorted(self._fields)})")
+
+
+def check_size(width, height):
+    """Validate a grid size; returns ``(width, height)`` as ints."""
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError):
+        raise InputError(f"width and height must be integers, got {width!r}×{height!r}") from None
+    if w != width or h != height:
+        raise InputError(f"width and height must be integers, got {width!r}×{height!r}")
+    if w < 1 or h < 1:
+        raise InputError(f"width and height must be positive, got {w}×{h}")
+    if w > MAX_SIDE or h > MAX_SIDE or w * h > MAX_PIXELS:
+        raise InputError(f"size {w}×{h} exceeds the limit ({MAX_SIDE} px a side, "
+                         f"{MAX_PIXELS} pixels in all)")
+    return w, h

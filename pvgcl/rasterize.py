@@ -1,0 +1,430 @@
+"""Rasterization: from primitives to the discrete Poisson system.
+
+:func:`rasterize` turns a :class:`~pvgcl.model.HierarchicalPVG` into the system
+the renderer solves, per channel::
+
+    u[y,x-1] + u[y,x+1] + u[y-1,x] + u[y+1,x] - deg·u[y,x] = f[y,x]   off the mask
+    u[y,x] = values[y,x]                                             on the mask
+
+with a Neumann image border (an outside neighbour is dropped and ``deg``
+counts the inside neighbours only).
+
+How the levels compose into ``f`` (the "laplacian" of the system)
+-----------------------------------------------------------------
+1. **top**: ``f = Σ coefficient·field`` over the enabled fields whose kind is
+   rendered (``"fpr"`` → ``"fine"``, ``"rpr"`` → ``"residual"``).
+2. **compensation**: when the residual field is rendered together with middle
+   regions, each rendered region's *extracted* state (``region.origin``) is
+   subtracted, scaled by the residual's coefficient: the residual field of a
+   vectorized portrait already holds its highlights and shadows, so an
+   unedited PVG renders the photo with or without the middle level, and only
+   edits of the regions (strength, opacity, shape, removal) change it.
+3. **middle**: regions are applied in list order (first is lowest), each on
+   its support Ω with its pattern ``p`` (``−P/|Ω′|`` on Ω′, ``+P/|Ω∖Ω′|`` on
+   the ring) and opacity α:
+
+   - ``"dodge"`` (paper Eq. 4) and ``"burn"`` (Eq. 5): ``f ← f + α·p``.  The
+     two are the same operation in the Laplacian domain (``Δ1 = 0``); the mode
+     records the intent (dodge brightens with ``P > 0``, burn darkens with
+     ``P < 0``).
+   - ``"alpha"`` (Eq. 3): ``f ← (1 − α)·f + α·p`` on Ω; outside Ω unchanged.
+
+The base level gives the mask and its values; ``f`` is zero on the mask.
+
+Curves are rasterized per side: each side is the polyline offset by
+:data:`SIDE_OFFSET` pixels along its (mitred) normal, sampled every
+:data:`SAMPLE_STEP` pixels and rounded to pixel centres, which yields an
+8-connected chain per side.  An 8-connected chain cannot be crossed by the
+4-neighbour couplings of the 5-point stencil, so one side's colour cannot leak
+to the other.  Pixels claimed several times take the mean of the claims.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .errors import InputError
+from .model import MAX_PIXELS, MAX_SIDE, default_delta
+
+#: Primitive kinds, and which level each belongs to.
+PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")
+LEVEL_KINDS = {"base": ("dc",), "middle": ("hpr", "spr"), "top": ("fpr", "rpr")}
+REGION_KIND_OF = {"highlight": "hpr", "shadow": "spr"}
+FIELD_KIND_OF = {"fine": "fpr", "residual": "rpr"}
+#: Distance in pixels of each side's chain from the curve.  It exceeds √2/2,
+#: so the two sides' samples never round to the same pixel.
+SIDE_OFFSET = 0.75
+#: Spacing of the samples along a side; ≤ 0.5 px keeps the chain 8-connected.
+SAMPLE_STEP = 0.5
+#: Longest miter at a sharp corner, in units of SIDE_OFFSET.
+MAX_MITER = 2.0
+#: cv2.fillPoly fractional bits for sub-pixel polygon vertices.
+_POLY_SHIFT = 4
+
+
+@dataclass
+class DiscreteSystem:
+    """The discrete Poisson problem of a PVG.
+
+    Attributes
+    ----------
+    mask : (H, W) bool
+        Dirichlet (diffusion-curve) pixels.
+    values : (H, W, 3) float32
+        Colours on the mask (zero elsewhere).
+    laplacian : (H, W, 3) float32
+        The right-hand side ``f`` (zero on the mask).
+    """
+
+    mask: np.ndarray
+    values: np.ndarray
+    laplacian: np.ndarray
+
+    @property
+    def shape(self):
+        return self.mask.shape
+
+    @property
+    def dirichlet_ratio(self) -> float:
+        """Fraction of pixels on the mask."""
+        return float(self.mask.mean())
+
+
+def parse_levels(levels=None) -> frozenset:
+    """The primitive kinds a ``levels`` specification selects.
+
+    Parameters
+    ----------
+    levels : None, str or iterable of str
+        ``None`` or ``"all"`` selects everything.  Otherwise names among the
+        levels ``"base"``, ``"middle"``, ``"top"`` and the primitive kinds
+        ``"dc"``, ``"hpr"``, ``"spr"``, ``"fpr"``, ``"rpr"``, given as an
+        iterable or one string separated by ``+``, ``,`` or spaces
+        (``"base+top"``, ``"dc,hpr"``).
+
+    Returns
+    -------
+    frozenset of str
+        Primitive kinds; ``"dc"`` is always included.
+    """
+    if levels is None:
+        return frozenset(PRIMITIVE_KINDS)
+    if isinstance(levels, str):
+        names = levels.replace("+", " ").replace(",", " ").split()
+    else:
+        try:
+            names = [str(n) for n in levels]
+        except TypeError:
+            raise InputError(f"levels must be a string or a list of names, got {levels!r}") from None
+    kinds = {"dc"}
+    for name in names:
+        key = name.strip().lower()
+        if key == "all":
+            kinds.update(PRIMITIVE_KINDS)
+        elif key in LEVEL_KINDS:
+            kinds.update(LEVEL_KINDS[key])
+        elif key in PRIMITIVE_KINDS:
+            kinds.add(key)
+        else:
+            raise InputError(f"unknown level {name!r}: use base, middle, top, all "
+                             "or the kinds dc, hpr, spr, fpr, rpr")
+    return frozenset(kinds)
+
+
+def scaled_shape(pvg, scale: float):
+    """``(height, width)`` of a render at ``scale``."""
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise InputError(f"scale must be a positive number, got {scale!r}") from None
+    if not (math.isfinite(scale) and scale > 0):
+        raise InputError(f"scale must be a positive number, got {scale}")
+    h, w = max(1, round(pvg.height * scale)), max(1, round(pvg.width * scale))
+    if h > MAX_SIDE or w > MAX_SIDE or h * w > MAX_PIXELS:
+        raise InputError(f"a render at scale {scale:g} would be {w}×{h}, over the size limit")
+    return h, w
+
+
+def to_render_coords(points, scale: float) -> np.ndarray:
+    """Map PVG pixel coordinates to those of a render at ``scale``."""
+    return (np.asarray(points, dtype=np.float64) + 0.5) * scale - 0.5
+
+
+# --------------------------------------------------------------------- base
+def _side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
+    """Mitred left normals ``(dy, −dx)`` at each vertex, length ≤ MAX_MITER."""
+    seg = np.diff(pts, axis=0)
+    seg /= np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
+    seg_n = np.stack([seg[:, 1], -seg[:, 0]], axis=1)
+    before = np.vstack([seg_n[-1:] if closed else seg_n[:1], seg_n])
+    after = np.vstack([seg_n, seg_n[:1] if closed else seg_n[-1:]])
+    bisector = before + after
+    length = np.hypot(bisector[:, 0], bisector[:, 1])
+    # Opposite segments (a 180° turn) have no bisector: fall back to one side.
+    flat = length < 1e-9
+    bisector[flat] = before[flat]
+    length[flat] = 1.0
+    bisector /= length[:, None]
+    cos_half = np.abs(np.sum(bisector * after, axis=1))
+    return bisector / np.maximum(cos_half, 1.0 / MAX_MITER)[:, None]
+
+
+def _curve_side_samples(curve, scale: float):
+    """Sample points and colours of both sides of one curve (render coords)."""
+    pts = to_render_coords(curve.points, scale)
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.any(np.diff(pts, axis=0) != 0, axis=1)
+    pts, left, right = pts[keep], curve.left[keep], curve.right[keep]
+    if len(pts) < 2:
+        return []
+    closed = curve.closed and len(pts) > 2 and np.allclose(pts[0], pts[-1])
+    if closed:
+        pts, left, right = pts[:-1], left[:-1], right[:-1]
+        pts = np.vstack([pts, pts[:1]])
+        left = np.vstack([left, left[:1]])
+        right = np.vstack([right, right[:1]])
+        normals = _side_normals(pts[:-1], closed=True)
+        normals = np.vstack([normals, normals[:1]])
+    else:
+        normals = _side_normals(pts, closed=False)
+    out = []
+    for sign, colors in ((1.0, left), (-1.0, right)):
+        side = pts + sign * SIDE_OFFSET * normals
+        out.append(_sample_polyline(side, colors))
+    return out
+
+
+def _sample_polyline(pts: np.ndarray, colors: np.ndarray):
+    """Points every ≤ SAMPLE_STEP px along a polyline, with interpolated colours."""
+    a, b = pts[:-1], pts[1:]
+    seg_len = np.hypot(*(b - a).T)
+    n = np.maximum(np.ceil(seg_len / SAMPLE_STEP).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(a)), n)
+    start = np.cumsum(n) - n
+    t = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
+    t = t[:, None]
+    xy = a[seg] * (1 - t) + b[seg] * t
+    rgb = colors[:-1][seg] * (1 - t) + colors[1:][seg] * t
+    # the final vertex closes the chain
+    xy = np.vstack([xy, pts[-1:]])
+    rgb = np.vstack([rgb, colors[-1:]])
+    return xy, rgb
+
+
+def rasterize_base(pvg, scale: float = 1.0):
+    """Dirichlet mask and values of the diffusion curves.
+
+    Returns
+    -------
+    mask : (H, W) bool
+    values : (H, W, 3) float32
+    """
+    h, w = scaled_shape(pvg, scale)
+    xs, cs = [], []
+    for curve in pvg.curves:
+        for xy, rgb in _curve_side_samples(curve, scale):
+            xs.append(xy)
+            cs.append(rgb)
+    values = np.zeros((h, w, 3), dtype=np.float32)
+    if not xs:
+        return np.zeros((h, w), dtype=bool), values
+    xy = np.vstack(xs)
+    rgb = np.vstack(cs)
+    col = np.rint(xy[:, 0]).astype(np.int64)
+    row = np.rint(xy[:, 1]).astype(np.int64)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    index = row[inside] * w + col[inside]
+    rgb = rgb[inside]
+    # A pixel hit by several samples of the same side just repeats that
+    # side's colour; the mean also resolves (rare) claims by different sides.
+    count = np.bincount(index, minlength=h * w)
+    hit = count > 0
+    mask = hit.reshape(h, w)
+    flat = values.reshape(h * w, 3)
+    for ch in range(3):
+        total = np.bincount(index, weights=rgb[:, ch], minlength=h * w)
+        flat[hit, ch] = total[hit] / count[hit]
+    return mask, values
+
+
+# ------------------------------------------------------------------- middle
+@dataclass
+class RegionPattern:
+    """A region's Laplacian pattern on its bounding box (render coordinates).
+
+    ``support`` is Ω, ``pattern`` is ``−P/|Ω′|`` on Ω′ and ``+P/|Ω∖Ω′|`` on the
+    ring, zero outside Ω; both cover rows ``y0:y0+h`` and columns ``x0:x0+w``.
+    """
+
+    y0: int
+    x0: int
+    support: np.ndarray
+    pattern: np.ndarray
+
+    @property
+    def window(self):
+        h, w = self.support.shape
+        return slice(self.y0, self.y0 + h), slice(self.x0, self.x0 + w)
+
+
+def region_pattern(polygon, holes, laplacian, delta, shape, scale: float = 1.0):
+    """Rasterize one region's Laplacian pattern (see :class:`RegionPattern`).
+
+    Parameters
+    ----------
+    polygon : (N, 2) array, PVG pixel coordinates
+    holes : sequence of (M, 2) arrays
+    laplacian : (3,) array
+        Integral Laplacian P; it is invariant under scaling (a sum over pixels
+        of ``f`` approximates ``∫Δu dA``, which has no length unit).
+    delta : float
+        Shrink distance in PVG pixels (scaled with the render).
+    shape : (H, W) of the render
+    Returns ``None`` when the region covers no pixel of the render.
+    """
+    h, w = shape
+    outer = to_render_coords(polygon, scale)
+    lo = np.floor(outer.min(axis=0)).astype(int) - 1
+    hi = np.ceil(outer.max(axis=0)).astype(int) + 2
+    x0, y0 = max(lo[0], 0), max(lo[1], 0)
+    x1, y1 = min(hi[0], w), min(hi[1], h)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    # One pixel of padding beyond the window so the distance transform sees
+    # the outside of regions cut by the image border as outside.
+    canvas = np.zeros((y1 - y0 + 2, x1 - x0 + 2), dtype=np.uint8)
+    origin = np.array([x0 - 1, y0 - 1], dtype=np.float64)
+
+    def fixed(poly):
+        return np.rint((poly - origin) * (1 << _POLY_SHIFT)).astype(np.int32)
+
+    cv2.fillPoly(canvas, [fixed(outer)], 1, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
+    for hole in holes:
+        cv2.fillPoly(canvas, [fixed(to_render_coords(hole, scale))], 0,
+                     lineType=cv2.LINE_8, shift=_POLY_SHIFT)
+    support = canvas[1:-1, 1:-1].astype(bool)
+    if not support.any():
+        return None
+    # Distance of each pixel of Ω to the nearest pixel outside Ω (border
+    # pixels of Ω are at distance 1).  Regions touching the image border are
+    # not shrunk from the border itself, so pad the window with Ω there.
+    dist_canvas = canvas.copy()
+    if x0 == 0:
+        dist_canvas[:, 0] = dist_canvas[:, 1]
+    if y0 == 0:
+        dist_canvas[0, :] = dist_canvas[1, :]
+    if x1 == w:
+        dist_canvas[:, -1] = dist_canvas[:, -2]
+    if y1 == h:
+        dist_canvas[-1, :] = dist_canvas[-2, :]
+    dist = cv2.distanceTransform(dist_canvas, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    inner = support & (dist > delta * scale)
+    if not inner.any():
+        inner = support & (dist >= dist[support].max())
+    ring = support & ~inner
+    p = np.asarray(laplacian, dtype=np.float64)
+    pattern = np.zeros(support.shape + (3,), dtype=np.float32)
+    if ring.any():
+        pattern[inner] = (-p / inner.sum()).astype(np.float32)
+        pattern[ring] = (p / ring.sum()).astype(np.float32)
+    return RegionPattern(int(y0), int(x0), support, pattern)
+
+
+def _pattern_of(region, shape, scale, origin=False):
+    if origin:
+        o = region.origin
+        delta = o["delta"] if o["delta"] is not None else default_delta(o["polygon"])
+        return region_pattern(o["polygon"], o["holes"], o["laplacian"], delta, shape, scale)
+    return region_pattern(region.polygon, region.holes, region.laplacian, region.delta, shape, scale)
+
+
+def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0) -> np.ndarray:
+    """Apply the rendered middle-level regions onto a top-level Laplacian.
+
+    ``f`` (H×W×3 float32) is modified in place and returned; see the module
+    docstring for the composition rules.
+    """
+    kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
+    regions = [r for r in pvg.regions if REGION_KIND_OF[r.kind] in kinds]
+    if not regions:
+        return f
+    shape = f.shape[:2]
+    weight = _compensation_weight(pvg, kinds)
+    if weight:
+        for region in regions:
+            if region.origin is None:
+                continue
+            pat = _pattern_of(region, shape, scale, origin=True)
+            if pat is not None:
+                f[pat.window] -= (weight * region.origin["opacity"]) * pat.pattern
+    for region in regions:
+        pat = _pattern_of(region, shape, scale)
+        if pat is None:
+            continue
+        a = region.opacity
+        window = f[pat.window]
+        if region.blend == "alpha":
+            s = pat.support
+            window[s] = (1.0 - a) * window[s] + a * pat.pattern[s]
+        else:
+            window += a * pat.pattern
+    return f
+
+
+def _compensation_weight(pvg, kinds) -> float:
+    residual = pvg.fields.get("residual")
+    if "rpr" not in kinds or residual is None or not residual.enabled:
+        return 0.0
+    return residual.coefficient
+
+
+# ---------------------------------------------------------------------- top
+def top_laplacian(pvg, kinds, scale: float = 1.0) -> np.ndarray:
+    """The top-level part of ``f``: ``Σ coefficient·field`` of the rendered fields.
+
+    At ``scale ≠ 1`` each field is resampled bilinearly and divided by
+    ``scale²``: the 5-point Laplacian of a function sampled ``s`` times more
+    densely is ``1/s²`` as large per pixel.
+
+    Returns
+    -------
+    (H, W, 3) float32
+    """
+    kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
+    h, w = scaled_shape(pvg, scale)
+    f = np.zeros((h, w, 3), dtype=np.float32)
+    for name, field in pvg.fields.items():
+        if FIELD_KIND_OF[name] not in kinds or not field.enabled or field.coefficient == 0:
+            continue
+        lap = field.laplacian
+        if (h, w) != lap.shape[:2]:
+            lap = cv2.resize(lap, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(
+                (pvg.width / w) * (pvg.height / h))
+        f += np.float32(field.coefficient) * lap
+    return f
+
+
+def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
+    """The discrete Poisson system of ``pvg`` for the chosen levels.
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+    levels : see :func:`parse_levels`; default all levels.
+    scale : float
+        Render size relative to the PVG grid (2.0 doubles width and height).
+
+    Returns
+    -------
+    DiscreteSystem
+        ``mask`` (H×W bool), ``values`` and ``laplacian`` (H×W×3 float32) of
+        the render grid ``(round(height·scale), round(width·scale))``.
+    """
+    kinds = parse_levels(levels)
+    mask, values = rasterize_base(pvg, scale)
+    f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale)
+    f[mask] = 0.0
+    return DiscreteSystem(mask, values, f)

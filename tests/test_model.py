@@ -1,0 +1,100 @@
+import numpy as np
+import pytest
+
+import pvgcl
+from pvgcl import HierarchicalPVG, InputError
+
+
+def make():
+    pvg = HierarchicalPVG(width=40, height=30)
+    curve = pvg.add_curve([(2, 2), (30, 20), (35, 5)], left=(1, 0, 0), right=[(0, 0, 1), (0, 1, 0), (1, 1, 1)],
+                          label="skin")
+    region = pvg.add_region([(5, 5), (15, 5), (15, 15), (5, 15)], laplacian=(20, 20, 20), kind="highlight")
+    return pvg, curve, region
+
+
+def test_colours_broadcast_per_vertex_and_readonly():
+    pvg, curve, _ = make()
+    assert curve.left.shape == (3, 3) and np.all(curve.left == [1, 0, 0])
+    assert np.all(curve.right[1] == [0, 1, 0])
+    with pytest.raises(ValueError):
+        curve.points[0, 0] = 5.0  # edits must go through methods so renderers see them
+
+
+def test_every_edit_bumps_its_level_only():
+    pvg, curve, region = make()
+    start = {lvl: pvg.version(lvl) for lvl in ("base", "middle", "top")}
+    curve.set_colors(left=(0.5, 0.5, 0.5))
+    curve.translate(1, 0)
+    assert pvg.version("base") == start["base"] + 2
+    assert pvg.version("middle") == start["middle"]
+    region.opacity = 0.4
+    region.set_laplacian((-3, -3, -3))
+    region.translate(2, 2)
+    assert pvg.version("middle") == start["middle"] + 3
+    field = pvg.set_field("fine", np.zeros((30, 40, 3)))
+    field.coefficient = 0.5
+    field.enabled = False
+    assert pvg.version("top") == start["top"] + 3
+    assert pvg.version("base") == start["base"] + 2
+    pvg.remove_region(region)
+    assert pvg.regions == () and region._owner is None
+
+
+def test_default_blend_follows_kind_and_delta_is_five_percent_of_diagonal():
+    pvg, _, region = make()
+    assert region.blend == "dodge"
+    shadow = pvg.add_region([(0, 0), (30, 0), (30, 40)], laplacian=-5, kind="shadow")
+    assert shadow.blend == "burn" and np.all(shadow.laplacian == -5)
+    assert shadow.delta == pytest.approx(0.05 * 50.0)
+    assert region.delta == pytest.approx(max(1.0, 0.05 * np.hypot(10, 10)))
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda p: p.add_curve([(0, 0)], left=(0, 0, 0), right=(1, 1, 1)), "a curve needs at least 2 points, got 1"),
+    (lambda p: p.add_curve([(0, 0), (1, 1)], left=(0, 0, 2), right=(1, 1, 1)),
+     "left colours must be float RGB in [0, 1], got values in [0, 2]"),
+    (lambda p: p.add_curve([(0, 0), (1, 1)], left=[(0, 0, 0)] * 3, right=(1, 1, 1)),
+     "left colours must be one RGB colour or one per vertex (2×3), got shape (3, 3)"),
+    (lambda p: p.add_curve([(0, np.nan), (1, 1)], left=(0, 0, 0), right=(1, 1, 1)),
+     "points contain NaN or infinite coordinates"),
+    (lambda p: p.add_region([(0, 0), (1, 1), (2, 0)], laplacian=(1, 1, 1), kind="glow"),
+     "kind must be one of 'highlight', 'shadow', got 'glow'"),
+    (lambda p: p.add_region([(0, 0), (1, 1), (2, 0)], laplacian=(1, 1, 1), blend="screen"),
+     "blend must be one of 'alpha', 'dodge', 'burn', got 'screen'"),
+    (lambda p: p.add_region([(0, 0), (1, 1), (2, 0)], laplacian=(1, 1, 1), opacity=1.5),
+     "opacity must be in [0, 1], got 1.5"),
+    (lambda p: p.set_field("detail", np.zeros((30, 40, 3))),
+     "field name must be one of 'fine', 'residual', got 'detail'"),
+    (lambda p: p.set_field("fine", np.zeros((30, 41, 3))), "field 'fine' has shape (30, 41), the PVG is 30×40"),
+])
+def test_bad_primitives_are_rejected_with_clear_messages(call, message):
+    pvg, _, _ = make()
+    with pytest.raises(InputError) as info:
+        call(pvg)
+    assert str(info.value) == message
+
+
+def test_size_limits():
+    with pytest.raises(InputError, match="exceeds the limit"):
+        HierarchicalPVG(100000, 10)
+    with pytest.raises(InputError, match="must be positive"):
+        HierarchicalPVG(0, 10)
+    with pytest.raises(InputError, match="must be integers"):
+        HierarchicalPVG(10.5, 10)
+
+
+def test_set_points_keeps_vertex_count():
+    _, curve, _ = make()
+    with pytest.raises(InputError, match="set_points needs 3 points"):
+        curve.set_points([(0, 0), (1, 1)])
+    curve.set_points(curve.points + 1)
+    assert curve.points[0].tolist() == [3.0, 3.0]
+
+
+def test_primitive_cannot_join_two_pvgs():
+    a, curve, _ = make()
+    b = HierarchicalPVG(10, 10)
+    with pytest.raises(InputError, match="already belongs to another PVG"):
+        b._adopt(curve, b._curves)
+    assert issubclass(pvgcl.PVGFormatError, ValueError)

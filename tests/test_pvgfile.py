@@ -1,0 +1,193 @@
+import io
+import json
+import os
+import time
+import zipfile
+
+import numpy as np
+import pytest
+
+import pvgcl
+from pvgcl import HierarchicalPVG, PVGFormatError
+from pvgcl.io.pvgfile import FIELD_STEP, decode_field, encode_field, field_potential, load, save
+from pvgcl.laplacian import laplacian_numpy
+
+
+def sample_pvg(h=48, w=64, seed=0):
+    rng = np.random.default_rng(seed)
+    pvg = HierarchicalPVG(w, h)
+    pvg.add_curve([(1, 1), (30, 40), (60, 3)], left=(0.9, 0.1, 0.2),
+                  right=[(0, 0, 1), (0, 1, 0), (0.25, 0.5, 0.75)], label="hair", in_mask=False)
+    t = np.linspace(0, 2 * np.pi, 30)
+    loop = np.c_[32 + 10 * np.cos(t), 24 + 10 * np.sin(t)]
+    loop[-1] = loop[0]
+    pvg.add_curve(loop, left=(1, 1, 1), right=(0, 0, 0), label="eye")
+    poly = [(5, 5), (25, 5), (25, 25), (5, 25)]
+    pvg.add_region(poly, laplacian=(20, 10, -5), kind="highlight", opacity=0.7, holes=[[(10, 10), (15, 10), (15, 15)]],
+                   origin={"polygon": poly, "laplacian": (18, 9, -4), "opacity": 1.0})
+    pvg.add_region([(40, 30), (60, 30), (50, 45)], laplacian=-7, kind="shadow", blend="alpha", delta=2.5)
+    smooth = np.cumsum(np.cumsum(rng.normal(0, 0.002, (h, w, 3)), 0), 1)
+    pvg.set_field("residual", laplacian_numpy(smooth + rng.random((h, w, 3)) * 0.3))
+    pvg.set_field("fine", laplacian_numpy(rng.random((h, w, 3)) * 0.05), enabled=False, coefficient=0.5)
+    pvg.metadata = {"source": "test", "stages": {"retouch": "auto"}}
+    return pvg
+
+
+def test_primitives_round_trip_exactly(tmp_path):
+    pvg = sample_pvg()
+    path = tmp_path / "a.pvg"
+    save(pvg, path)
+    back = load(path)
+    assert (back.width, back.height, back.metadata) == (64, 48, pvg.metadata)
+    for a, b in zip(pvg.curves, back.curves):
+        assert np.array_equal(a.points, b.points) and np.array_equal(a.left, b.left)
+        assert np.array_equal(a.right, b.right) and (a.label, a.in_mask) == (b.label, b.in_mask)
+    for a, b in zip(pvg.regions, back.regions):
+        assert np.array_equal(a.polygon, b.polygon) and np.array_equal(a.laplacian, b.laplacian)
+        assert (a.kind, a.blend, a.opacity, a.delta) == (b.kind, b.blend, b.opacity, b.delta)
+        assert len(a.holes) == len(b.holes)
+        assert (a.origin is None) == (b.origin is None)
+    assert back.regions[0].origin["laplacian"].tolist() == [18, 9, -4]
+    assert back.fields["fine"].enabled is False and back.fields["fine"].coefficient == 0.5
+
+
+def test_field_potential_is_exact_and_quantization_bounded():
+    rng = np.random.default_rng(3)
+    f = laplacian_numpy(rng.random((33, 47, 3))) + 0.01  # a non-zero mean too
+    phi, mean = field_potential(f)
+    assert np.allclose(laplacian_numpy(phi) + mean, f, atol=1e-10)
+    q, mean = encode_field(f)
+    assert q.dtype == np.int16
+    # the decoded field is the Laplacian of a potential within step/2 of the exact one
+    assert np.abs(q * FIELD_STEP - phi).max() <= FIELD_STEP / 2 + 1e-12
+    assert np.abs(decode_field(q, mean) - f).max() <= 8 * FIELD_STEP / 2 + 1e-6
+
+
+def test_save_is_atomic_and_keeps_the_old_file_on_failure(tmp_path):
+    path = tmp_path / "a.pvg"
+    save(sample_pvg(), path)
+    before = path.read_bytes()
+    bad = sample_pvg()
+    bad.metadata = {"not json": object()}
+    with pytest.raises(pvgcl.InputError, match="cannot be stored as JSON"):
+        save(bad, path)
+    assert path.read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["a.pvg"]
+
+
+def _zip(tmp_path, members, name="bad.pvg"):
+    path = tmp_path / name
+    with zipfile.ZipFile(path, "w") as zf:
+        for member, data in members.items():
+            zf.writestr(member, data)
+    return path
+
+
+def _manifest(tmp_path, edit):
+    path = tmp_path / "good.pvg"
+    save(sample_pvg(), path)
+    with zipfile.ZipFile(path) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    manifest = json.loads(members["manifest.json"])
+    edit(manifest, members)
+    members["manifest.json"] = json.dumps(manifest)
+    return _zip(tmp_path, members)
+
+
+def _raw(tmp_path, data):
+    path = tmp_path / "raw.pvg"
+    path.write_bytes(data)
+    return path
+
+
+def _npy(array):
+    buffer = io.BytesIO()
+    np.lib.format.write_array(buffer, array, allow_pickle=True)
+    return buffer.getvalue()
+
+
+def _set(key, value):
+    def edit(m, members):
+        m[key] = value
+    return edit
+
+
+def _field_member(array):
+    def edit(m, members):
+        members["fields/residual.npy"] = _npy(array)
+    return edit
+
+
+MALFORMED = {
+    "empty": (lambda tmp: _raw(tmp, b""), "is empty"),
+    "random bytes": (lambda tmp: _raw(tmp, os.urandom(4096)), "not a readable .pvg file"),
+    "no manifest": (lambda tmp: _zip(tmp, {"x.txt": "hi"}), "has no manifest.json member"),
+    "bad json": (lambda tmp: _zip(tmp, {"manifest.json": "{nope"}), "manifest is not valid JSON"),
+    "not an object": (lambda tmp: _zip(tmp, {"manifest.json": "[1, 2]"}), "must be a JSON object"),
+    "other format": (lambda tmp: _manifest(tmp, _set("format", "svg")), "format is 'svg'"),
+    "unknown version": (lambda tmp: _manifest(tmp, _set("version", 99)), "unsupported .pvg version 99"),
+    "absurd size": (lambda tmp: _manifest(tmp, _set("width", 10 ** 9)), "invalid size in the manifest"),
+    "negative size": (lambda tmp: _manifest(tmp, _set("height", -3)), "invalid size in the manifest"),
+    "curves not a list": (lambda tmp: _manifest(tmp, _set("curves", {"a": 1})), "'curves' must be a JSON array"),
+    "curve without points": (lambda tmp: _manifest(tmp, lambda m, _: m["curves"][0].pop("points")),
+                             "curve 0: missing 'points'"),
+    "curve colour out of range": (
+        lambda tmp: _manifest(tmp, lambda m, _: m["curves"][1].__setitem__("left", [2, 0, 0])),
+        "curve 1: left colours must be float RGB in [0, 1]"),
+    "region bad kind": (lambda tmp: _manifest(tmp, lambda m, _: m["regions"][1].__setitem__("kind", "x")),
+                        "region 1: kind must be one of"),
+    "missing field member": (lambda tmp: _manifest(tmp, lambda m, members: members.pop("fields/fine.npy")),
+                             "has no fields/fine.npy member"),
+    "pickled object array": (lambda tmp: _manifest(tmp, _field_member(np.array([{"a": 1}] * 9216, dtype=object)
+                                                                      .reshape(48, 64, 3))),
+                             "holds Python objects (a pickle)"),
+    "float field": (lambda tmp: _manifest(tmp, _field_member(np.zeros((48, 64, 3), np.float32))),
+                    "has dtype float32"),
+    "shape mismatch": (lambda tmp: _manifest(tmp, _field_member(np.zeros((48, 63, 3), np.int16))),
+                       "has shape (48, 63, 3), the manifest says (48, 64, 3)"),
+    "unknown field": (lambda tmp: _manifest(tmp, lambda m, _: m["fields"].__setitem__("extra", {})),
+                      "unknown field 'extra'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_malformed_files_raise_format_errors_quickly(tmp_path, case):
+    make, message = MALFORMED[case]
+    path = make(tmp_path)
+    start = time.perf_counter()
+    with pytest.raises(PVGFormatError) as info:
+        load(path)
+    assert time.perf_counter() - start < 1.0
+    assert message in str(info.value)
+
+
+def test_truncated_file_is_a_format_error(tmp_path):
+    path = tmp_path / "a.pvg"
+    save(sample_pvg(), path)
+    data = path.read_bytes()
+    for cut in (10, len(data) // 2, len(data) - 30):
+        (tmp_path / "t.pvg").write_bytes(data[:cut])
+        with pytest.raises(PVGFormatError):
+            load(tmp_path / "t.pvg")
+
+
+def test_truncated_array_member(tmp_path):
+    path = _manifest(tmp_path, lambda m, members: members.__setitem__(
+        "fields/residual.npy", members["fields/residual.npy"][:-100]))
+    with pytest.raises(PVGFormatError, match="fields/residual.npy is truncated"):
+        load(path)
+
+
+def test_declared_huge_member_is_refused_before_reading(tmp_path):
+    # A zip bomb: a tiny compressed member that inflates to far more than a field of this size.
+    path = _manifest(tmp_path, lambda m, members: members.__setitem__(
+        "fields/residual.npy", _npy(np.zeros((48, 64, 3), np.int16)) + bytes(50_000_000)))
+    with pytest.raises(PVGFormatError, match="too many for a"):
+        load(path)
+
+
+def test_missing_file_and_folder(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load(tmp_path / "nope.pvg")
+    with pytest.raises(PVGFormatError, match="is a folder"):
+        load(tmp_path)

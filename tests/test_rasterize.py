@@ -1,0 +1,157 @@
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from pvgcl import HierarchicalPVG, InputError, parse_levels, rasterize
+from pvgcl.rasterize import rasterize_base, region_pattern, top_laplacian
+
+LEFT, RIGHT = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+def side_leaks(mask, values):
+    """Free 4-connected regions that touch both side colours.
+
+    The one-pixel channels left between the two sides of a curve touch both by
+    design (they blend the two colours); a leak is a component that also
+    reaches further than 2 px from every Dirichlet pixel.
+    """
+    left = mask & (values[..., 0] > 0.5)
+    right = mask & (values[..., 2] > 0.5)
+    labels, n = ndimage.label(~mask, structure=FOUR)
+    depth = ndimage.distance_transform_edt(~mask)
+    leaks = 0
+    for i in range(1, n + 1):
+        component = labels == i
+        grown = ndimage.binary_dilation(component, structure=FOUR)
+        if (grown & left).any() and (grown & right).any() and depth[component].max() > 2:
+            leaks += 1
+    return leaks
+
+
+@pytest.mark.parametrize("angle", np.linspace(0, np.pi, 13))
+def test_two_sided_straight_curves_never_leak(angle):
+    pvg = HierarchicalPVG(64, 64)
+    d = np.array([np.cos(angle), np.sin(angle)])
+    pvg.add_curve([32 - 60 * d, 32 + 60 * d], left=LEFT, right=RIGHT)
+    c = rasterize(pvg)
+    assert side_leaks(c.mask, c.values) == 0
+    # every free pixel lies in a component touching exactly one side colour, and
+    # that side is the geometric one: left = normal (dy, -dx)
+    normal = np.array([d[1], -d[0]])
+    yy, xx = np.mgrid[0:64, 0:64]
+    dist = (xx - 32) * normal[0] + (yy - 32) * normal[1]
+    left_px = c.mask & (c.values[..., 0] > 0.5)
+    assert np.all(dist[left_px] > 0)
+    assert np.all(dist[c.mask & (c.values[..., 2] > 0.5)] < 0)
+
+
+def test_closed_wiggly_curve_separates_inside_from_outside():
+    pvg = HierarchicalPVG(96, 96)
+    t = np.linspace(0, 2 * np.pi, 90)
+    r = 30 + 6 * np.sin(5 * t)
+    pts = np.c_[48 + r * np.cos(t), 48 + r * np.sin(t)]
+    pts[-1] = pts[0]
+    curve = pvg.add_curve(pts, left=LEFT, right=RIGHT)
+    assert curve.closed
+    c = rasterize(pvg)
+    assert side_leaks(c.mask, c.values) == 0
+    labels, _ = ndimage.label(~c.mask, structure=FOUR)
+    inside = ndimage.binary_dilation(labels == labels[48, 48], structure=FOUR) & c.mask
+    # t runs clockwise on screen (y down), so the left side is outside
+    assert np.all(c.values[inside][:, 2] == 1.0)
+
+
+def test_colours_interpolate_along_the_curve():
+    pvg = HierarchicalPVG(50, 10)
+    pvg.add_curve([(5, 5), (45, 5)], left=[(0, 0, 0), (1, 1, 1)], right=(0.5, 0.5, 0.5))
+    mask, values = rasterize_base(pvg)
+    row = 4  # left side of a rightward curve is up (smaller y)
+    cols = np.nonzero(mask[row])[0]
+    assert np.all(np.diff(values[row, cols, 0]) >= -1e-7)
+    assert values[row, 25, 0] == pytest.approx(0.5 + (25 - 25) / 40, abs=0.05)
+
+
+def test_region_pattern_integrates_to_p_inside_and_zero_overall():
+    p = np.array([20.0, -4.0, 1.0])
+    poly = np.array([(10, 10), (50, 12), (45, 40), (12, 38)], float)
+    pat = region_pattern(poly, [], p, delta=3.0, shape=(64, 64))
+    inner = pat.support & (pat.pattern[..., 0] < 0)
+    # paper sign: P > 0 brightens, which is -P on the renderer's Δ inside Ω'
+    assert np.allclose(pat.pattern[inner].sum(axis=0), -p, rtol=1e-5)
+    assert np.allclose(pat.pattern.sum(axis=(0, 1)), 0, atol=1e-4)
+    assert np.all(pat.pattern[~pat.support] == 0)
+
+
+def test_region_holes_are_excluded():
+    outer = [(5, 5), (55, 5), (55, 55), (5, 55)]
+    hole = [(20, 20), (40, 20), (40, 40), (20, 40)]
+    pat = region_pattern(np.array(outer, float), [np.array(hole, float)], (1, 1, 1), 2.0, (60, 60))
+    assert not pat.support[30 - pat.y0, 30 - pat.x0]
+    assert pat.support[10 - pat.y0, 10 - pat.x0]
+
+
+def test_scale_keeps_the_integral_laplacian_and_scales_fields():
+    pvg = HierarchicalPVG(40, 40)
+    pvg.add_curve([(0, 0), (39, 0)], left=(0, 0, 0), right=(1, 1, 1))
+    pvg.add_region([(10, 10), (30, 10), (30, 30), (10, 30)], laplacian=(6, 6, 6), kind="highlight")
+    one, two = rasterize(pvg, "base+middle"), rasterize(pvg, "base+middle", scale=2.0)
+    assert two.mask.shape == (80, 80)
+    neg1 = one.laplacian[..., 0][one.laplacian[..., 0] < 0].sum()
+    neg2 = two.laplacian[..., 0][two.laplacian[..., 0] < 0].sum()
+    assert neg1 == pytest.approx(-6, rel=1e-5) and neg2 == pytest.approx(-6, rel=1e-5)
+    field = np.full((40, 40, 3), 0.01, np.float32)
+    pvg.set_field("residual", field)
+    f2 = top_laplacian(pvg, parse_levels("top"), scale=2.0)
+    assert f2.shape == (80, 80, 3) and np.allclose(f2, 0.0025)
+
+
+def residual_pvg():
+    rng = np.random.default_rng(1)
+    pvg = HierarchicalPVG(48, 48)
+    pvg.add_curve([(0, 24), (47, 24)], left=(0.2, 0.2, 0.2), right=(0.8, 0.8, 0.8))
+    residual = rng.normal(0, 0.01, (48, 48, 3)).astype(np.float32)
+    pvg.set_field("residual", residual)
+    poly = [(5, 5), (20, 5), (20, 20), (5, 20)]
+    region = pvg.add_region(poly, laplacian=(8, 8, 8), kind="highlight",
+                            origin={"polygon": poly, "laplacian": (8, 8, 8)})
+    return pvg, region, residual
+
+
+def test_unedited_extracted_regions_are_compensated_by_the_residual():
+    pvg, region, residual = residual_pvg()
+    c = rasterize(pvg)
+    assert np.allclose(c.laplacian[~c.mask], residual[~c.mask], atol=1e-6)
+    region.set_laplacian((16, 16, 16))  # doubling the highlight adds it once more
+    edited = rasterize(pvg).laplacian
+    alone = rasterize(pvg, "base+middle").laplacian
+    assert np.allclose(edited - residual * ~c.mask[..., None], alone / 2, atol=1e-5)
+
+
+def test_alpha_blend_replaces_what_lies_beneath():
+    pvg, region, residual = residual_pvg()
+    region.blend = "alpha"
+    region.opacity = 0.25
+    pvg.remove_region(region)
+    poly = [(5, 5), (20, 5), (20, 20), (5, 20)]
+    r = pvg.add_region(poly, laplacian=(8, 8, 8), kind="highlight", blend="alpha", opacity=0.25)
+    pat = region_pattern(r.polygon, [], r.laplacian, r.delta, (48, 48))
+    f = rasterize(pvg).laplacian
+    win = f[pat.window]
+    expect = 0.75 * residual[pat.window] + 0.25 * pat.pattern
+    s = pat.support
+    assert np.allclose(win[s], expect[s], atol=1e-6)
+
+
+def test_levels_select_what_is_rendered():
+    pvg, region, residual = residual_pvg()
+    assert not rasterize(pvg, "base").laplacian.any()
+    assert np.allclose(rasterize(pvg, "dc,rpr").laplacian[~rasterize(pvg).mask], residual[~rasterize(pvg).mask])
+    pvg.fields["residual"].enabled = False
+    assert not rasterize(pvg, "top").laplacian.any()
+    assert parse_levels("base+middle") == {"dc", "hpr", "spr"}
+    assert parse_levels(["top"]) == {"dc", "fpr", "rpr"}
+    with pytest.raises(InputError, match="unknown level 'skin'"):
+        parse_levels("base+skin")
+    with pytest.raises(InputError, match="scale must be a positive number"):
+        rasterize(pvg, scale=0)

@@ -142,6 +142,7 @@ class DeviceContext:
     context: object
     queue: object
     _programs: dict = field(default_factory=dict, repr=False)
+    _kernels: dict = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     @property
@@ -170,8 +171,17 @@ class DeviceContext:
         return prog
 
     def kernel(self, program_name: str, kernel_name: str, options: tuple = ()):
-        """A kernel object; pyopencl caches these per program."""
-        return getattr(self.program(program_name, options), kernel_name)
+        """The kernel object ``kernel_name`` of a program, created once and reused.
+
+        A kernel object carries its arguments, so share one only within a
+        thread (pvgcl launches from the calling thread only).
+        """
+        key = (program_name, tuple(options), kernel_name)
+        kern = self._kernels.get(key)
+        if kern is None:
+            kern = cl.Kernel(self.program(program_name, options), kernel_name)
+            self._kernels[key] = kern
+        return kern
 
     # -- buffer helpers: thin wrappers so host code reads as data movement --
     def to_device(self, array: np.ndarray):

@@ -1,0 +1,348 @@
+"""Stage 1 of the vectorizer: automatic skin retouching (``I_r``).
+
+The paper takes ``I_r`` from a professional retouch (FFHQR) or from an
+automatic retoucher (Section 3.2, "Preprocessing"): skin evened out,
+imperfections and oily glare removed, everything else left alone.  This
+module is a self-contained, model-free version of that:
+
+1. **Skin mask** (:func:`skin_mask`) from a face-parsing map when one is
+   given, else from an adaptive colour model.  Soft-edged, and kept clear of
+   eyes, brows, lips and mouth so they stay sharp.
+2. **Shine removal**: the Shen & Zheng specular component
+   (:func:`pvgcl.illumination.highlights`) is reduced inside the skin.
+3. **Blemish removal**: small dark (and bright) spots are found as the
+   difference between the luminance and its morphological closing (opening)
+   -- exactly the structures smaller than the structuring element -- and
+   filled from their surroundings by normalised Gaussian convolution.
+4. **Frequency separation**: an edge-preserving guided filter gives the
+   low-frequency layer; blotchy mid frequencies are attenuated, fine texture
+   (pores) is kept in part so skin does not look plastic.
+
+All sizes are in *face units*: pixels scaled by the face size estimated from
+the skin mask (a 1024² aligned portrait has a unit of about 2 px), so the
+result does not depend on resolution.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from ..errors import InputError
+from ..illumination import highlights
+from ..io.images import read_image, read_label_map
+
+# -- parsing labels (CelebAMask-HQ) -----------------------------------------
+#: Labels retouched as skin: skin, nose, left/right ear, neck.
+SKIN_LABELS = (1, 2, 8, 9, 17)
+#: Labels that must stay sharp and untouched: eyeglasses, eyes, brows,
+#: mouth, lips.
+FEATURE_LABELS = (3, 4, 5, 6, 7, 10, 11, 12)
+
+# -- colour skin model (YCrCb, OpenCV float convention: Cr, Cb centred at 0.5) --
+#: Classic fixed skin box (Chai & Ngan 1999: Cr 133…173, Cb 77…127 of 255),
+#: used only to seed the adaptive model.
+SEED_CR = (133 / 255, 173 / 255)
+SEED_CB = (77 / 255, 127 / 255)
+#: Darkest luma counted as skin (brows, pupils, hair and deep shadow are not).
+MIN_SKIN_LUMA = 0.12
+#: Squared Mahalanobis radius of the adaptive (Y, Cr, Cb) skin model, and the
+#: inlier radius used while fitting it.
+SKIN_D2 = 16.0
+FIT_INLIER_D2 = 6.0
+#: Inside the face, pixels beyond this squared distance from the model
+#: (lips, eye whites, teeth) or darker than mean − FEATURE_DARK·σ (brows,
+#: lashes, pupils) are facial features, not skin.
+FEATURE_D2 = 36.0
+FEATURE_DARK = 2.0
+#: Standard deviations added to the fitted (Y/LUMA_SPREAD, Cr, Cb) model, so
+#: a very uniform face (or a synthetic one) does not give a needle-thin model.
+MODEL_FLOOR = (0.02, 0.004, 0.004)
+#: Luma is divided by this before fitting: shading spreads it more than chroma.
+LUMA_SPREAD = 2.0
+#: Where the face of a roughly centred portrait is expected: an ellipse with
+#: this centre and these radii, as fractions of (width, height).
+CENTRE = (0.5, 0.5)
+CENTRE_RADII = (0.18, 0.22)
+
+# -- retouching strengths ----------------------------------------------------
+#: Fraction of the specular component removed inside the skin.
+SHINE_REMOVAL = 0.7
+#: Scale (face units) of the broad specular level that is not glare.
+SHINE_SCALE = 20.0
+#: Luminance contrast above which a small spot counts as a blemish.
+BLEMISH_CONTRAST = 0.03
+#: Largest blemish radius, in face units.
+BLEMISH_RADIUS = 5.0
+#: Least fraction of its bounding square a blemish fills (a disc fills 0.79,
+#: a diagonal line far less).
+BLEMISH_FILL = 0.3
+#: Guided-filter radius (face units) and regularisation (contrast²) of the
+#: low-frequency layer: variations below ~0.03 are smoothed, edges kept.
+SMOOTH_RADIUS = 6.0
+SMOOTH_EPS = 0.03 ** 2
+#: Gaussian σ (face units) separating fine texture from mid frequencies.
+TEXTURE_SIGMA = 1.0
+#: How much of the mid frequencies (blotches) and of the fine texture survive.
+MID_KEEP = 0.5
+TEXTURE_KEEP = 0.7
+#: A wide blur is run on an image reduced so that σ spans this many pixels.
+BROAD_BLUR_STEP = 4.0
+#: Soft-mask values below this are set to 0 (no imperceptible retouching).
+MASK_CUTOFF = 1e-3
+#: Face size (√ skin area, px) that corresponds to one face unit = 1 px.
+UNIT_FACE_SIZE = 256.0
+
+_LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+
+
+def _disk(radius: float) -> np.ndarray:
+    r = max(1, int(round(radius)))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def _face_unit(hard_mask: np.ndarray) -> float:
+    """Pixels per face unit, from the skin area (at least 1)."""
+    area = float(np.count_nonzero(hard_mask))
+    return max(1.0, np.sqrt(area) / UNIT_FACE_SIZE)
+
+
+def _soften(hard: np.ndarray, unit: float) -> np.ndarray:
+    """Erode then blur, so the soft mask falls to ~0 at the hard boundary."""
+    margin = 2.0 * unit
+    inner = cv2.erode(hard.astype(np.uint8), _disk(margin)).astype(np.float32)
+    soft = cv2.GaussianBlur(inner, (0, 0), margin / 2.0)
+    # Gaussian tails never reach 0: cut them so pixels outside the skin (and
+    # the protected features) stay bit-identical to the input.
+    soft[~hard | (soft < MASK_CUTOFF)] = 0.0
+    return np.clip(soft, 0.0, 1.0)
+
+
+def _mask_from_parsing(labels: np.ndarray) -> np.ndarray:
+    skin = np.isin(labels, SKIN_LABELS)
+    features = np.isin(labels, FEATURE_LABELS)
+    unit = _face_unit(skin)
+    # Stay a few units away from the features: the soft edge must not reach them.
+    near_features = cv2.dilate(features.astype(np.uint8), _disk(3.0 * unit)).astype(bool)
+    return _soften(skin & ~near_features, unit)
+
+
+def _central_prior(shape) -> np.ndarray:
+    """Ellipse where an (approximately centred) portrait's face is expected."""
+    height, width = shape
+    yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
+    cy, cx = CENTRE[1] * height, CENTRE[0] * width
+    ry, rx = CENTRE_RADII[1] * height, CENTRE_RADII[0] * width
+    return ((yy - cy) / ry) ** 2 + ((xx - cx) / rx) ** 2 <= 1.0
+
+
+def _fit_gaussian(samples: np.ndarray):
+    """Mean and inverse covariance, refitted twice on the inliers (robust to
+    hair and background pixels that slip into the seed)."""
+    for _ in range(3):
+        mean = samples.mean(axis=0)
+        cov = np.cov(samples, rowvar=False) + np.diag(MODEL_FLOOR) ** 2
+        inv = np.linalg.inv(cov)
+        centred = samples - mean
+        d2 = np.einsum("ni,ij,nj->n", centred, inv, centred)
+        inliers = d2 < FIT_INLIER_D2
+        if inliers.sum() < 64 or inliers.all():
+            break
+        samples = samples[inliers]
+    return mean, inv
+
+
+def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
+    ycrcb = cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb)
+    y, cr, cb = ycrcb[:, :, 0], ycrcb[:, :, 1], ycrcb[:, :, 2]
+    bright = y > MIN_SKIN_LUMA
+    seed = (bright & (cr >= SEED_CR[0]) & (cr <= SEED_CR[1])
+            & (cb >= SEED_CB[0]) & (cb <= SEED_CB[1]))
+    centre = _central_prior(rgb.shape[:2])
+    central_seed = seed & centre
+    if np.count_nonzero(central_seed) < 64:
+        central_seed = seed
+    if np.count_nonzero(central_seed) < 64:
+        return np.zeros(rgb.shape[:2], dtype=np.float32)
+    # Adapt a Gaussian in (Y, Cr, Cb) to this person's skin, fitted where the
+    # face is expected: much tighter than the fixed box, so it leaves out hair,
+    # lips and skin-toned background the box lets in.  Luma varies with
+    # shading, so its spread is widened.
+    features = np.stack([y / LUMA_SPREAD, cr, cb], axis=2)
+    mean, inv = _fit_gaussian(features[central_seed].astype(np.float64))
+    centred = features - mean.astype(np.float32)
+    d2 = np.einsum("hwi,ij,hwj->hw", centred, inv.astype(np.float32), centred)
+    skin = bright & (d2 < SKIN_D2)
+    unit = _face_unit(skin & centre)
+    skin = cv2.morphologyEx(skin.astype(np.uint8), cv2.MORPH_OPEN, _disk(2.0 * unit)) > 0
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(skin.astype(np.uint8), 8)
+    touching = np.unique(labels[centre & skin])
+    touching = touching[touching > 0]
+    if touching.size == 0:
+        return np.zeros(rgb.shape[:2], dtype=np.float32)
+    # Fill the face's holes (blush, blemishes, eyes, mouth), then take out
+    # again what is clearly not skin: dark (brows, lashes, pupils) or far from
+    # the skin model (lips, eye whites, teeth).
+    face = ndimage.binary_fill_holes(np.isin(labels, touching))
+    luma_mean, luma_std = mean[0] * LUMA_SPREAD, np.sqrt(1.0 / inv[0, 0]) * LUMA_SPREAD
+    features = face & ((d2 > FEATURE_D2) | (y < luma_mean - FEATURE_DARK * luma_std))
+    features = cv2.morphologyEx(features.astype(np.uint8), cv2.MORPH_OPEN, _disk(unit)) > 0
+    features &= ~_compact_spots(features, unit)      # blemishes are skin to be retouched
+    near_features = cv2.dilate(features.astype(np.uint8), _disk(3.0 * unit)) > 0
+    return _soften(face & ~near_features, unit)
+
+
+def skin_mask(image, parsing=None) -> np.ndarray:
+    """Soft mask of the retouchable skin.
+
+    Parameters
+    ----------
+    image : array_like or path
+        ``H×W×3`` RGB in [0, 1] (anything :func:`read_image` accepts).
+    parsing : array_like or path, optional
+        CelebAMask-HQ label map (any size; resized nearest-neighbour).  Skin
+        is labels 1 (skin), 2 (nose), 8/9 (ears), 17 (neck), kept a few face
+        units away from eyes, brows, lips, mouth and glasses.  Without it a
+        colour model is used: a fixed YCrCb box seeds a Gaussian chroma model
+        fitted to this image, then small holes are closed, specks opened and
+        only large connected components kept.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``H×W`` float32 in [0, 1]; 1 inside skin, falling smoothly to 0 at
+        its boundary.
+    """
+    rgb = read_image(image)
+    if parsing is not None:
+        return _mask_from_parsing(read_label_map(parsing, rgb.shape))
+    return _mask_from_colour(rgb)
+
+
+_skin_mask = skin_mask  # auto_retouch's parameter shadows the function's name
+
+
+def _check_mask(mask, shape) -> np.ndarray:
+    mask = np.asarray(mask)
+    if mask.shape != tuple(shape) or mask.dtype.kind not in ("f", "u", "b"):
+        raise InputError(f"skin mask must be an H×W array of shape {tuple(shape)}, got "
+                         f"shape {mask.shape} dtype {mask.dtype}")
+    if mask.dtype.kind == "u":
+        mask = mask > 0
+    mask = mask.astype(np.float32)
+    if not np.isfinite(mask).all() or mask.min() < 0 or mask.max() > 1:
+        raise InputError("skin mask values must lie in [0, 1]")
+    return mask
+
+
+def _compact_spots(mask: np.ndarray, unit: float) -> np.ndarray:
+    """The connected components of ``mask`` that are blemish-sized and compact."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    side = 2.0 * BLEMISH_RADIUS * unit + 1.0
+    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    compact = (extent <= side) & (stats[:, cv2.CC_STAT_AREA] >= BLEMISH_FILL * extent ** 2)
+    compact[0] = False
+    return compact[labels]
+
+
+def _blemish_mask(luma: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
+    """Soft mask of spots smaller than the blemish radius inside ``region``."""
+    element = _disk(BLEMISH_RADIUS * unit)
+    dark = cv2.morphologyEx(luma, cv2.MORPH_CLOSE, element) - luma
+    bright = luma - cv2.morphologyEx(luma, cv2.MORPH_OPEN, element)
+    spots = ((dark > BLEMISH_CONTRAST) | (bright > BLEMISH_CONTRAST)) & region
+    if not spots.any():
+        return np.zeros(luma.shape, dtype=np.float32)
+    # Blemishes are compact; wrinkles, lashes and creases are long and thin
+    # and are left alone (removing them smears the face).
+    spots = _compact_spots(spots, unit)
+    if not spots.any():
+        return np.zeros(luma.shape, dtype=np.float32)
+    # Cover the spot's soft rim too, then feather.
+    grown = cv2.dilate(spots.astype(np.uint8), _disk(unit)).astype(np.float32)
+    return np.clip(cv2.GaussianBlur(grown, (0, 0), 0.5 * unit) * 1.5, 0.0, 1.0)
+
+
+def _broad_blur(plane: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of a wide σ, computed on a reduced copy (same result to
+    well under a grey level for such smooth output, several times faster)."""
+    factor = int(sigma // BROAD_BLUR_STEP)
+    if factor < 2:
+        return cv2.GaussianBlur(plane, (0, 0), sigma)
+    height, width = plane.shape[:2]
+    small = cv2.resize(plane, (max(1, width // factor), max(1, height // factor)),
+                       interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), sigma / factor)
+    return cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR)
+
+
+def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float) -> np.ndarray:
+    """Replace ``holes`` (soft, H×W) by a normalised Gaussian average of the rest."""
+    weight = 1.0 - holes
+    sigma = BLEMISH_RADIUS * unit
+    num = cv2.GaussianBlur(rgb * weight[:, :, None], (0, 0), sigma)
+    den = cv2.GaussianBlur(weight, (0, 0), sigma)[:, :, None]
+    fill = num / np.maximum(den, 1e-4)
+    return rgb * weight[:, :, None] + fill * holes[:, :, None]
+
+
+def auto_retouch(image, skin_mask=None, ctx=None, parsing=None) -> np.ndarray:
+    """Automatic skin retouch ``I_r`` of a portrait.
+
+    Parameters
+    ----------
+    image : array_like or path
+        Portrait ``I``, ``H×W×3`` RGB in [0, 1].
+    skin_mask : numpy.ndarray, optional
+        ``H×W`` soft mask in [0, 1] of where to retouch; default
+        :func:`skin_mask` of the image (with ``parsing`` if given).
+    ctx : optional
+        OpenCL context for the highlight extraction (see
+        :func:`pvgcl.illumination.highlights`).
+    parsing : array_like or path, optional
+        Face-parsing label map used when ``skin_mask`` is not given.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``H×W×3`` float32 in [0, 1]; equal to the input wherever the mask
+        is 0.
+
+    Raises
+    ------
+    InputError
+        For an invalid image or a mask of the wrong shape or range.
+    """
+    rgb = read_image(image)
+    if skin_mask is None:
+        mask = _skin_mask(rgb, parsing)
+    else:
+        mask = _check_mask(skin_mask, rgb.shape[:2])
+    if not mask.any():
+        return rgb
+    unit = _face_unit(mask > 0.5)
+
+    # Shine: Shen's specular term is positive over much of the skin (about
+    # half of a material's pixels lie above its median ratio), so removing it
+    # all would grey the face.  Only its local excess over the broad level
+    # (a normalised Gaussian average inside the skin) is glare.
+    specular = highlights(rgb, ctx)
+    sigma = SHINE_SCALE * unit
+    level = _broad_blur(specular * mask, sigma) / np.maximum(_broad_blur(mask, sigma), 1e-4)
+    shine = np.maximum(specular - level, 0.0) * mask
+    work = np.clip(rgb - (SHINE_REMOVAL * shine)[:, :, None], 0.0, 1.0)
+
+    # Blemishes: small spots in the luminance, filled from their surroundings.
+    luma = work @ _LUMA
+    spots = _blemish_mask(luma, mask > 0.5, unit) * mask
+    work = _fill_from_surroundings(work, spots, unit)
+
+    # Frequency separation: edge-preserving low layer + attenuated details.
+    low = cv2.ximgproc.guidedFilter(work, work, max(1, int(round(SMOOTH_RADIUS * unit))),
+                                    SMOOTH_EPS)
+    fine = work - cv2.GaussianBlur(work, (0, 0), TEXTURE_SIGMA * unit)
+    mid = work - low - fine
+    skin = low + MID_KEEP * mid + TEXTURE_KEEP * fine
+
+    out = rgb + mask[:, :, None] * (skin - rgb)
+    return np.clip(out, 0.0, 1.0).astype(np.float32, copy=False)

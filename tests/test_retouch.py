@@ -1,0 +1,116 @@
+"""Stage 1 (auto retouch, skin mask) and stage 3 (highlight compensation)."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pvgcl.errors import InputError
+from pvgcl.illumination import highlights
+from pvgcl.vectorization.compensate import fit_highlight_strength, highlight_compensated
+from pvgcl.vectorization.retouch import auto_retouch, skin_mask
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+SKIN = np.array([0.87, 0.66, 0.56], np.float32)
+SIZE = 256
+BLEMISHES = [(100, 110), (150, 140), (120, 160), (170, 105), (95, 145)]
+BLEMISH_RADIUS = 3
+BLEMISH_DEPTH = 0.15
+
+
+def _face():
+    """Skin-coloured ellipse with soft shading on a background with a sharp edge."""
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE].astype(np.float32)
+    image = np.empty((SIZE, SIZE, 3), np.float32)
+    image[:] = (0.25, 0.35, 0.55)                     # blue-grey backdrop
+    image[:, :40] = (0.05, 0.05, 0.08)                # sharp vertical edge at x = 40
+    face = ((yy - 128) / 95) ** 2 + ((xx - 128) / 75) ** 2 <= 1
+    shade = (1.0 - 0.1 * (xx - 128) / 75)[face][:, None]
+    image[face] = SKIN * shade
+    spots = np.zeros((SIZE, SIZE), bool)
+    for y, x in BLEMISHES:
+        spots |= (yy - y) ** 2 + (xx - x) ** 2 <= BLEMISH_RADIUS ** 2
+    with_blemishes = image.copy()
+    with_blemishes[spots] -= BLEMISH_DEPTH
+    return with_blemishes, image, face, spots
+
+
+def _blemish_contrast(image, clean, spots):
+    return float(np.mean((clean - image)[spots]))
+
+
+def test_blemishes_removed_and_edges_kept():
+    image, clean, face, spots = _face()
+    mask = skin_mask(image)
+    assert mask.shape == (SIZE, SIZE) and mask.dtype == np.float32
+    assert mask[128, 128] == pytest.approx(1.0) and mask[10, 10] == 0
+    assert mask[face].mean() > 0.8
+    retouched = auto_retouch(image)
+    assert retouched.shape == image.shape and retouched.dtype == np.float32
+    before = _blemish_contrast(image, clean, spots)
+    after = abs(_blemish_contrast(retouched, clean, spots))
+    assert before == pytest.approx(BLEMISH_DEPTH, rel=0.05)
+    assert after < 0.3 * before, (before, after)
+    # Outside the skin nothing moves: the backdrop's sharp edge is untouched.
+    outside = ~face & (mask == 0)
+    assert np.abs(retouched - image)[outside].max() < 1e-6
+    assert np.abs(retouched[:, 38:42] - image[:, 38:42]).max() < 1e-6
+    # Inside, the smooth shading survives (no colour shift beyond a few levels).
+    interior = mask > 0.99
+    assert np.abs(retouched - clean)[interior & ~spots].mean() < 0.01
+
+
+def test_explicit_mask_and_parsing():
+    image, _, face, _ = _face()
+    nothing = auto_retouch(image, skin_mask=np.zeros((SIZE, SIZE), np.float32))
+    np.testing.assert_array_equal(nothing, image)
+    labels = np.zeros((SIZE // 2, SIZE // 2), np.uint8)
+    labels[face[::2, ::2]] = 1
+    labels[50:56, 45:60] = 4                            # an "eye"
+    mask = skin_mask(image, parsing=labels)
+    assert mask[128, 128] == pytest.approx(1.0)
+    assert mask[100:112, 90:120].max() == 0            # eye and its margin untouched
+    retouched = auto_retouch(image, parsing=labels)
+    assert np.abs(retouched - image)[100:112, 90:120].max() == 0
+    with pytest.raises(InputError, match=r"skin mask must be an H×W array of shape \(256, 256\)"):
+        auto_retouch(image, skin_mask=np.zeros((10, 10)))
+    with pytest.raises(InputError, match=r"skin mask values must lie in \[0, 1\]"):
+        auto_retouch(image, skin_mask=np.full((SIZE, SIZE), 2.0))
+
+
+def test_shine_reduced():
+    image, clean, face, _ = _face()
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE]
+    glare = 0.12 * np.exp(-((yy - 110) ** 2 + (xx - 150) ** 2) / (2 * 6.0 ** 2))
+    shiny = np.clip(clean + glare[:, :, None].astype(np.float32), 0, 1)
+    retouched = auto_retouch(shiny)
+    centre = (slice(104, 117), slice(144, 157))
+    assert (retouched - clean)[centre].mean() < 0.5 * (shiny - clean)[centre].mean()
+
+
+def test_highlight_compensation_recovers_eps():
+    rng = np.random.default_rng(4)
+    retouched = (rng.random((40, 48, 3)) * 0.5).astype(np.float32)
+    highlight = (rng.random((40, 48)) * 0.5).astype(np.float32)
+    image = (retouched.astype(np.float64) + 0.7 * highlight[:, :, None]).astype(np.float32)
+    out, eps = highlight_compensated(image, retouched, highlight)
+    assert eps == pytest.approx(0.7, abs=1e-6)
+    np.testing.assert_allclose(out, image, atol=1e-6)
+    assert out.dtype == np.float32
+    assert fit_highlight_strength(image, retouched, np.zeros((40, 48), np.float32)) == 0.0
+    with pytest.raises(InputError, match="retouched image has shape"):
+        highlight_compensated(image, retouched[:20], highlight)
+    with pytest.raises(InputError, match="highlight image has shape"):
+        highlight_compensated(image, retouched, highlight[:20])
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data (development data) is absent")
+def test_real_portrait_retouch_is_local():
+    from pvgcl.io.images import read_image
+    image = read_image(DATA / "portraits" / "celebahq_test_0.jpg")
+    mask = skin_mask(image, DATA / "parsing" / "celebahq_test_0_pred.png")
+    retouched = auto_retouch(image, mask)
+    assert np.abs(retouched - image)[mask == 0].max() == 0
+    changed = np.abs(retouched - image)[mask > 0.99]
+    assert 0 < changed.mean() < 0.03
+    out, eps = highlight_compensated(image, retouched, highlights(image))
+    assert np.isfinite(eps) and out.shape == image.shape

@@ -385,7 +385,14 @@ def default_delta(polygon) -> float:
 
 
 class Field(_Primitive):
-    """A top-level per-pixel Laplacian field (fPR or rPR).
+    """A top-level per-pixel field (fPR or rPR): pixel-sized Poisson regions.
+
+    A field has two parts.  Off the diffusion-curve pixels it is a Laplacian
+    added to ``f``.  On the curve pixels, which are Dirichlet and so take no
+    Laplacian, it is a colour offset added to the curves' values: the
+    curves carry smooth, editable boundary colours, and the photo's exact
+    colours on those pixels are top-level detail like everything else
+    (without it base + top misses the photo on every curve pixel).
 
     Attributes
     ----------
@@ -393,6 +400,10 @@ class Field(_Primitive):
     laplacian : (H, W, 3) float32, read-only
         The 5-point Laplacian contributed to the rendered system (renderer
         convention: ``Σ neighbours − deg·u``).
+    boundary : (H, W, 3) float32, read-only, or None
+        Colour offsets applied on the curve pixels.  It is defined on the
+        whole grid so that it survives resampling (``scale ≠ 1``) and small
+        curve moves; only its values on the curve pixels matter.
     enabled : bool
         Paper Table 1: fPRs can be switched off (retouching).
     coefficient : float
@@ -402,23 +413,28 @@ class Field(_Primitive):
 
     level = "top"
 
-    def __init__(self, name, laplacian, enabled=True, coefficient=1.0):
+    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0):
         super().__init__()
         self.name = _choice(name, FIELD_NAMES, "field name")
         self._laplacian = self._check(laplacian)
+        self._boundary = None if boundary is None else self._check(boundary, "boundary")
+        if self._boundary is not None and self._boundary.shape != self._laplacian.shape:
+            raise InputError(f"field boundary shape {self._boundary.shape} differs from "
+                             f"its laplacian {self._laplacian.shape}")
         self._enabled = bool(enabled)
         self._coefficient = self._check_coefficient(coefficient)
 
     @staticmethod
-    def _check(laplacian):
+    def _check(array, part="laplacian"):
+        what = "Laplacian values" if part == "laplacian" else "colour offsets"
         try:
-            arr = np.asarray(laplacian, dtype=np.float32)
+            arr = np.asarray(array, dtype=np.float32)
         except (TypeError, ValueError):
-            raise InputError("a field must be an H×W×3 array of Laplacian values") from None
+            raise InputError(f"a field {part} must be an H×W×3 array of {what}") from None
         if arr.ndim != 3 or arr.shape[2] != 3:
-            raise InputError(f"a field must be an H×W×3 array of Laplacian values, got shape {arr.shape}")
+            raise InputError(f"a field {part} must be an H×W×3 array of {what}, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
-            raise InputError("a field contains NaN or infinite values")
+            raise InputError(f"a field {part} contains NaN or infinite values")
         return _readonly(arr)
 
     @staticmethod
@@ -432,6 +448,7 @@ class Field(_Primitive):
         return value
 
     laplacian = property(lambda self: self._laplacian)
+    boundary = property(lambda self: self._boundary)
 
     @property
     def enabled(self) -> bool:
@@ -566,13 +583,14 @@ class HierarchicalPVG:
         raise InputError(f"{primitive!r} is not part of this PVG")
 
     # -- top ---------------------------------------------------------------
-    def set_field(self, name: str, laplacian, enabled=True, coefficient=1.0) -> Field:
+    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0) -> Field:
         """Set a top-level field (``"fine"`` = fPR, ``"residual"`` = rPR).
 
         ``laplacian`` is H×W×3 on this PVG's grid, in the renderer's 5-point
-        convention.
+        convention; ``boundary`` (optional, H×W×3) the colour offsets on the
+        curve pixels (see :class:`Field`).
         """
-        field = Field(name, laplacian, enabled=enabled, coefficient=coefficient)
+        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient)
         if field.laplacian.shape[:2] != self.shape:
             raise InputError(f"field {name!r} has shape {field.laplacian.shape[:2]}, "
                              f"the PVG is {self.height}×{self.width}")

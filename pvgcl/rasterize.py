@@ -30,6 +30,9 @@ How the levels compose into ``f`` (the "laplacian" of the system)
    - ``"alpha"`` (Eq. 3): ``f ← (1 − α)·f + α·p`` on Ω; outside Ω unchanged.
 
 The base level gives the mask and its values; ``f`` is zero on the mask.
+The rendered top-level fields also add ``Σ coefficient·field.boundary`` to the
+values on the mask (see :class:`~pvgcl.model.Field`): with both fields an
+unedited vectorized portrait renders the photo on the curve pixels too.
 
 Curves are rasterized per side: each side is the polyline offset by
 :data:`SIDE_OFFSET` pixels along its (mitred) normal, sampled every
@@ -396,15 +399,43 @@ def top_laplacian(pvg, kinds, scale: float = 1.0) -> np.ndarray:
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     h, w = scaled_shape(pvg, scale)
     f = np.zeros((h, w, 3), dtype=np.float32)
-    for name, field in pvg.fields.items():
-        if FIELD_KIND_OF[name] not in kinds or not field.enabled or field.coefficient == 0:
-            continue
+    for field in _rendered_fields(pvg, kinds):
         lap = field.laplacian
         if (h, w) != lap.shape[:2]:
             lap = cv2.resize(lap, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(
                 (pvg.width / w) * (pvg.height / h))
         f += np.float32(field.coefficient) * lap
     return f
+
+
+def _rendered_fields(pvg, kinds):
+    for name, field in pvg.fields.items():
+        if FIELD_KIND_OF[name] in kinds and field.enabled and field.coefficient != 0:
+            yield field
+
+
+def top_boundary(pvg, kinds, scale: float = 1.0):
+    """The top level's colour offsets on curve pixels, ``Σ coefficient·boundary``.
+
+    Resampled bilinearly at ``scale ≠ 1`` (they are colours, not
+    Laplacians).  Returns ``None`` when no rendered field has a boundary.
+
+    Returns
+    -------
+    (H, W, 3) float32 or None
+    """
+    kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
+    h, w = scaled_shape(pvg, scale)
+    total = None
+    for field in _rendered_fields(pvg, kinds):
+        if field.boundary is None:
+            continue
+        b = field.boundary
+        if (h, w) != b.shape[:2]:
+            b = cv2.resize(b, (w, h), interpolation=cv2.INTER_LINEAR)
+        term = np.float32(field.coefficient) * b
+        total = term if total is None else total + term
+    return total
 
 
 def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
@@ -425,6 +456,9 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
     """
     kinds = parse_levels(levels)
     mask, values = rasterize_base(pvg, scale)
+    offsets = top_boundary(pvg, kinds, scale)
+    if offsets is not None:
+        values[mask] += offsets[mask]
     f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale)
     f[mask] = 0.0
     return DiscreteSystem(mask, values, f)

@@ -9,7 +9,8 @@ import pytest
 
 import pvgcl
 from pvgcl import HierarchicalPVG, PVGFormatError
-from pvgcl.io.pvgfile import FIELD_STEP, decode_field, encode_field, field_potential, load, save
+from pvgcl.io.pvgfile import (FIELD_STEP, decode_field, dequantize, encode_field, field_potential,
+                               load, save)
 from pvgcl.laplacian import laplacian_numpy
 
 
@@ -27,7 +28,8 @@ def sample_pvg(h=48, w=64, seed=0):
                    origin={"polygon": poly, "laplacian": (18, 9, -4), "opacity": 1.0})
     pvg.add_region([(40, 30), (60, 30), (50, 45)], laplacian=-7, kind="shadow", blend="alpha", delta=2.5)
     smooth = np.cumsum(np.cumsum(rng.normal(0, 0.002, (h, w, 3)), 0), 1)
-    pvg.set_field("residual", laplacian_numpy(smooth + rng.random((h, w, 3)) * 0.3))
+    pvg.set_field("residual", laplacian_numpy(smooth + rng.random((h, w, 3)) * 0.3),
+                  boundary=rng.normal(0, 0.05, (h, w, 3)))
     pvg.set_field("fine", laplacian_numpy(rng.random((h, w, 3)) * 0.05), enabled=False, coefficient=0.5)
     pvg.metadata = {"source": "test", "stages": {"retouch": "auto"}}
     return pvg
@@ -49,6 +51,9 @@ def test_primitives_round_trip_exactly(tmp_path):
         assert (a.origin is None) == (b.origin is None)
     assert back.regions[0].origin["laplacian"].tolist() == [18, 9, -4]
     assert back.fields["fine"].enabled is False and back.fields["fine"].coefficient == 0.5
+    assert back.fields["fine"].boundary is None
+    err = np.abs(back.fields["residual"].boundary - pvg.fields["residual"].boundary).max()
+    assert err <= 0.5 / 4080 + 1e-6
 
 
 def test_field_potential_is_exact_and_quantization_bounded():
@@ -56,11 +61,11 @@ def test_field_potential_is_exact_and_quantization_bounded():
     f = laplacian_numpy(rng.random((33, 47, 3))) + 0.01  # a non-zero mean too
     phi, mean = field_potential(f)
     assert np.allclose(laplacian_numpy(phi) + mean, f, atol=1e-10)
-    q, mean = encode_field(f)
-    assert q.dtype == np.int16
+    d, mean = encode_field(f)
+    assert d.dtype == np.int16
     # the decoded field is the Laplacian of a potential within step/2 of the exact one
-    assert np.abs(q * FIELD_STEP - phi).max() <= FIELD_STEP / 2 + 1e-12
-    assert np.abs(decode_field(q, mean) - f).max() <= 8 * FIELD_STEP / 2 + 1e-6
+    assert np.abs(dequantize(d, FIELD_STEP) - phi).max() <= FIELD_STEP / 2 + 1e-12
+    assert np.abs(decode_field(d, mean) - f).max() <= 8 * FIELD_STEP / 2 + 1e-6
 
 
 def test_save_is_atomic_and_keeps_the_old_file_on_failure(tmp_path):

@@ -155,3 +155,20 @@ def test_levels_select_what_is_rendered():
         parse_levels("base+skin")
     with pytest.raises(InputError, match="scale must be a positive number"):
         rasterize(pvg, scale=0)
+
+
+def test_field_boundaries_offset_the_curve_values_when_rendered():
+    pvg = HierarchicalPVG(32, 32)
+    pvg.add_curve([(0, 16), (31, 16)], left=(0.2, 0.2, 0.2), right=(0.6, 0.6, 0.6))
+    offsets = np.full((32, 32, 3), 0.1, np.float32)
+    pvg.set_field("residual", np.zeros((32, 32, 3)), boundary=offsets)
+    pvg.set_field("fine", np.zeros((32, 32, 3)), boundary=offsets * 0.5, coefficient=2.0)
+    base = rasterize(pvg, "base")
+    top = rasterize(pvg)
+    m = base.mask
+    assert np.allclose(top.values[m], base.values[m] + 0.1 + 2.0 * 0.05)
+    assert np.allclose(rasterize(pvg, "dc,rpr").values[m], base.values[m] + 0.1)
+    assert not top.values[~m].any()
+    pvg.fields["fine"].enabled = False
+    assert np.allclose(rasterize(pvg, scale=2.0).values[rasterize(pvg, scale=2.0).mask],
+                       rasterize(pvg, "base", scale=2.0).values[rasterize(pvg, "base", scale=2.0).mask] + 0.1)

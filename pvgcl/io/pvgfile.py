@@ -4,21 +4,30 @@ Layout (format ``"pvgcl.pvg"``, version 1)::
 
     manifest.json          format, version, width, height, curves, regions,
                            field settings, metadata
-    fields/fine.npy        quantized potential of the fPR field (int16/int32)
-    fields/residual.npy    quantized potential of the rPR field
+    fields/fine.npy        quantized potential of the fPR field's Laplacian (int16/int32)
+    fields/fine_boundary.npy   quantized colour offsets on curve pixels (int16), if any
+    fields/residual.npy, fields/residual_boundary.npy   the same for rPR
 
 Curves and regions are stored exactly (JSON numbers round-trip float64).
 A top-level field ``f`` (H×W×3 Laplacian) is stored through a *potential*
 ``φ`` with ``Δφ = f − mean(f)`` (the Neumann 5-point Laplacian, solved exactly
-with a DCT), quantized to ``round(φ / step)`` with ``step =`` :data:`FIELD_STEP`
-and deflated.  Loading rebuilds ``f = Δ(step·q) + mean``.
+with a DCT), quantized to ``q = round(φ / step)`` with ``step =``
+:data:`FIELD_STEP`, stored as its differences along rows (``q[:, 0]`` and
+``q[:, x] − q[:, x−1]``: potentials are smooth, so these are small and deflate
+well) and deflated.  Loading rebuilds ``f = Δ(step·q) + mean``.
 
-Error bound: the quantization error ``d = φ' − φ`` has ``|d| ≤ step/2``.  The
-render error ``e`` solves ``Le = Ld`` off the DC mask with ``e = 0`` on it, so
+A field's boundary (colour offsets on the curve pixels) is quantized directly
+with step :data:`BOUNDARY_STEP`.
+
+Error bound: the potential's quantization error ``d = φ' − φ`` has
+``|d| ≤ step/2``.  The render error ``e`` solves ``Le = Ld`` off the DC mask
+with ``e = b`` on it (``|b| ≤ BOUNDARY_STEP/2``, the boundary's error), so
 ``e − d`` is discrete-harmonic there and, by the maximum principle,
-``|e| ≤ 2·max|d| ≤ step`` per unit of the field's coefficient.  With
-``step = 1/2040`` a PVG with both fields at coefficient 1 renders within
-``2/2040 = 0.25/255`` of the original (plus float32 rounding).
+``|e| ≤ 2·max|d| + max|b| ≤ FIELD_STEP + BOUNDARY_STEP/2`` per unit of the
+field's coefficient.  With ``FIELD_STEP = 1/2040`` and
+``BOUNDARY_STEP = 1/4080`` a PVG with both fields at coefficient 1 renders
+within ``2·(1/2040 + 1/8160) = 0.3125/255`` of the original (plus float32
+rounding and the solver's tolerance).
 
 :func:`load` accepts only what :func:`save` writes: anything else raises
 :class:`~pvgcl.errors.PVGFormatError` naming the problem, before any large
@@ -47,6 +56,8 @@ FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 #: Quantization step of the field potentials, in colour units (see module doc).
 FIELD_STEP = 1.0 / 2040.0
+#: Quantization step of the fields' colour offsets on curve pixels.
+BOUNDARY_STEP = 1.0 / 4080.0
 #: Refuse members or manifests larger than these before reading them.
 MAX_MANIFEST_BYTES = 256 * 1024 * 1024
 MAX_MEMBERS = 64
@@ -81,20 +92,32 @@ def field_potential(f: np.ndarray):
     return fft.idctn(spectrum, type=2, axes=(0, 1), norm="ortho"), mean
 
 
+def quantize(values: np.ndarray, step: float) -> np.ndarray:
+    """``round(values / step)`` as row differences, int16 where they fit, else int32."""
+    q = np.rint(np.asarray(values, dtype=np.float64) / step)
+    if q.size and max(-q.min(), q.max()) > 2 ** 30:
+        raise InputError("a field is too large to store; it is not made of colours or "
+                         "their Laplacians")
+    d = np.diff(q.astype(np.int64), axis=1, prepend=0)
+    if d.min(initial=0) >= np.iinfo(np.int16).min and d.max(initial=0) <= np.iinfo(np.int16).max:
+        return d.astype("<i2")
+    return d.astype("<i4")
+
+
+def dequantize(d: np.ndarray, step: float) -> np.ndarray:
+    """Inverse of :func:`quantize`, float64."""
+    return np.cumsum(d, axis=1, dtype=np.int64) * step
+
+
 def encode_field(f: np.ndarray, step: float = FIELD_STEP):
-    """Quantized potential (int16 where it fits, else int32) and its mean."""
+    """The stored form of a field's Laplacian: quantized potential and mean."""
     phi, mean = field_potential(f)
-    q = np.rint(phi / step)
-    if q.min() >= np.iinfo(np.int16).min and q.max() <= np.iinfo(np.int16).max:
-        return q.astype("<i2"), mean
-    if q.min() < np.iinfo(np.int32).min or q.max() > np.iinfo(np.int32).max:
-        raise InputError("a field's potential exceeds the int32 range; it is not a Laplacian of colours")
-    return q.astype("<i4"), mean
+    return quantize(phi, step), mean
 
 
-def decode_field(q: np.ndarray, mean, step: float = FIELD_STEP) -> np.ndarray:
+def decode_field(d: np.ndarray, mean, step: float = FIELD_STEP) -> np.ndarray:
     """Inverse of :func:`encode_field`: ``Δ(step·q) + mean`` as float32."""
-    f = laplacian_numpy(q.astype(np.float64) * step) + np.asarray(mean, dtype=np.float64)
+    f = laplacian_numpy(dequantize(d, step)) + np.asarray(mean, dtype=np.float64)
     return f.astype(np.float32)
 
 
@@ -136,9 +159,13 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
         q, mean = encode_field(field.laplacian)
         member = f"fields/{name}.npy"
         arrays[member] = q
-        fields[name] = {"array": member, "encoding": "potential", "step": FIELD_STEP,
+        fields[name] = {"array": member, "encoding": "potential-rowdiff", "step": FIELD_STEP,
                         "mean": mean.tolist(), "enabled": field.enabled,
-                        "coefficient": field.coefficient}
+                        "coefficient": field.coefficient, "boundary": None}
+        if field.boundary is not None:
+            member = f"fields/{name}_boundary.npy"
+            arrays[member] = quantize(field.boundary, BOUNDARY_STEP)
+            fields[name]["boundary"] = {"array": member, "step": BOUNDARY_STEP}
     return {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -172,7 +199,7 @@ def save(pvg: HierarchicalPVG, path) -> None:
 
 
 def _write_zip(handle, manifest_text: str, arrays: dict):
-    with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+    with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         zf.writestr(MANIFEST, manifest_text)
         for member, array in arrays.items():
             buffer = io.BytesIO()
@@ -298,8 +325,16 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
             mean = np.asarray(mean, dtype=np.float64) if isinstance(mean, list) else None
             if mean is None or mean.shape != (3,) or not np.all(np.isfinite(mean)):
                 raise PVGFormatError("'mean' must be three finite numbers")
-            pvg.set_field(name, decode_field(q, mean, step), enabled=spec.get("enabled", True),
-                          coefficient=spec.get("coefficient", 1.0))
+            boundary = spec.get("boundary")
+            if boundary is not None:
+                _require_keys(boundary, ("array", "step"))
+                b_step = boundary["step"]
+                if not isinstance(b_step, (int, float)) or not 0 < b_step < 1:
+                    raise PVGFormatError(f"invalid boundary quantization step {b_step!r}")
+                b = _read_field_array(zf, boundary["array"], (height, width, 3))
+                boundary = dequantize(b, b_step).astype(np.float32)
+            pvg.set_field(name, decode_field(q, mean, step), boundary=boundary,
+                          enabled=spec.get("enabled", True), coefficient=spec.get("coefficient", 1.0))
     return pvg
 
 

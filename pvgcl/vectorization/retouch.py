@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from ..errors import InputError
 from ..illumination import highlights
@@ -50,6 +49,8 @@ MIN_SKIN_LUMA = 0.12
 #: inlier radius used while fitting it.
 SKIN_D2 = 16.0
 FIT_INLIER_D2 = 6.0
+#: About this many seed pixels (or all, if fewer) are used for the fit.
+FIT_SAMPLES = 40000
 #: Inside the face, pixels beyond this squared distance from the model
 #: (lips, eye whites, teeth) or darker than mean − FEATURE_DARK·σ (brows,
 #: lashes, pupils) are facial features, not skin.
@@ -93,7 +94,20 @@ MASK_CUTOFF = 1e-3
 #: Face size (√ skin area, px) that corresponds to one face unit = 1 px.
 UNIT_FACE_SIZE = 256.0
 
+# -- speed: reduced-resolution layers and the working window ---------------
+#: Reduction factors tried for the smooth layers (largest that fits first).
+REDUCTIONS = (1, 2, 4)
+#: Smallest guided-filter radius (pixels) at which its coefficients are
+#: computed; a 1024² portrait (r ≈ 13 px) gets them at 1/4 resolution.
+GUIDED_MIN_RADIUS = 3
+#: Margin (face units) around the mask's bounding box inside which the
+#: retouch is computed: the widest support used, the blemish fill's Gaussian
+#: (σ = BLEMISH_RADIUS, truncated by OpenCV at 4σ).
+SUPPORT_MARGIN = 4.0 * BLEMISH_RADIUS + 2.0
+
 _LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+#: Flood-fill value marking the background reached from the image frame.
+_OUTSIDE = 2
 
 
 def _disk(radius: float) -> np.ndarray:
@@ -130,26 +144,59 @@ def _mask_from_parsing(labels: np.ndarray) -> np.ndarray:
 def _central_prior(shape) -> np.ndarray:
     """Ellipse where an (approximately centred) portrait's face is expected."""
     height, width = shape
-    yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
-    cy, cx = CENTRE[1] * height, CENTRE[0] * width
-    ry, rx = CENTRE_RADII[1] * height, CENTRE_RADII[0] * width
-    return ((yy - cy) / ry) ** 2 + ((xx - cx) / rx) ** 2 <= 1.0
+    # Separable: a column and a row broadcast, not two full coordinate grids.
+    yy = ((np.arange(height, dtype=np.float32) - CENTRE[1] * height)
+          / (CENTRE_RADII[1] * height)) ** 2
+    xx = ((np.arange(width, dtype=np.float32) - CENTRE[0] * width)
+          / (CENTRE_RADII[0] * width)) ** 2
+    return yy[:, None] + xx[None, :] <= 1.0
 
 
 def _fit_gaussian(samples: np.ndarray):
     """Mean and inverse covariance, refitted twice on the inliers (robust to
     hair and background pixels that slip into the seed)."""
+    columns = np.ascontiguousarray(samples.T)       # 3×N: fast row-wise passes
+    floor = np.diag(MODEL_FLOOR) ** 2
     for _ in range(3):
-        mean = samples.mean(axis=0)
-        cov = np.cov(samples, rowvar=False) + np.diag(MODEL_FLOOR) ** 2
-        inv = np.linalg.inv(cov)
-        centred = samples - mean
-        d2 = np.einsum("ni,ij,nj->n", centred, inv, centred)
+        mean = columns.mean(axis=1)
+        centred = columns - mean[:, None]
+        c0, c1, c2 = centred
+        # Covariance and quadratic form written out with elementwise numpy:
+        # einsum is slow here, and BLAS (np.cov, np.dot, @) starts threads
+        # that stall badly when the two cores are shared.
+        pairs = {(i, j): float((centred[i] * centred[j]).sum())
+                 for i in range(3) for j in range(i, 3)}
+        cov = np.array([[pairs[min(i, j), max(i, j)] for j in range(3)] for i in range(3)])
+        inv = np.linalg.inv(cov / max(1, columns.shape[1] - 1) + floor)
+        d2 = (inv[0, 0] * c0 * c0 + inv[1, 1] * c1 * c1 + inv[2, 2] * c2 * c2
+              + 2.0 * (inv[0, 1] * c0 * c1 + inv[0, 2] * c0 * c2 + inv[1, 2] * c1 * c2))
         inliers = d2 < FIT_INLIER_D2
         if inliers.sum() < 64 or inliers.all():
             break
-        samples = samples[inliers]
+        columns = columns[:, inliers]
     return mean, inv
+
+
+def _mahalanobis2(ycrcb: np.ndarray, mean: np.ndarray, inv: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distance of every (Y/LUMA_SPREAD, Cr, Cb) pixel.
+
+    ``inv = L·Lᵀ`` (Cholesky), so ``d² = |Lᵀ(D·x − mean)|²`` with
+    ``D = diag(1/LUMA_SPREAD, 1, 1)``: one affine ``cv2.transform``, a square
+    and a channel sum, instead of a per-pixel 3×3 einsum.
+    """
+    lower = np.linalg.cholesky(inv)
+    linear = lower.T @ np.diag([1.0 / LUMA_SPREAD, 1.0, 1.0])
+    affine = np.hstack([linear, -(lower.T @ mean)[:, None]]).astype(np.float32)
+    whitened = cv2.transform(ycrcb, affine)
+    return cv2.transform(cv2.multiply(whitened, whitened), np.ones((1, 3), np.float32))
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.binary_fill_holes`` (4-connected background), by one
+    flood fill of the background from a one-pixel frame -- much faster."""
+    framed = np.pad(mask.astype(np.uint8), 1)
+    cv2.floodFill(framed, None, (0, 0), _OUTSIDE, flags=4)
+    return framed[1:-1, 1:-1] != _OUTSIDE
 
 
 def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
@@ -168,10 +215,14 @@ def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
     # face is expected: much tighter than the fixed box, so it leaves out hair,
     # lips and skin-toned background the box lets in.  Luma varies with
     # shading, so its spread is widened.
-    features = np.stack([y / LUMA_SPREAD, cr, cb], axis=2)
-    mean, inv = _fit_gaussian(features[central_seed].astype(np.float64))
-    centred = features - mean.astype(np.float32)
-    d2 = np.einsum("hwi,ij,hwj->hw", centred, inv.astype(np.float32), centred)
+    # A regular subsample of the seed fits the same Gaussian (~10⁵ seed pixels
+    # at 1024², far more than three means and six covariances need) at a
+    # fraction of the cost; small images keep every pixel.
+    step = max(1, int(np.ceil(np.sqrt(np.count_nonzero(central_seed) / FIT_SAMPLES))))
+    samples = ycrcb[::step, ::step][central_seed[::step, ::step]].astype(np.float64)
+    samples[:, 0] /= LUMA_SPREAD
+    mean, inv = _fit_gaussian(samples)
+    d2 = _mahalanobis2(ycrcb, mean, inv)
     skin = bright & (d2 < SKIN_D2)
     unit = _face_unit(skin & centre)
     skin = cv2.morphologyEx(skin.astype(np.uint8), cv2.MORPH_OPEN, _disk(2.0 * unit)) > 0
@@ -183,7 +234,9 @@ def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
     # Fill the face's holes (blush, blemishes, eyes, mouth), then take out
     # again what is clearly not skin: dark (brows, lashes, pupils) or far from
     # the skin model (lips, eye whites, teeth).
-    face = ndimage.binary_fill_holes(np.isin(labels, touching))
+    is_face = np.zeros(count, dtype=bool)
+    is_face[touching] = True
+    face = _fill_holes(is_face[labels])
     luma_mean, luma_std = mean[0] * LUMA_SPREAD, np.sqrt(1.0 / inv[0, 0]) * LUMA_SPREAD
     features = face & ((d2 > FEATURE_D2) | (y < luma_mean - FEATURE_DARK * luma_std))
     features = cv2.morphologyEx(features.astype(np.uint8), cv2.MORPH_OPEN, _disk(unit)) > 0
@@ -245,12 +298,47 @@ def _compact_spots(mask: np.ndarray, unit: float) -> np.ndarray:
     return compact[labels]
 
 
+def _reduction(size_px: float, min_px: float) -> int:
+    """Largest factor in :data:`REDUCTIONS` that keeps ``size_px / factor``
+    at least ``min_px`` pixels (1 when even halving would not)."""
+    for factor in sorted(REDUCTIONS, reverse=True):
+        if size_px / factor >= min_px:
+            return factor
+    return 1
+
+
+def _shrink(image: np.ndarray, factor: int) -> np.ndarray:
+    """Area-average reduction by an integer factor (identity for 1)."""
+    if factor == 1:
+        return image
+    height, width = image.shape[:2]
+    return cv2.resize(image, (max(1, width // factor), max(1, height // factor)),
+                      interpolation=cv2.INTER_AREA)
+
+
+def _expand(image: np.ndarray, shape) -> np.ndarray:
+    """Bilinear enlargement back to ``shape`` (H, W) (identity if equal)."""
+    if image.shape[:2] == tuple(shape):
+        return image
+    return cv2.resize(image, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
 def _blemish_mask(luma: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
-    """Soft mask of spots smaller than the blemish radius inside ``region``."""
+    """Soft mask of spots smaller than the blemish radius inside ``region``.
+
+    The closing and opening (four passes of a disc of ``BLEMISH_RADIUS``
+    units, the retouch's dearest step) run on the luminance quantised to
+    8 bits, where OpenCV's morphology is about 3× faster than on float32.
+    The contrast test then compares whole levels: the detected spots differ
+    from a float32 detector only where a spot's contrast lies within one
+    level (1/255) of :data:`BLEMISH_CONTRAST`.
+    """
+    levels = np.rint(luma * 255.0).astype(np.uint8)
     element = _disk(BLEMISH_RADIUS * unit)
-    dark = cv2.morphologyEx(luma, cv2.MORPH_CLOSE, element) - luma
-    bright = luma - cv2.morphologyEx(luma, cv2.MORPH_OPEN, element)
-    spots = ((dark > BLEMISH_CONTRAST) | (bright > BLEMISH_CONTRAST)) & region
+    dark = cv2.subtract(cv2.morphologyEx(levels, cv2.MORPH_CLOSE, element), levels)
+    bright = cv2.subtract(levels, cv2.morphologyEx(levels, cv2.MORPH_OPEN, element))
+    threshold = BLEMISH_CONTRAST * 255.0
+    spots = ((dark > threshold) | (bright > threshold)) & region
     if not spots.any():
         return np.zeros(luma.shape, dtype=np.float32)
     # Blemishes are compact; wrinkles, lashes and creases are long and thin
@@ -277,13 +365,48 @@ def _broad_blur(plane: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float) -> np.ndarray:
-    """Replace ``holes`` (soft, H×W) by a normalised Gaussian average of the rest."""
+    """Replace ``holes`` (soft, H×W) by a normalised Gaussian average of the rest.
+
+    The average is wide (σ = ``BLEMISH_RADIUS`` units) and therefore smooth:
+    numerator and denominator are blurred, and divided, on a copy reduced as
+    in :func:`_broad_blur`; only the blend with the holes is full size.
+    """
     weight = 1.0 - holes
     sigma = BLEMISH_RADIUS * unit
-    num = cv2.GaussianBlur(rgb * weight[:, :, None], (0, 0), sigma)
-    den = cv2.GaussianBlur(weight, (0, 0), sigma)[:, :, None]
-    fill = num / np.maximum(den, 1e-4)
-    return rgb * weight[:, :, None] + fill * holes[:, :, None]
+    factor = int(sigma // BROAD_BLUR_STEP)
+    if factor < 2:
+        factor, step_sigma = 1, sigma
+    else:
+        step_sigma = sigma / factor
+    num = cv2.GaussianBlur(_shrink(rgb * weight[:, :, None], factor), (0, 0), step_sigma)
+    den = cv2.GaussianBlur(_shrink(weight, factor), (0, 0), step_sigma)
+    fill = _expand(num / np.maximum(den, 1e-4)[:, :, None], holes.shape)
+    return rgb + (fill - rgb) * holes[:, :, None]
+
+
+def _guided_self(image: np.ndarray, radius: int, eps: float) -> np.ndarray:
+    """``cv2.ximgproc.guidedFilter(image, image, radius, eps)``, computed on a
+    copy reduced so the window keeps :data:`GUIDED_MIN_RADIUS` pixels, then
+    enlarged bilinearly.
+
+    The stage was tuned with OpenCV's colour guided filter, whose output on
+    skin (channels strongly correlated, so a near-singular colour
+    covariance) is close to a twice-applied box mean: smooth, so the reduced
+    computation changes it far less than a grey level on average.
+    """
+    factor = _reduction(radius, GUIDED_MIN_RADIUS)
+    small = _shrink(image, factor)
+    low = cv2.ximgproc.guidedFilter(small, small, max(1, int(round(radius / factor))), eps)
+    return _expand(low, image.shape[:2])
+
+
+def _support(mask: np.ndarray, margin: int):
+    """Row and column slices of the bounding box of ``mask > 0``, grown by
+    ``margin`` pixels and clipped to the image."""
+    x, y, w, h = cv2.boundingRect((mask > 0).astype(np.uint8))
+    height, width = mask.shape
+    return (slice(max(0, y - margin), min(height, y + h + margin)),
+            slice(max(0, x - margin), min(width, x + w + margin)))
 
 
 def auto_retouch(image, skin_mask=None, ctx=None, parsing=None) -> np.ndarray:
@@ -325,24 +448,38 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None) -> np.ndarray:
     # Shine: Shen's specular term is positive over much of the skin (about
     # half of a material's pixels lie above its median ratio), so removing it
     # all would grey the face.  Only its local excess over the broad level
-    # (a normalised Gaussian average inside the skin) is glare.
+    # (a normalised Gaussian average inside the skin) is glare.  The level
+    # (already computed on a strongly reduced copy) uses the whole frame.
     specular = highlights(rgb, ctx)
     sigma = SHINE_SCALE * unit
     level = _broad_blur(specular * mask, sigma) / np.maximum(_broad_blur(mask, sigma), 1e-4)
-    shine = np.maximum(specular - level, 0.0) * mask
-    work = np.clip(rgb - (SHINE_REMOVAL * shine)[:, :, None], 0.0, 1.0)
+
+    # Everything else only matters where the mask is non-zero: work on its
+    # bounding box, grown by the widest support used below.
+    rows, cols = _support(mask, int(np.ceil(SUPPORT_MARGIN * unit)))
+    region = mask[rows, cols]
+    original = rgb[rows, cols]
+    shine = np.maximum(specular[rows, cols] - level[rows, cols], 0.0)
+    shine *= SHINE_REMOVAL * region
+    # Only a positive amount is removed, so clipping at 0 suffices.
+    work = np.maximum(original - shine[:, :, None], 0.0)
 
     # Blemishes: small spots in the luminance, filled from their surroundings.
-    luma = work @ _LUMA
-    spots = _blemish_mask(luma, mask > 0.5, unit) * mask
-    work = _fill_from_surroundings(work, spots, unit)
+    luma = cv2.transform(work, _LUMA[None, :])
+    spots = _blemish_mask(luma, region > 0.5, unit) * region
+    if spots.any():
+        work = _fill_from_surroundings(work, spots, unit)
 
     # Frequency separation: edge-preserving low layer + attenuated details.
-    low = cv2.ximgproc.guidedFilter(work, work, max(1, int(round(SMOOTH_RADIUS * unit))),
-                                    SMOOTH_EPS)
-    fine = work - cv2.GaussianBlur(work, (0, 0), TEXTURE_SIGMA * unit)
-    mid = work - low - fine
-    skin = low + MID_KEEP * mid + TEXTURE_KEEP * fine
+    #   skin = low + MID_KEEP·mid + TEXTURE_KEEP·fine,  mid = work − low − fine,
+    #   fine = work − blur(work)
+    # is folded into three weighted sums (fewer full-size passes).
+    low = _guided_self(work, max(1, int(round(SMOOTH_RADIUS * unit))), SMOOTH_EPS)
+    blurred = cv2.GaussianBlur(work, (0, 0), TEXTURE_SIGMA * unit)
+    details = cv2.addWeighted(work, TEXTURE_KEEP, blurred, MID_KEEP - TEXTURE_KEEP, 0.0)
+    skin = cv2.addWeighted(low, 1.0 - MID_KEEP, details, 1.0, 0.0)
 
-    out = rgb + mask[:, :, None] * (skin - rgb)
-    return np.clip(out, 0.0, 1.0).astype(np.float32, copy=False)
+    out = rgb.copy()
+    blended = original + region[:, :, None] * (skin - original)
+    out[rows, cols] = np.clip(blended, 0.0, 1.0, out=blended)
+    return out

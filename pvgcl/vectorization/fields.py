@@ -1,0 +1,109 @@
+"""Stage 6: the top-level fields, fine details (fPR) and residuals (rPR).
+
+The paper (§5.2) defines ``rPR = ΔI_rh`` and ``fPR = ΔI − rPR`` with Δ the
+renderer's 5-point Neumann operator (:func:`pvgcl.laplacian.laplacian`,
+OpenCL).  Those Laplacians fix every pixel *off* the diffusion curves; the
+curve pixels are Dirichlet with the curves' smooth boundary colours
+``values``, which differ from the photo there.  So each field also carries
+colour offsets for the curve pixels (:attr:`pvgcl.model.Field.boundary`)::
+
+    residual.laplacian = Δ I_rh         residual.boundary = I_rh − values  (on curve pixels)
+    fine.laplacian     = Δ I − Δ I_rh   fine.boundary     = I − I_rh
+
+Then DC + rPR solves ``Δu = ΔI_rh`` with ``u = I_rh`` on the curves, whose
+unique solution is ``I_rh`` (the retouched portrait with its light), and
+base + top renders ``I`` exactly, curve pixels included, up to the solver's
+tolerance and the file's quantization.
+
+``I_rh − values`` is only meaningful on the curve pixels; it is extended to
+the whole grid with the value of the nearest curve pixel so that it survives
+resampling (renders at ``scale ≠ 1``) and small curve moves.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..laplacian import laplacian
+
+
+@dataclass
+class TopFields:
+    """The two top-level fields of a portrait, H×W×3 float32 each."""
+
+    fine: np.ndarray
+    fine_boundary: np.ndarray
+    residual: np.ndarray
+    residual_boundary: np.ndarray
+
+    def add_to(self, pvg):
+        """Set them as the PVG's ``"fine"`` and ``"residual"`` fields."""
+        pvg.set_field("fine", self.fine, boundary=self.fine_boundary)
+        pvg.set_field("residual", self.residual, boundary=self.residual_boundary)
+
+
+def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Extend ``values`` from the ``mask`` pixels to every pixel (nearest mask pixel).
+
+    Parameters
+    ----------
+    values : (H, W, C) array, meaningful on ``mask``
+    mask : (H, W) bool
+
+    Returns
+    -------
+    (H, W, C) float32; zeros if the mask is empty.
+    """
+    values = np.asarray(values, dtype=np.float32)
+    if not mask.any():
+        return np.zeros_like(values)
+    # distanceTransformWithLabels measures the distance to zero pixels and
+    # labels each pixel with its nearest zero pixel: make the mask the zeros.
+    _, labels = cv2.distanceTransformWithLabels((~mask).astype(np.uint8), cv2.DIST_L2,
+                                                cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL)
+    # labels number the zero pixels 1..K in raster order
+    source = np.flatnonzero(mask.ravel())
+    flat = values.reshape(-1, values.shape[2])
+    return flat[source[labels.ravel() - 1]].reshape(values.shape)
+
+
+def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:
+    """Fine-detail and residual fields of a portrait.
+
+    Parameters
+    ----------
+    image : (H, W, 3) float array
+        The input ``I`` in [0, 1].
+    image_rh : (H, W, 3) float array
+        The highlight-compensated retouched image ``I_rh``.
+    mask : (H, W) bool
+        Diffusion-curve (Dirichlet) pixels, from
+        :func:`pvgcl.rasterize.rasterize_base`.
+    values : (H, W, 3) float array
+        Their rasterized colours.
+    ctx : device specification or DeviceContext, optional
+
+    Returns
+    -------
+    TopFields
+        Laplacians in the renderer's convention (``Σ neighbours − deg·u``)
+        and the colour offsets on the curve pixels.
+    """
+    image = np.asarray(image, dtype=np.float32)
+    image_rh = np.asarray(image_rh, dtype=np.float32)
+    if image.ndim != 3 or image.shape[2] != 3 or image_rh.shape != image.shape:
+        raise InputError(f"image {image.shape} and image_rh {image_rh.shape} must be the "
+                         "same H×W×3 shape")
+    m = np.asarray(mask, dtype=bool)
+    if m.shape != image.shape[:2] or np.shape(values) != image.shape:
+        raise InputError(f"mask {m.shape} and values {np.shape(values)} must match the "
+                         f"image {image.shape}")
+    # One device pass over all six planes.
+    lap = laplacian(np.concatenate([image, image_rh], axis=2), ctx)
+    residual = np.ascontiguousarray(lap[:, :, 3:])
+    fine = np.ascontiguousarray(lap[:, :, :3] - residual)
+    return TopFields(fine=fine, fine_boundary=image - image_rh, residual=residual,
+                     residual_boundary=nearest_fill(image_rh - np.asarray(values, np.float32), m))

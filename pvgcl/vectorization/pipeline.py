@@ -1,0 +1,295 @@
+"""The vectorization pipeline: a portrait photo → a hierarchical PVG.
+
+Stages (names as in :attr:`Vectorizer.timings`)
+-----------------------------------------------
+``read``          validate ``I`` (and ``I_r``, the label map) with :mod:`pvgcl.io.images`
+``parsing``       CelebAMask-HQ label map: given, or :func:`coarse_parse`
+``skin``          soft skin mask (retouch area and region support)
+``illumination``  highlight image ``I_h`` and shadow image ``I_s`` (paper §3.2)
+``retouch``       ``I_r``: given (e.g. an FFHQR retouch), or :func:`auto_retouch`
+``compensate``    ``I_rh = I_r + ε·I_h`` (Eq. 6), ``I_h`` weighted by the skin mask
+``edges``         probability edges of ``I_rh``
+``dc_mask``       the illumination-free edge mask ``I_m`` (§4)
+``curves``        diffusion curves → base level
+``rasterize``     the curves' Dirichlet pixels and colours
+``regions``       hPR / sPR → middle level (§5.1, :mod:`.regions`)
+``fields``        fPR / rPR → top level (§5.2, :mod:`.fields`)
+
+How the levels compose (defined in :mod:`pvgcl.rasterize`)
+----------------------------------------------------------
+- base + top reproduces the photo: the top fields are the Laplacians of the
+  photo (fPR + rPR) plus colour offsets on the curve pixels, so every pixel
+  renders as in the photo (:mod:`.fields`).
+- base + middle (no top) renders the curves with the regions' domes: the
+  clip-art look of the paper's Fig. 4e.
+- DC + rPR renders ``I_rh``: the retouched portrait with its light (fine
+  details off, Table 1).
+- all levels: the residual field already holds the highlights and shadows,
+  so each extracted region is added with ``origin=`` its extracted state and
+  the renderer subtracts the origin's pattern when it renders the regions
+  together with the residual.  An unedited PVG therefore still renders the
+  photo, and a light edit (a region's strength, opacity, shape, removal)
+  acts on the photo-real render by exactly the difference it makes.
+
+The :class:`Vectorizer` keeps its OpenCL context (kernels compiled once, so
+a second portrait is faster) and, after a run, the device buffers of each
+level in :attr:`Vectorizer.buffers` (the base level's Dirichlet mask and
+values and the top level's fields, planar ``C×H×W`` float32) for callers that
+render or post-process on the device.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..device import get_context
+from ..errors import InputError
+from ..model import HierarchicalPVG
+from .fields import top_fields
+from .regions import add_regions, extract_regions
+
+#: The stages in the order they run.
+STAGES = ("read", "parsing", "skin", "illumination", "retouch", "compensate", "edges",
+          "dc_mask", "curves", "rasterize", "regions", "fields")
+#: A soft skin mask above this is skin for the region support.
+SKIN_THRESHOLD = 0.5
+
+
+def _preprocessing():
+    """The retouch and compensation stages (the one place that imports them)."""
+    from . import compensate, retouch
+    return retouch, compensate
+
+
+@dataclass
+class Intermediates:
+    """Everything the pipeline computed, for inspection and previews.
+
+    All images are float32 in [0, 1] on the input's H×W grid.
+
+    Attributes
+    ----------
+    image : (H, W, 3)          the input ``I``
+    labels : (H, W) uint8      CelebAMask-HQ label ids (given or coarse)
+    skin : (H, W)              soft skin mask
+    highlight, shadow : (H, W) ``I_h`` and ``I_s``
+    retouched : (H, W, 3)      ``I_r``
+    image_rh : (H, W, 3)       ``I_rh``
+    eps : float                highlight strength ε of Eq. 6
+    edges : EdgeMap            probability edges of ``I_rh``
+    dc_mask : (H, W)           ``I_m``
+    curve_specs, region_specs : the extracted primitives before insertion
+    dirichlet : (H, W) bool    rasterized curve pixels
+    values : (H, W, 3)         their colours
+    fields : TopFields         the top-level fields (Laplacians and curve-pixel offsets)
+    timings : dict             seconds per stage
+    """
+
+    image: np.ndarray = None
+    labels: np.ndarray = None
+    skin: np.ndarray = None
+    highlight: np.ndarray = None
+    shadow: np.ndarray = None
+    retouched: np.ndarray = None
+    image_rh: np.ndarray = None
+    eps: float = 0.0
+    edges: object = None
+    dc_mask: np.ndarray = None
+    curve_specs: list = field(default_factory=list)
+    region_specs: list = field(default_factory=list)
+    dirichlet: np.ndarray = None
+    values: np.ndarray = None
+    fields: object = None
+    timings: dict = field(default_factory=dict)
+
+
+class Vectorizer:
+    """Portrait → :class:`~pvgcl.model.HierarchicalPVG`, stage by stage.
+
+    Parameters
+    ----------
+    device : None, str or DeviceContext, optional
+        OpenCL device (see :func:`pvgcl.device.get_context`).
+    edge_model : path or onnxruntime.InferenceSession, optional
+        ONNX edge network for the DC mask (paper §4's DexiNed); without it the
+        mask comes from the face parsing and the illumination maps.
+    progress : callable, optional
+        ``progress(stage_name, fraction)`` after every stage, ``fraction`` in
+        (0, 1]; for long dataset runs.
+
+    Attributes
+    ----------
+    ctx : DeviceContext
+    timings : dict
+        Seconds per stage of the last :meth:`run` (plus ``"total"``).
+    buffers : dict
+        Device buffers of the last run by level: ``{"base": {"mask",
+        "values"}, "top": {"fine", "residual"}}`` (``pyopencl.array.Array``,
+        planar ``C×H×W`` float32; the mask is ``H×W`` uint8).
+
+    Examples
+    --------
+    >>> from skimage import data
+    >>> vec = Vectorizer()
+    >>> pvg, inter = vec.run(data.astronaut(), return_intermediates=True)  # doctest: +SKIP
+    >>> sorted(vec.timings)[:3]                                           # doctest: +SKIP
+    ['compensate', 'curves', 'dc_mask']
+    """
+
+    def __init__(self, device=None, edge_model=None, progress=None):
+        self.ctx = get_context(device)
+        self.edge_model = edge_model
+        if progress is not None and not callable(progress):
+            raise InputError("progress must be a callable progress(stage_name, fraction)")
+        self.progress = progress
+        self.timings: dict = {}
+        self.buffers: dict = {}
+
+    # ------------------------------------------------------------------
+    def _stage(self, name, fn, *args, **kwargs):
+        start = time.perf_counter()
+        result = fn(*args, **kwargs)
+        self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - start
+        if self.progress is not None:
+            self.progress(name, (STAGES.index(name) + 1) / len(STAGES))
+        return result
+
+    def run(self, image, retouched=None, parsing=None, return_intermediates=False):
+        """Vectorize one portrait.
+
+        Parameters
+        ----------
+        image : path or array_like
+            The portrait ``I`` (anything :func:`pvgcl.io.images.read_image`
+            accepts: H×W×3 uint8/uint16/float in [0, 1], or a file).
+        retouched : path or array_like, optional
+            A retouched version ``I_r`` of the same size (e.g. an artist's
+            FFHQR retouch); default: :func:`auto_retouch`.
+        parsing : path or array_like, optional
+            CelebAMask-HQ face-parsing label map (any size, resized with
+            nearest neighbour); default: the coarse built-in parser.
+        return_intermediates : bool
+            Also return the :class:`Intermediates`.
+
+        Returns
+        -------
+        pvg : HierarchicalPVG
+            Curves, at most :data:`~pvgcl.vectorization.regions.MAX_REGIONS`
+            regions and the ``"fine"`` and ``"residual"`` fields;
+            ``pvg.metadata["vectorizer"]`` records ε, the DC pixel ratio and
+            the timings.
+        intermediates : Intermediates, only with ``return_intermediates``
+
+        Raises
+        ------
+        InputError
+            For an unusable image, retouch or label map (the message names
+            which and why).
+        """
+        from ..io.images import read_image, read_label_map
+
+        ctx = self.ctx
+        self.timings = {}
+        self.buffers = {}
+        inter = Intermediates()
+        t0 = time.perf_counter()
+
+        def read_inputs():
+            img = read_image(image)
+            ret = None
+            if retouched is not None:
+                ret = read_image(retouched)
+                if ret.shape != img.shape:
+                    raise InputError(f"the retouched image is {ret.shape[1]}×{ret.shape[0]}, "
+                                     f"the portrait {img.shape[1]}×{img.shape[0]}; they must match")
+            lab = None if parsing is None else read_label_map(parsing, img.shape[:2])
+            return img, ret, lab
+
+        img, ret, labels = self._stage("read", read_inputs)
+        inter.image = img
+        # The later stages load only once the inputs are known to be good.
+        from ..illumination import highlights, shadows
+        from . import curves as curves_mod
+        from . import dcmask, edges as edges_mod
+        retouch, compensate = _preprocessing()
+        if labels is None:
+            from .parsing import coarse_parse
+            labels = self._stage("parsing", coarse_parse, img)
+        else:
+            self.timings["parsing"] = 0.0
+        inter.labels = labels = np.asarray(labels)
+        inter.skin = skin = self._stage("skin", retouch.skin_mask, img, labels)
+
+        def illumination():
+            return highlights(img, ctx), shadows(img, ctx)
+
+        inter.highlight, inter.shadow = self._stage("illumination", illumination)
+        if ret is None:
+            ret = self._stage("retouch", retouch.auto_retouch, img, skin_mask=skin, ctx=ctx)
+        else:
+            self.timings["retouch"] = 0.0
+        inter.retouched = ret
+        # The retouch only acts on the skin, so only there were highlights
+        # removed to be put back; elsewhere I_h responds to eyes, teeth and
+        # background, and adding it would brighten them (I_r = I there).
+        inter.image_rh, inter.eps = self._stage("compensate", compensate.highlight_compensated,
+                                                img, ret, inter.highlight * np.asarray(skin))
+        inter.edges = self._stage("edges", edges_mod.probability_edges, inter.image_rh, ctx=ctx)
+        inter.dc_mask = self._stage("dc_mask", dcmask.dc_mask, inter.image_rh, inter.highlight,
+                                    inter.shadow, parsing=labels, edge_model=self.edge_model,
+                                    ctx=ctx)
+
+        height, width = img.shape[:2]
+        pvg = HierarchicalPVG(width=width, height=height)
+
+        def curves():
+            specs = curves_mod.extract_curves(inter.image_rh, inter.edges, inter.dc_mask, labels)
+            curves_mod.add_curves(pvg, specs)
+            return specs
+
+        inter.curve_specs = self._stage("curves", curves)
+
+        def rasterize():
+            from ..rasterize import rasterize_base
+            mask, values = rasterize_base(pvg)
+            self.buffers["base"] = {
+                "mask": ctx.to_device(mask.astype(np.uint8)),
+                "values": ctx.to_device(np.moveaxis(values, 2, 0)),
+            }
+            return mask, values
+
+        inter.dirichlet, inter.values = self._stage("rasterize", rasterize)
+
+        def regions():
+            specs = extract_regions(inter.highlight, inter.shadow, img,
+                                    support=np.asarray(skin) > SKIN_THRESHOLD, labels=labels,
+                                    ctx=ctx)
+            add_regions(pvg, specs)
+            return specs
+
+        inter.region_specs = self._stage("regions", regions)
+
+        def fields():
+            top = top_fields(img, inter.image_rh, inter.dirichlet, inter.values, ctx)
+            top.add_to(pvg)
+            self.buffers["top"] = {"fine": ctx.to_device(np.moveaxis(top.fine, 2, 0)),
+                                   "residual": ctx.to_device(np.moveaxis(top.residual, 2, 0))}
+            return top
+
+        inter.fields = self._stage("fields", fields)
+        self.timings["total"] = time.perf_counter() - t0
+        inter.timings = dict(self.timings)
+        pvg.metadata["vectorizer"] = {
+            "eps": float(inter.eps),
+            "dc_pixel_ratio": float(inter.dirichlet.mean()),
+            "retouched": "given" if retouched is not None else "auto",
+            "parsing": "given" if parsing is not None else "coarse",
+            "edge_model": self.edge_model is not None,
+            "device": ctx.name,
+            "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
+        }
+        if not return_intermediates:
+            return pvg
+        return pvg, inter

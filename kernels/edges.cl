@@ -1,0 +1,221 @@
+// Probability edges, colour part (GbC of Leordeanu, Sukthankar & Sminchisescu,
+// ECCV 2012), and the DC-mask window filter.  See pvgcl/vectorization/edges.py.
+//
+// Pipeline (one work-item per pixel, sizes as arguments):
+//   lab_layers   interleaved RGB -> three planar layers L, 1.9·a, 1.9·b
+//   step_rows    each layer convolved along x with the 2·RANK row factors
+//   step_tensor  column factors, summed into Jx, Jy per layer, and the colour
+//                structure tensor M = sum_i J_i^T J_i = [[a, b], [b, d]]
+//   tensor_eigen largest eigenvalue -> strength sqrt(lambda), edge orientation
+//   edge_nms     non-maximum suppression across the edge
+//   rank_drop    the DC-mask 5x5 "drop the bottom 20 %" window step
+//
+// The large step filters G_x, G_y are not separable; the host factors G_x by
+// an SVD into RANK separable terms, G_x ~ sum_k u_k(y) v_k(x) (singular value
+// folded into u_k); G_y is G_x transposed, so G_y ~ sum_k v_k(y) u_k(x).
+// Rank 3 keeps the L1 error of the filter below 2 %.
+//
+// Borders are symmetric (... c b a | a b c ...), the layout planar:
+// plane p of pixel (y, x) at (p * height + y) * width + x.
+
+#ifndef RANK
+#error "build with -DRANK=<separable terms>"
+#endif
+
+#define NFACTORS (2 * RANK)
+
+// Symmetric reflection of index i into [0, n), valid for any i and n >= 1.
+inline int mirror(int i, const int n)
+{
+    const int period = 2 * n;
+    i %= period;
+    if (i < 0) i += period;
+    return i < n ? i : period - 1 - i;
+}
+
+inline float lab_f(const float t)
+{
+    // CIE f(t): cube root above (6/29)^3, linear below.
+    return t > 0.008856452f ? cbrt(t) : t * 7.787037f + 0.137931034f;
+}
+
+inline float srgb_to_linear(const float c)
+{
+    return c <= 0.04045f ? c / 12.92f : pow((c + 0.055f) / 1.055f, 2.4f);
+}
+
+// rgb: H×W×3 interleaved in [0, 1]; each channel is first min-max normalised
+// with (c - offset) * scale, then converted to CIE Lab (sRGB, D65) like
+// skimage.color.rgb2lab; a and b are multiplied by chroma_gain.  The layers
+// are written with a symmetric border of `pad` pixels on every side, so the
+// convolutions below index without reflecting: planes of (H+2p)×(W+2p).
+__kernel void lab_layers(__global const float *rgb, __global float *layers,
+                         const int width, const int height, const int pad,
+                         const float off_r, const float off_g, const float off_b,
+                         const float scale_r, const float scale_g, const float scale_b,
+                         const float chroma_gain)
+{
+    const int px = get_global_id(0);
+    const int py = get_global_id(1);
+    const int pw = width + 2 * pad, ph = height + 2 * pad;
+    if (px >= pw || py >= ph) return;
+    const size_t s = (size_t)mirror(py - pad, height) * width + mirror(px - pad, width);
+    const size_t i = (size_t)py * pw + px;
+    const size_t plane = (size_t)pw * ph;
+    const float r = srgb_to_linear(clamp((rgb[3 * s + 0] - off_r) * scale_r, 0.0f, 1.0f));
+    const float g = srgb_to_linear(clamp((rgb[3 * s + 1] - off_g) * scale_g, 0.0f, 1.0f));
+    const float b = srgb_to_linear(clamp((rgb[3 * s + 2] - off_b) * scale_b, 0.0f, 1.0f));
+    const float X = (0.412453f * r + 0.357580f * g + 0.180423f * b) / 0.95047f;
+    const float Y = 0.212671f * r + 0.715160f * g + 0.072169f * b;
+    const float Z = (0.019334f * r + 0.119193f * g + 0.950227f * b) / 1.08883f;
+    const float fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
+    layers[i] = 116.0f * fy - 16.0f;
+    layers[plane + i] = chroma_gain * 500.0f * (fx - fy);
+    layers[2 * plane + i] = chroma_gain * 200.0f * (fy - fz);
+}
+
+// Row pass over the padded layers (radius = pad): rows plane (l, f) of size
+// (H+2r)×W = layer l correlated along x with factor f.  factors:
+// NFACTORS × (2r+1); 0..RANK-1 are the x-factors v_k of G_x, RANK..2·RANK-1
+// the x-factors u_k of G_y.
+__kernel void step_rows(__global const float *layers, __constant float *factors,
+                        __global float *rows, const int width, const int height,
+                        const int radius)
+{
+    const int x = get_global_id(0);
+    const int py = get_global_id(1);
+    const int l = get_global_id(2);
+    const int pw = width + 2 * radius, ph = height + 2 * radius;
+    if (x >= width || py >= ph) return;
+    const int taps = 2 * radius + 1;
+    __global const float *row = layers + ((size_t)l * ph + py) * pw + x;
+    float acc[NFACTORS];
+    for (int f = 0; f < NFACTORS; ++f) acc[f] = 0.0f;
+    for (int t = 0; t < taps; ++t) {
+        const float v = row[t];
+        for (int f = 0; f < NFACTORS; ++f) acc[f] += factors[f * taps + t] * v;
+    }
+    const size_t plane = (size_t)width * ph;
+    for (int f = 0; f < NFACTORS; ++f)
+        rows[((size_t)l * NFACTORS + f) * plane + (size_t)py * width + x] = acc[f];
+}
+
+// Column pass and tensor.  factors as in step_rows but holding the y-factors
+// (u_k of G_x first, then v_k of G_y).  tensor: planes a, b, d of H×W.
+__kernel void step_tensor(__global const float *rows, __constant float *factors,
+                          __global float *tensor, const int width, const int height,
+                          const int nlayers, const int radius)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    const int taps = 2 * radius + 1;
+    const size_t rplane = (size_t)width * (height + 2 * radius);
+    float a = 0.0f, b = 0.0f, d = 0.0f;
+    for (int l = 0; l < nlayers; ++l) {
+        __global const float *base = rows + (size_t)l * NFACTORS * rplane + (size_t)y * width + x;
+        float jx = 0.0f, jy = 0.0f;
+        for (int t = 0; t < taps; ++t) {
+            __global const float *p = base + (size_t)t * width;
+            for (int k = 0; k < RANK; ++k) {
+                jx += factors[k * taps + t] * p[k * rplane];
+                jy += factors[(RANK + k) * taps + t] * p[(RANK + k) * rplane];
+            }
+        }
+        a += jx * jx;
+        b += jx * jy;
+        d += jy * jy;
+    }
+    const size_t i = (size_t)y * width + x;
+    const size_t plane = (size_t)width * height;
+    tensor[i] = a;
+    tensor[plane + i] = b;
+    tensor[2 * plane + i] = d;
+}
+
+// strength = sqrt(lambda_max); orientation = angle of the edge tangent
+// (cos, sin) in (x, y) image coordinates, in [0, pi).  The tangent is the
+// eigenvector of the small eigenvalue; the formula 0.5·atan2(2b, a - d) for the
+// normal is the doc's atan2(-b, lambda - a) but stays defined when b = 0.
+__kernel void tensor_eigen(__global const float *tensor, __global float *strength,
+                           __global float *orientation, const int width, const int height)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    const size_t i = (size_t)y * width + x;
+    const size_t plane = (size_t)width * height;
+    const float a = fmax(tensor[i], 0.0f);
+    const float b = tensor[plane + i];
+    const float d = fmax(tensor[2 * plane + i], 0.0f);
+    const float half_trace = 0.5f * (a + d);
+    const float det = a * d - b * b;
+    const float lambda = half_trace + sqrt(fmax(half_trace * half_trace - det, 0.0f));
+    strength[i] = sqrt(fmax(lambda, 0.0f));
+    const float pi = 3.14159265358979f;
+    float theta = 0.5f * atan2(2.0f * b, a - d) + 0.5f * pi;
+    if (theta >= pi) theta -= pi;
+    if (theta < 0.0f) theta += pi;
+    orientation[i] = theta;
+}
+
+inline float bilinear(__global const float *img, float fx, float fy,
+                      const int width, const int height)
+{
+    fx = clamp(fx, 0.0f, (float)(width - 1));
+    fy = clamp(fy, 0.0f, (float)(height - 1));
+    const int x0 = min((int)fx, width - 1);
+    const int y0 = min((int)fy, height - 1);
+    const int x1 = min(x0 + 1, width - 1);
+    const int y1 = min(y0 + 1, height - 1);
+    const float tx = fx - x0, ty = fy - y0;
+    const float top = img[y0 * width + x0] * (1.0f - tx) + img[y0 * width + x1] * tx;
+    const float bot = img[y1 * width + x0] * (1.0f - tx) + img[y1 * width + x1] * tx;
+    return top * (1.0f - ty) + bot * ty;
+}
+
+// Keep a pixel whose strength is a maximum along the edge normal within
+// `radius` pixels (bilinear samples at 1, 2, ... px); ties are broken towards
+// the positive normal so a two-pixel plateau keeps exactly one pixel.
+// Pixels weaker than `floor` are zeroed without looking (hysteresis would
+// drop them anyway).
+__kernel void edge_nms(__global const float *strength, __global const float *orientation,
+                       __global float *out, const int width, const int height,
+                       const int radius, const float floor)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    const size_t i = (size_t)y * width + x;
+    const float s = strength[i];
+    const float theta = orientation[i];
+    const float nx = sin(theta), ny = -cos(theta);
+    int keep = s > 0.0f && s >= floor;
+    for (int r = 1; r <= radius && keep; ++r) {
+        const float fwd = bilinear(strength, x + r * nx, y + r * ny, width, height);
+        const float bwd = bilinear(strength, x - r * nx, y - r * ny, width, height);
+        keep = s > fwd && s >= bwd;
+    }
+    out[i] = keep ? s : 0.0f;
+}
+
+// DC mask window step: a pixel is zeroed when it is among the bottom
+// `drop` values of the (2·radius+1)² window centred on it, i.e. when at most
+// `drop` window values (itself included) are <= it.  Ties at the cut are
+// kept, so a flat plateau survives.  Symmetric borders.
+__kernel void rank_drop(__global const float *src, __global float *dst,
+                        const int width, const int height, const int radius,
+                        const int drop)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    const float v = src[(size_t)y * width + x];
+    int below = 0;
+    for (int dy = -radius; dy <= radius; ++dy) {
+        const int yy = mirror(y + dy, height);
+        for (int dx = -radius; dx <= radius; ++dx)
+            below += src[(size_t)yy * width + mirror(x + dx, width)] <= v;
+    }
+    dst[(size_t)y * width + x] = below > drop ? v : 0.0f;
+}

@@ -15,6 +15,11 @@ from .errors import InputError
 #: Largest supported median radius: the (2r+1)² window lives in private
 #: memory, 441 floats at r = 10, which every OpenCL device can hold.
 MAX_MEDIAN_RADIUS = 10
+#: Largest radius served on CPU devices by the branch-free sorting-network
+#: kernel (``median_filter_network`` in ``kernels/median.cl``): its
+#: straight-line code, and PoCL's first (uncached) build of it (~5 s at
+#: r = 5), grow about as r⁴, while its lead over the selection kernel shrinks.
+MAX_NETWORK_RADIUS = 5
 #: Work-group shape (x, y); 64 items fit every device's limit.
 _LOCAL = (16, 4, 1)
 
@@ -69,8 +74,14 @@ def median_filter(image, radius: int, ctx=None) -> np.ndarray:
     channels = data.shape[2] if data.ndim == 3 else 1
 
     ctx = get_context(ctx)
+    # GPUs keep Wirth's selection kernel, unchanged.  On CPUs (PoCL) its
+    # data-dependent branches defeat the vectoriser; the sorting-network
+    # kernel is branch-free: ~6-16× faster for r <= 3, ~3.6× at r = 5.
+    # Both return an element of the window, so the results are identical.
+    name = ("median_filter_network"
+            if not ctx.is_gpu and radius <= MAX_NETWORK_RADIUS else "median_filter")
     # A fresh Kernel object per call: cheap, and safe if threads share the context.
-    kernel = cl.Kernel(ctx.program("median", (f"-DRADIUS={radius}",)), "median_filter")
+    kernel = cl.Kernel(ctx.program("median", (f"-DRADIUS={radius}",)), name)
     src = ctx.to_device(data)
     dst = ctx.empty(data.shape, np.float32)
     global_size = (_round_up(width, _LOCAL[0]), _round_up(height, _LOCAL[1]), channels)

@@ -114,3 +114,113 @@ def test_real_portrait_retouch_is_local():
     assert 0 < changed.mean() < 0.03
     out, eps = highlight_compensated(image, retouched, highlights(image))
     assert np.isfinite(eps) and out.shape == image.shape
+
+
+# -- the fast paths match the straightforward computations ------------------------
+def _large_face(scale=4):
+    """The synthetic face enlarged so the reduced-resolution paths engage."""
+    import cv2
+    image, clean, face, spots = _face()
+    size = (SIZE * scale, SIZE * scale)
+    return cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
+
+
+def test_reduced_guided_filter_matches_full_resolution():
+    import cv2
+    from pvgcl.vectorization import retouch
+    image = _large_face()
+    radius = 13                                       # a 1024² portrait's radius
+    assert retouch._reduction(radius, retouch.GUIDED_MIN_RADIUS) == 4
+    fast = retouch._guided_self(image, radius, retouch.SMOOTH_EPS)
+    exact = cv2.ximgproc.guidedFilter(image, image, radius, retouch.SMOOTH_EPS)
+    assert fast.shape == exact.shape and fast.dtype == np.float32
+    assert np.abs(fast - exact).mean() < 0.003
+
+
+def test_reduced_fill_matches_full_resolution():
+    import cv2
+    from pvgcl.vectorization import retouch
+    image = _large_face()
+    holes = np.zeros(image.shape[:2], np.float32)
+    holes[400:430, 500:520] = 1.0
+    unit = 2.5                                        # σ = 12.5 px: reduced by 3
+    fast = retouch._fill_from_surroundings(image, holes, unit)
+    weight = 1.0 - holes
+    sigma = retouch.BLEMISH_RADIUS * unit
+    num = cv2.GaussianBlur(image * weight[:, :, None], (0, 0), sigma)
+    den = cv2.GaussianBlur(weight, (0, 0), sigma)[:, :, None]
+    exact = image * weight[:, :, None] + num / np.maximum(den, 1e-4) * holes[:, :, None]
+    np.testing.assert_array_equal(fast[holes == 0], image[holes == 0])
+    assert np.abs(fast - exact).max() < 0.01
+
+
+def test_mask_helpers_match_reference_implementations():
+    import cv2
+    from scipy import ndimage
+    from pvgcl.vectorization import retouch
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        blobs = rng.random((60, 70)) < rng.uniform(0.2, 0.8)
+        np.testing.assert_array_equal(retouch._fill_holes(blobs),
+                                      ndimage.binary_fill_holes(blobs))
+    ycrcb = rng.random((30, 40, 3)).astype(np.float32)
+    samples = ycrcb.reshape(-1, 3).astype(np.float64) * [1 / retouch.LUMA_SPREAD, 1, 1]
+    mean, inv = retouch._fit_gaussian(samples)
+    features = ycrcb * np.array([1 / retouch.LUMA_SPREAD, 1, 1], np.float32)
+    centred = features - mean.astype(np.float32)
+    d2 = np.einsum("hwi,ij,hwj->hw", centred, inv.astype(np.float32), centred)
+    np.testing.assert_allclose(retouch._mahalanobis2(ycrcb, mean, inv), d2, rtol=1e-4, atol=1e-4)
+    spots = np.zeros((80, 90), bool)
+    spots[10:14, 20:24] = True                        # compact
+    spots[40, 5:60] = True                            # a line
+    spots[60:63, 70:72] = True
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(spots.astype(np.uint8), 8)
+    side = 2.0 * retouch.BLEMISH_RADIUS + 1.0
+    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    compact = (extent <= side) & (stats[:, cv2.CC_STAT_AREA] >= retouch.BLEMISH_FILL * extent ** 2)
+    compact[0] = False
+    np.testing.assert_array_equal(retouch._compact_spots(spots, 1.0), compact[labels])
+
+
+def test_bounding_box_crop_changes_nothing(monkeypatch):
+    """Retouching only the mask's (grown) bounding box equals retouching the
+    frame, up to the reduced guided filter's grid (anchored at the box's
+    corner) -- a few 1/1000 at most."""
+    from pvgcl.vectorization import retouch
+    image, _, _, _ = _face()
+    cropped = auto_retouch(image)
+    full = (slice(None), slice(None))
+    monkeypatch.setattr(retouch, "_support", lambda mask, margin: full)
+    whole = auto_retouch(image)
+    assert np.abs(cropped - whole).max() < 0.005
+    assert np.abs(cropped - whole).mean() < 1e-4
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="../shared/data (development data) is absent")
+def test_fast_retouch_matches_full_resolution_on_a_portrait(monkeypatch):
+    """The reduced-resolution layers (guided filter, fill) stay within a few
+    thousandths of the full-resolution computation inside the skin."""
+    from pvgcl.io.images import read_image
+    from pvgcl.vectorization import retouch
+    image = read_image(DATA / "portraits" / "celebahq_sample_0.jpg")   # 1024²
+    mask = skin_mask(image)
+    fast = auto_retouch(image, mask)
+    monkeypatch.setattr(retouch, "REDUCTIONS", (1,))
+    monkeypatch.setattr(retouch, "BROAD_BLUR_STEP", np.inf)            # no reduced blur
+    slow = auto_retouch(image, mask)
+    inside = mask > 0
+    assert np.abs(fast - slow)[inside].mean() < 0.002
+    np.testing.assert_array_equal(fast[~inside], image[~inside])
+
+
+def test_disk_morphology_by_rectangles_is_exact():
+    import cv2
+    from pvgcl.vectorization import retouch
+    rng = np.random.default_rng(5)
+    image = (rng.random((90, 110)) * 255).astype(np.uint8)
+    for radius in (1.0, 2.2, 5.0, 10.8, 16.4):
+        element = retouch._disk(radius)
+        np.testing.assert_array_equal(retouch._disk_morph(image, radius, dilate=True),
+                                      cv2.dilate(image, element))
+        np.testing.assert_array_equal(retouch._disk_morph(image, radius, dilate=False),
+                                      cv2.erode(image, element))

@@ -21,8 +21,18 @@ module is a self-contained, model-free version of that:
 All sizes are in *face units*: pixels scaled by the face size estimated from
 the skin mask (a 1024² aligned portrait has a unit of about 2 px), so the
 result does not depend on resolution.
+
+Speed (the pipeline's budget is ~0.3 s for this stage at 1024² on two CPU
+cores): only the mask's bounding box is retouched; the smooth layers (the
+guided filter's low layer, the blemish fill, the shine level) are computed
+on reduced copies and enlarged; the blemish morphology runs on 8-bit
+luminance; and the colour model avoids BLAS, einsum and scipy.ndimage (see
+the helpers' notes).  Against the straightforward full-resolution version
+the output differs by about 0.001 on average inside the skin.
 """
 from __future__ import annotations
+
+import functools
 
 import cv2
 import numpy as np
@@ -49,8 +59,6 @@ MIN_SKIN_LUMA = 0.12
 #: inlier radius used while fitting it.
 SKIN_D2 = 16.0
 FIT_INLIER_D2 = 6.0
-#: About this many seed pixels (or all, if fewer) are used for the fit.
-FIT_SAMPLES = 40000
 #: Inside the face, pixels beyond this squared distance from the model
 #: (lips, eye whites, teeth) or darker than mean − FEATURE_DARK·σ (brows,
 #: lashes, pupils) are facial features, not skin.
@@ -113,6 +121,34 @@ _OUTSIDE = 2
 def _disk(radius: float) -> np.ndarray:
     r = max(1, int(round(radius)))
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+@functools.lru_cache(maxsize=None)
+def _disk_rectangles(radius: float):
+    """:func:`_disk` as the union of centred rectangles, one per distinct row
+    width: (width, height) pairs.
+
+    Dilation (erosion) by a union is the maximum (minimum) of the dilations
+    (erosions) by its parts, and OpenCV's rectangular morphology is separable
+    and much faster than its general-kernel path: same result, ~2× sooner.
+    """
+    widths = _disk(radius).sum(axis=1)
+    rectangles = []
+    for width in sorted(set(widths.tolist())):
+        rows = np.flatnonzero(widths >= width)
+        rectangles.append((int(width), int(rows[-1] - rows[0] + 1)))
+    return tuple(rectangles)
+
+
+def _disk_morph(image: np.ndarray, radius: float, dilate: bool) -> np.ndarray:
+    """Dilation or erosion by :func:`_disk`, bit-identical to ``cv2.dilate`` /
+    ``cv2.erode`` with that element (see :func:`_disk_rectangles`)."""
+    step, combine = (cv2.dilate, cv2.max) if dilate else (cv2.erode, cv2.min)
+    out = None
+    for width, height in _disk_rectangles(radius):
+        part = step(image, cv2.getStructuringElement(cv2.MORPH_RECT, (width, height)))
+        out = part if out is None else combine(out, part)
+    return out
 
 
 def _face_unit(hard_mask: np.ndarray) -> float:
@@ -203,8 +239,11 @@ def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
     ycrcb = cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb)
     y, cr, cb = ycrcb[:, :, 0], ycrcb[:, :, 1], ycrcb[:, :, 2]
     bright = y > MIN_SKIN_LUMA
-    seed = (bright & (cr >= SEED_CR[0]) & (cr <= SEED_CR[1])
-            & (cb >= SEED_CB[0]) & (cb <= SEED_CB[1]))
+    # The seed box in one pass (inRange bounds are inclusive, so the strict
+    # luma test uses the next float32 above MIN_SKIN_LUMA).
+    lowest = np.nextafter(np.float32(MIN_SKIN_LUMA), np.float32(np.inf))
+    seed = cv2.inRange(ycrcb, (float(lowest), SEED_CR[0], SEED_CB[0]),
+                       (np.inf, SEED_CR[1], SEED_CB[1])) > 0
     centre = _central_prior(rgb.shape[:2])
     central_seed = seed & centre
     if np.count_nonzero(central_seed) < 64:
@@ -215,27 +254,23 @@ def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
     # face is expected: much tighter than the fixed box, so it leaves out hair,
     # lips and skin-toned background the box lets in.  Luma varies with
     # shading, so its spread is widened.
-    # A regular subsample of the seed fits the same Gaussian (~10⁵ seed pixels
-    # at 1024², far more than three means and six covariances need) at a
-    # fraction of the cost; small images keep every pixel.
-    step = max(1, int(np.ceil(np.sqrt(np.count_nonzero(central_seed) / FIT_SAMPLES))))
-    samples = ycrcb[::step, ::step][central_seed[::step, ::step]].astype(np.float64)
+    samples = ycrcb[central_seed].astype(np.float64)
     samples[:, 0] /= LUMA_SPREAD
     mean, inv = _fit_gaussian(samples)
     d2 = _mahalanobis2(ycrcb, mean, inv)
     skin = bright & (d2 < SKIN_D2)
     unit = _face_unit(skin & centre)
     skin = cv2.morphologyEx(skin.astype(np.uint8), cv2.MORPH_OPEN, _disk(2.0 * unit)) > 0
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(skin.astype(np.uint8), 8)
-    touching = np.unique(labels[centre & skin])
-    touching = touching[touching > 0]
-    if touching.size == 0:
+    # Labels only: OpenCV's per-component statistics cost 3-4× the labelling.
+    count, labels = cv2.connectedComponents(skin.astype(np.uint8), connectivity=8)
+    is_face = np.zeros(count, dtype=bool)
+    is_face[labels[centre & skin]] = True           # components touching the centre
+    is_face[0] = False
+    if not is_face.any():
         return np.zeros(rgb.shape[:2], dtype=np.float32)
     # Fill the face's holes (blush, blemishes, eyes, mouth), then take out
     # again what is clearly not skin: dark (brows, lashes, pupils) or far from
     # the skin model (lips, eye whites, teeth).
-    is_face = np.zeros(count, dtype=bool)
-    is_face[touching] = True
     face = _fill_holes(is_face[labels])
     luma_mean, luma_std = mean[0] * LUMA_SPREAD, np.sqrt(1.0 / inv[0, 0]) * LUMA_SPREAD
     features = face & ((d2 > FEATURE_D2) | (y < luma_mean - FEATURE_DARK * luma_std))
@@ -290,12 +325,21 @@ def _check_mask(mask, shape) -> np.ndarray:
 
 def _compact_spots(mask: np.ndarray, unit: float) -> np.ndarray:
     """The connected components of ``mask`` that are blemish-sized and compact."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    out = np.zeros(mask.shape, dtype=bool)
+    binary = mask.astype(np.uint8)
+    # Labelling with statistics is costly per pixel: only label the bounding
+    # box of the (usually sparse) mask.
+    x, y, width, height = cv2.boundingRect(binary)
+    if width == 0:
+        return out
+    window = (slice(y, y + height), slice(x, x + width))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(binary[window], connectivity=8)
     side = 2.0 * BLEMISH_RADIUS * unit + 1.0
     extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
     compact = (extent <= side) & (stats[:, cv2.CC_STAT_AREA] >= BLEMISH_FILL * extent ** 2)
     compact[0] = False
-    return compact[labels]
+    out[window] = compact[labels]
+    return out
 
 
 def _reduction(size_px: float, min_px: float) -> int:
@@ -328,15 +372,18 @@ def _blemish_mask(luma: np.ndarray, region: np.ndarray, unit: float) -> np.ndarr
 
     The closing and opening (four passes of a disc of ``BLEMISH_RADIUS``
     units, the retouch's dearest step) run on the luminance quantised to
-    8 bits, where OpenCV's morphology is about 3× faster than on float32.
+    8 bits, where OpenCV's morphology is about 3× faster than on float32,
+    with the disc split into rectangles (:func:`_disk_rectangles`).
     The contrast test then compares whole levels: the detected spots differ
     from a float32 detector only where a spot's contrast lies within one
     level (1/255) of :data:`BLEMISH_CONTRAST`.
     """
     levels = np.rint(luma * 255.0).astype(np.uint8)
-    element = _disk(BLEMISH_RADIUS * unit)
-    dark = cv2.subtract(cv2.morphologyEx(levels, cv2.MORPH_CLOSE, element), levels)
-    bright = cv2.subtract(levels, cv2.morphologyEx(levels, cv2.MORPH_OPEN, element))
+    radius = BLEMISH_RADIUS * unit
+    closed = _disk_morph(_disk_morph(levels, radius, dilate=True), radius, dilate=False)
+    opened = _disk_morph(_disk_morph(levels, radius, dilate=False), radius, dilate=True)
+    dark = cv2.subtract(closed, levels)
+    bright = cv2.subtract(levels, opened)
     threshold = BLEMISH_CONTRAST * 255.0
     spots = ((dark > threshold) | (bright > threshold)) & region
     if not spots.any():

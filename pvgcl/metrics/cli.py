@@ -1,0 +1,97 @@
+"""``pvgcl metric``: score a test image against a reference.
+
+::
+
+    pvgcl metric ref.png test.png [--metric flip,isflip,ssim,kl,hellinger]
+                 [--map out.png] [--ppd N] [--device D]
+
+Prints one ``name: value`` line per metric (means; lower is better except
+for SSIM).  ``--map`` writes the error map of the first map-producing metric
+(flip, isflip or ssim; for SSIM the map shows 1 − SSIM) coloured with magma.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+
+METRICS = ("flip", "isflip", "ssim", "kl", "hellinger")
+DEFAULT_METRICS = "flip"
+
+
+def _read(path):
+    from ..io.images import read_image
+    return read_image(path)
+
+
+def _parse_metrics(text: str) -> list[str]:
+    names = [m.strip().lower() for m in text.split(",") if m.strip()]
+    if not names:
+        raise InputError("--metric needs at least one of " + ", ".join(METRICS))
+    unknown = [m for m in names if m not in METRICS]
+    if unknown:
+        raise InputError(f"unknown metric {unknown[0]!r}; choose from " + ", ".join(METRICS))
+    return list(dict.fromkeys(names))
+
+
+def metric_command(args) -> int:
+    """Run ``pvgcl metric`` for parsed arguments (see :func:`add_metric_parser`)."""
+    from . import flip, is_flip, ssim
+    from ._flip import DEFAULT_PPD
+    from .colormap import apply_magma
+    from .histogram import histogram_hellinger, histogram_kl, rgbuv_histogram
+
+    names = _parse_metrics(args.metric)
+    reference = _read(args.reference)
+    test = _read(args.test)
+    if reference.shape != test.shape and any(m in names for m in ("flip", "isflip", "ssim")):
+        raise InputError(f"{args.reference} is {reference.shape[1]}×{reference.shape[0]} but "
+                         f"{args.test} is {test.shape[1]}×{test.shape[0]}; the images must have "
+                         "the same size")
+    ppd = DEFAULT_PPD if args.ppd is None else args.ppd
+    error_map = None
+    histograms = None
+    for name in names:
+        if name == "flip":
+            emap, value = flip(reference, test, ppd=ppd, device=args.device)
+        elif name == "isflip":
+            emap, value = is_flip(reference, test, ppd=ppd, device=args.device)
+        elif name == "ssim":
+            smap, value = ssim(reference, test)
+            emap = np.clip(1.0 - smap, 0.0, 1.0)
+        else:                                  # kl, hellinger: one pair of histograms
+            if histograms is None:
+                histograms = rgbuv_histogram(reference), rgbuv_histogram(test)
+            distance = histogram_kl if name == "kl" else histogram_hellinger
+            emap, value = None, distance(*histograms)
+        if error_map is None and emap is not None:
+            error_map = emap
+        print(f"{name}: {value:.6f}")
+    if args.map:
+        if error_map is None:
+            raise InputError("--map needs a metric with a per-pixel map (flip, isflip or ssim)")
+        from ..io.images import write_image
+        write_image(args.map, apply_magma(error_map))
+    return 0
+
+
+def add_metric_parser(subparsers):
+    """Add the ``metric`` sub-command to an ``argparse`` sub-parser set."""
+    p = subparsers.add_parser(
+        "metric", help="FLIP / IS-FLIP / SSIM / KL / Hellinger between two images",
+        description="Score a test image against a reference; prints the mean of each metric.")
+    p.add_argument("reference", help="reference image (PNG, JPEG, ...)")
+    p.add_argument("test", help="test image, same size as the reference")
+    p.add_argument("--metric", default=DEFAULT_METRICS,
+                   help="comma-separated metrics: " + ", ".join(METRICS)
+                        + f" (default {DEFAULT_METRICS})")
+    p.add_argument("--map", default=None, metavar="OUT.png",
+                   help="write the first metric's error map, magma-coloured")
+    p.add_argument("--ppd", type=float, default=None,
+                   help="pixels per degree for FLIP (default 67.02: 0.7 m from a 0.7 m wide "
+                        "3840-pixel monitor)")
+    p.add_argument("--device", default=None,
+                   help="OpenCL device: 'P:D' index from `pvgcl devices`, 'gpu', 'cpu' or part "
+                        "of a device name")
+    p.set_defaults(func=metric_command)
+    return p

@@ -7,6 +7,7 @@
 //   step_tensor  column factors, summed into Jx, Jy per layer, and the colour
 //                structure tensor M = sum_i J_i^T J_i = [[a, b], [b, d]]
 //   tensor_eigen largest eigenvalue -> strength sqrt(lambda), edge orientation
+//                and the unit normal
 //   edge_nms     non-maximum suppression across the edge
 //   rank_drop    the DC-mask 5x5 "drop the bottom 20 %" window step
 //
@@ -33,15 +34,67 @@ inline int mirror(int i, const int n)
     return i < n ? i : period - 1 - i;
 }
 
+// PoCL's CPU libm calls (pow, cbrt, atan2, sin, cos) are scalar and cost
+// 30-120 ns each, more than everything else in these kernels together.  The
+// three functions needed here are computed with plain arithmetic instead,
+// which vectorises: Newton iterations from a bit-level first guess for the
+// roots, a polynomial for atan.  All agree with libm to ~1e-7 (relative for
+// the roots, absolute in radians for atan2).
+
+// t^(1/3) for t > 0: exponent/3 guess (~5 %), three Newton steps.
+inline float cbrt_pos(const float t)
+{
+    float c = as_float(as_int(t) / 3 + 709921077);
+    c = c - (c * c * c - t) / (3.0f * c * c);
+    c = c - (c * c * c - t) / (3.0f * c * c);
+    c = c - (c * c * c - t) / (3.0f * c * c);
+    return c;
+}
+
+// x^2.4 = x^2 · (x^2)^(1/5) for x in (0, 1]: fifth root by Newton.
+inline float pow_2_4(const float x)
+{
+    const float z = x * x;
+    float y = as_float(as_int(z) / 5 + 852282573);
+    for (int k = 0; k < 4; ++k) {
+        const float y2 = y * y;
+        y = 0.8f * y + 0.2f * z / (y2 * y2);
+    }
+    return z * y;
+}
+
+// atan2(y, x) in [-pi, pi]: octant reduction and an odd polynomial of
+// degree 17 (max error 6e-9 on [0, 1] before float rounding).
+inline float atan2_fast(const float y, const float x)
+{
+    const float ax = fabs(x), ay = fabs(y);
+    const float hi = fmax(ax, ay), lo = fmin(ax, ay);
+    const float t = hi > 0.0f ? lo / hi : 0.0f;
+    const float z = t * t;
+    float p = 0.0024567030f;
+    p = p * z - 0.014401278f;
+    p = p * z + 0.039781112f;
+    p = p * z - 0.072348498f;
+    p = p * z + 0.10498944f;
+    p = p * z - 0.14161229f;
+    p = p * z + 0.19985907f;
+    p = p * z - 0.33332598f;
+    p = p * z + 0.99999988f;
+    float a = p * t;
+    if (ay > ax) a = 1.5707963268f - a;
+    if (x < 0.0f) a = 3.1415926536f - a;
+    return y < 0.0f ? -a : a;
+}
+
 inline float lab_f(const float t)
 {
     // CIE f(t): cube root above (6/29)^3, linear below.
-    return t > 0.008856452f ? cbrt(t) : t * 7.787037f + 0.137931034f;
+    return t > 0.008856452f ? cbrt_pos(t) : t * 7.787037f + 0.137931034f;
 }
 
 inline float srgb_to_linear(const float c)
 {
-    return c <= 0.04045f ? c / 12.92f : pow((c + 0.055f) / 1.055f, 2.4f);
+    return c <= 0.04045f ? c / 12.92f : pow_2_4((c + 0.055f) / 1.055f);
 }
 
 // rgb: H×W×3 interleaved in [0, 1]; each channel is first min-max normalised
@@ -137,8 +190,11 @@ __kernel void step_tensor(__global const float *rows, __constant float *factors,
 // (cos, sin) in (x, y) image coordinates, in [0, pi).  The tangent is the
 // eigenvector of the small eigenvalue; the formula 0.5·atan2(2b, a - d) for the
 // normal is the doc's atan2(-b, lambda - a) but stays defined when b = 0.
+// normal: two planes (nx, ny) = (sin theta, -cos theta), the unit normal the
+// NMS walks along, from the half-angle formulas (no trigonometric calls).
 __kernel void tensor_eigen(__global const float *tensor, __global float *strength,
-                           __global float *orientation, const int width, const int height)
+                           __global float *orientation, __global float *normal,
+                           const int width, const int height)
 {
     const int x = get_global_id(0);
     const int y = get_global_id(1);
@@ -153,10 +209,21 @@ __kernel void tensor_eigen(__global const float *tensor, __global float *strengt
     const float lambda = half_trace + sqrt(fmax(half_trace * half_trace - det, 0.0f));
     strength[i] = sqrt(fmax(lambda, 0.0f));
     const float pi = 3.14159265358979f;
-    float theta = 0.5f * atan2(2.0f * b, a - d) + 0.5f * pi;
+    float theta = 0.5f * atan2_fast(2.0f * b, a - d) + 0.5f * pi;
     if (theta >= pi) theta -= pi;
     if (theta < 0.0f) theta += pi;
     orientation[i] = theta;
+    // theta = phi + pi/2 with phi = 0.5·atan2(2b, a - d) in [-pi/2, pi/2]:
+    // (sin theta, -cos theta) = (cos phi, sin phi), cos phi >= 0; phi = ±pi/2
+    // wraps to theta = 0, normal (0, -1).
+    const float r = sqrt(4.0f * b * b + (a - d) * (a - d));
+    const float c2 = r > 0.0f ? (a - d) / r : 1.0f;
+    float nx = sqrt(fmax(0.5f * (1.0f + c2), 0.0f));
+    float ny = sqrt(fmax(0.5f * (1.0f - c2), 0.0f));
+    if (b < 0.0f) ny = -ny;
+    if (nx == 0.0f) ny = -1.0f;
+    normal[i] = nx;
+    normal[plane + i] = ny;
 }
 
 inline float bilinear(__global const float *img, float fx, float fy,
@@ -179,7 +246,7 @@ inline float bilinear(__global const float *img, float fx, float fy,
 // the positive normal so a two-pixel plateau keeps exactly one pixel.
 // Pixels weaker than `floor` are zeroed without looking (hysteresis would
 // drop them anyway).
-__kernel void edge_nms(__global const float *strength, __global const float *orientation,
+__kernel void edge_nms(__global const float *strength, __global const float *normal,
                        __global float *out, const int width, const int height,
                        const int radius, const float floor)
 {
@@ -188,8 +255,7 @@ __kernel void edge_nms(__global const float *strength, __global const float *ori
     if (x >= width || y >= height) return;
     const size_t i = (size_t)y * width + x;
     const float s = strength[i];
-    const float theta = orientation[i];
-    const float nx = sin(theta), ny = -cos(theta);
+    const float nx = normal[i], ny = normal[(size_t)width * height + i];
     int keep = s > 0.0f && s >= floor;
     for (int r = 1; r <= radius && keep; ++r) {
         const float fwd = bilinear(strength, x + r * nx, y + r * ny, width, height);
@@ -211,6 +277,10 @@ __kernel void rank_drop(__global const float *src, __global float *dst,
     const int y = get_global_id(1);
     if (x >= width || y >= height) return;
     const float v = src[(size_t)y * width + x];
+    if (v == 0.0f) {  // zero either way; most of a thresholded map
+        dst[(size_t)y * width + x] = 0.0f;
+        return;
+    }
     int below = 0;
     for (int dy = -radius; dy <= radius; ++dy) {
         const int yy = mirror(y + dy, height);

@@ -153,7 +153,13 @@ def decompose(image) -> Decomposition:
     -------
     Decomposition
     """
-    rgb = read_image(image)
+    return _decompose_rgb(read_image(image), with_diffuse=True)
+
+
+def _decompose_rgb(rgb: np.ndarray, with_diffuse: bool) -> Decomposition:
+    """:func:`decompose` of a validated H×W×3 float32 image; ``diffuse`` is
+    None unless ``with_diffuse`` (the highlight and shadow images do not need
+    it, and it is a full-size pass of its own)."""
     height, width, _ = rgb.shape
     flat = rgb.reshape(-1, 3)
     r, g, b = flat[:, 0], flat[:, 1], flat[:, 2]
@@ -179,7 +185,7 @@ def decompose(image) -> Decomposition:
         specular[processed] = np.maximum(p_max - ratios[labels] * p_range, np.float32(0.0))
         labels_full[processed] = labels
     specular = specular.reshape(height, width)
-    diffuse = np.clip(rgb - specular[:, :, None], 0.0, 1.0)
+    diffuse = np.clip(rgb - specular[:, :, None], 0.0, 1.0) if with_diffuse else None
     return Decomposition(specular, diffuse, labels_full.reshape(height, width), ratios,
                          mean_min)
 
@@ -202,7 +208,7 @@ def highlights(image, ctx=None) -> np.ndarray:
         ``H×W`` float32 specular component ``S`` in [0, 1].
     """
     del ctx
-    return decompose(image).specular
+    return _decompose_rgb(read_image(image), with_diffuse=False).specular
 
 
 def shadows(image, ctx=None) -> np.ndarray:
@@ -214,7 +220,16 @@ def shadows(image, ctx=None) -> np.ndarray:
         ``H×W`` float32 in [0, 1]; large where the image is dark and
         achromatic relative to its material's colour.
     """
-    return highlights(1.0 - read_image(image), ctx)
+    del ctx
+    return _decompose_rgb(1.0 - read_image(image), with_diffuse=False).specular
+
+
+def highlights_and_shadows(image, ctx=None):
+    """``(highlights(image), shadows(image))``, validating the image once."""
+    del ctx
+    rgb = read_image(image)
+    return (_decompose_rgb(rgb, with_diffuse=False).specular,
+            _decompose_rgb(1.0 - rgb, with_diffuse=False).specular)
 
 
 def diffuse(image, ctx=None) -> np.ndarray:

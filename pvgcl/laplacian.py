@@ -54,9 +54,9 @@ def laplacian(u: np.ndarray, ctx=None) -> np.ndarray:
     if squeeze:
         u = u[..., None]
     h, w, c = u.shape
-    planar = ctx.to_device(np.moveaxis(u, 2, 0))
-    out = ctx.empty((c, h, w), np.float32)
-    ctx.kernel("laplacian", "laplacian5")(ctx.queue, (w, h, c), None, planar.data, out.data,
-                                           np.int32(w), np.int32(h))
-    result = np.moveaxis(out.get(), 0, 2)
-    return result[..., 0] if squeeze else np.ascontiguousarray(result)
+    src = ctx.to_device(u)
+    out = ctx.empty((h, w, c), np.float32)
+    ctx.kernel("laplacian", "laplacian5")(ctx.queue, (w * c, h), None, src.data, out.data,
+                                           np.int32(w), np.int32(h), np.int32(c))
+    result = out.get()
+    return result[..., 0] if squeeze else result

@@ -217,6 +217,103 @@ def _sample_polyline(pts: np.ndarray, colors: np.ndarray):
     return xy, rgb
 
 
+def _all_side_samples(curves, scale: float):
+    """:func:`_curve_side_samples` of all curves at once, concatenated in the
+    same order (curve by curve, left side then right), with the same values:
+    every step is elementwise or a per-curve gather, so batching changes no
+    bit.  None when no curve has two distinct vertices."""
+    curves = list(curves)
+    if not curves:
+        return None
+    counts = np.fromiter((len(c.points) for c in curves), np.int64, len(curves))
+    pts = to_render_coords(np.vstack([c.points for c in curves]), scale)
+    left = np.vstack([c.left for c in curves])
+    right = np.vstack([c.right for c in curves])
+    cid = np.repeat(np.arange(len(curves)), counts)
+    first = np.zeros(len(pts), bool)
+    first[np.cumsum(counts) - counts] = True
+    # drop repeated consecutive vertices (the first of each curve stays)
+    keep = first.copy()
+    keep[1:] |= np.any(np.diff(pts, axis=0) != 0, axis=1)
+    pts, left, right, cid = pts[keep], left[keep], right[keep], cid[keep]
+    n = np.bincount(cid, minlength=len(curves))
+    good = n >= 2
+    sel = good[cid]
+    pts, left, right, cid = pts[sel], left[sel], right[sel], cid[sel]
+    n = n[good]
+    if len(n) == 0:
+        return None
+    cid = np.repeat(np.arange(len(n)), n)          # renumbered: curves with ≥ 2 vertices
+    end = np.cumsum(n)
+    start = end - n
+    a, b = pts[start], pts[end - 1]
+    near = np.all(np.abs(a - b) <= 1e-8 + 1e-5 * np.abs(b), axis=1)   # np.allclose
+    model_closed = np.array([c.closed for c, g in zip(curves, good) if g], bool)
+    closed = model_closed & (n > 2) & near
+    # a closed curve's last vertex (and colours) become copies of its first
+    last = end[closed] - 1
+    pts[last], left[last], right[last] = pts[start[closed]], left[start[closed]], right[start[closed]]
+    # mitred normals per vertex (as _side_normals): closed curves use their
+    # vertices without the repeated last one and repeat normal 0 there
+    idx = np.arange(len(pts))
+    local = idx - start[cid]
+    m = n - closed                                 # vertices entering the normals
+    is_last = local == m[cid] - 1                  # last vertex entering the normals
+    seg = pts[np.minimum(idx + 1, len(pts) - 1)] - pts
+    seg /= np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
+    seg_n = np.stack([seg[:, 1], -seg[:, 0]], axis=1)  # valid where local < m − 1
+    c_closed = closed[cid]
+    first_seg = start[cid]
+    last_seg = start[cid] + m[cid] - 2
+    before = seg_n[np.where(local >= 1, idx - 1, np.where(c_closed, last_seg, first_seg))]
+    after = seg_n[np.where(is_last | (local >= m[cid]), np.where(c_closed, first_seg, last_seg),
+                           idx)]
+    bisector = before + after
+    length = np.hypot(bisector[:, 0], bisector[:, 1])
+    flat = length < 1e-9
+    bisector[flat] = before[flat]
+    length[flat] = 1.0
+    bisector /= length[:, None]
+    cos_half = np.abs(np.sum(bisector * after, axis=1))
+    normals = bisector / np.maximum(cos_half, 1.0 / MAX_MITER)[:, None]
+    normals[last] = normals[start[closed]]
+    # both sides of every curve as polylines, interleaved curve by curve
+    side_pts = np.stack([pts + SIDE_OFFSET * normals, pts + -1.0 * SIDE_OFFSET * normals])
+    side_rgb = np.stack([left, right])
+    poly_start = np.repeat(start, 2)              # per polyline (curve j: 2j left, 2j+1 right)
+    poly_n = np.repeat(n, 2)
+    poly_side = np.tile([0, 1], len(n))
+    order = (poly_side.repeat(poly_n) * len(pts)
+             + np.repeat(poly_start, poly_n) + _ranges(poly_n))
+    vp = side_pts.reshape(-1, 2)[order]
+    vc = side_rgb.reshape(-1, 3)[order]
+    return _sample_polylines(vp, vc, poly_n)
+
+
+def _ranges(lengths: np.ndarray) -> np.ndarray:
+    """Concatenated ``arange(k)`` for each ``k`` of ``lengths``."""
+    total = int(lengths.sum())
+    return np.arange(total) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+
+
+def _sample_polylines(pts: np.ndarray, colors: np.ndarray, lengths: np.ndarray):
+    """:func:`_sample_polyline` of consecutive polylines (``lengths`` vertices
+    each) concatenated.  Each polyline's last vertex is a segment of length 0
+    to itself: one sample at t = 0, which is the vertex exactly."""
+    nxt = np.arange(1, len(pts) + 1)
+    nxt[np.cumsum(lengths) - 1] -= 1
+    a, b = pts, pts[nxt]
+    seg_len = np.hypot(*(b - a).T)
+    n = np.maximum(np.ceil(seg_len / SAMPLE_STEP).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(a)), n)
+    start = np.cumsum(n) - n
+    t = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
+    t = t[:, None]
+    xy = a[seg] * (1 - t) + b[seg] * t
+    rgb = colors[seg] * (1 - t) + colors[nxt][seg] * t
+    return xy, rgb
+
+
 def rasterize_base(pvg, scale: float = 1.0):
     """Dirichlet mask and values of the diffusion curves.
 
@@ -226,16 +323,11 @@ def rasterize_base(pvg, scale: float = 1.0):
     values : (H, W, 3) float32
     """
     h, w = scaled_shape(pvg, scale)
-    xs, cs = [], []
-    for curve in pvg.curves:
-        for xy, rgb in _curve_side_samples(curve, scale):
-            xs.append(xy)
-            cs.append(rgb)
+    samples = _all_side_samples(pvg.curves, scale)
     values = np.zeros((h, w, 3), dtype=np.float32)
-    if not xs:
+    if samples is None:
         return np.zeros((h, w), dtype=bool), values
-    xy = np.vstack(xs)
-    rgb = np.vstack(cs)
+    xy, rgb = samples
     col = np.rint(xy[:, 0]).astype(np.int64)
     row = np.rint(xy[:, 1]).astype(np.int64)
     inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
@@ -243,14 +335,17 @@ def rasterize_base(pvg, scale: float = 1.0):
     rgb = rgb[inside]
     # A pixel hit by several samples of the same side just repeats that
     # side's colour; the mean also resolves (rare) claims by different sides.
-    count = np.bincount(index, minlength=h * w)
-    hit = count > 0
-    mask = hit.reshape(h, w)
-    flat = values.reshape(h * w, 3)
+    # Sums over the hit pixels only (numbered by np.unique; bincount adds
+    # each pixel's samples in input order, as over the whole grid).
+    pixels, slot = np.unique(index, return_inverse=True)
+    count = np.bincount(slot, minlength=len(pixels))
+    mask = np.zeros(h * w, dtype=bool)
+    mask[pixels] = True
+    mean = np.empty((len(pixels), 3))
     for ch in range(3):
-        total = np.bincount(index, weights=rgb[:, ch], minlength=h * w)
-        flat[hit, ch] = total[hit] / count[hit]
-    return mask, values
+        mean[:, ch] = np.bincount(slot, weights=rgb[:, ch], minlength=len(pixels)) / count
+    values.reshape(h * w, 3)[pixels] = mean
+    return mask.reshape(h, w), values
 
 
 # ------------------------------------------------------------------- middle

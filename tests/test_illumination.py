@@ -135,3 +135,11 @@ def test_median_bad_arguments():
         median_filter(np.full((8, 8), np.nan, np.float32), 1)
     with pytest.raises(InputError, match="non-empty H×W or H×W×C real array"):
         median_filter(np.zeros((2, 8, 8, 3), np.float32), 1)
+
+
+def test_highlights_and_shadows_together_match_the_separate_calls():
+    from pvgcl.illumination import highlights, highlights_and_shadows, shadows
+    rng = np.random.default_rng(5)
+    img = rng.random((40, 50, 3)).astype(np.float32)
+    h, s = highlights_and_shadows(img)
+    assert np.array_equal(h, highlights(img)) and np.array_equal(s, shadows(img))

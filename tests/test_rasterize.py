@@ -172,3 +172,40 @@ def test_field_boundaries_offset_the_curve_values_when_rendered():
     pvg.fields["fine"].enabled = False
     assert np.allclose(rasterize(pvg, scale=2.0).values[rasterize(pvg, scale=2.0).mask],
                        rasterize(pvg, "base", scale=2.0).values[rasterize(pvg, "base", scale=2.0).mask] + 0.1)
+
+
+def _per_curve_base(pvg, scale):
+    """rasterize_base as one loop per curve (the batched version must match it bit for bit)."""
+    from pvgcl.rasterize import _curve_side_samples, scaled_shape
+    h, w = scaled_shape(pvg, scale)
+    samples = [s for c in pvg.curves for s in _curve_side_samples(c, scale)]
+    values = np.zeros((h, w, 3), np.float32)
+    if not samples:
+        return np.zeros((h, w), bool), values
+    xy = np.vstack([s[0] for s in samples])
+    rgb = np.vstack([s[1] for s in samples])
+    col, row = np.rint(xy[:, 0]).astype(np.int64), np.rint(xy[:, 1]).astype(np.int64)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    index, rgb = row[inside] * w + col[inside], rgb[inside]
+    count = np.bincount(index, minlength=h * w)
+    hit = count > 0
+    flat = values.reshape(-1, 3)
+    for ch in range(3):
+        flat[hit, ch] = np.bincount(index, weights=rgb[:, ch], minlength=h * w)[hit] / count[hit]
+    return hit.reshape(h, w), values
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.0, 0.5])
+def test_batched_base_matches_the_per_curve_rasterization(scale):
+    rng = np.random.default_rng(3)
+    pvg = HierarchicalPVG(width=80, height=60)
+    for _ in range(12):
+        pts = rng.uniform(-5, 85, (int(rng.integers(2, 9)), 2))
+        if rng.random() < 0.3:
+            pts[1] = pts[0]                      # repeated vertex
+        if rng.random() < 0.4 and len(pts) > 2:
+            pts = np.vstack([pts, pts[:1]])      # closed
+        pvg.add_curve(pts, left=rng.uniform(0, 1, (len(pts), 3)), right=rng.uniform(0, 1, 3))
+    mask, values = rasterize_base(pvg, scale)
+    ref_mask, ref_values = _per_curve_base(pvg, scale)
+    assert np.array_equal(mask, ref_mask) and np.array_equal(values, ref_values)

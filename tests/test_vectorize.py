@@ -144,6 +144,12 @@ def test_end_to_end_astronaut(astronaut):
     # Unedited, all levels render what base + top does (regions compensated).
     assert np.abs(_solve(pvg, "all") - base_top).max() <= EXACT
     assert set(vec.buffers) == {"base", "top"}
+    # uploaded on first lookup, with the run's arrays (planar C×H×W)
+    base, top = vec.buffers["base"], vec.buffers["top"]
+    assert np.array_equal(base["mask"].get(), inter.dirichlet.astype(np.uint8))
+    assert np.array_equal(base["values"].get(), np.moveaxis(inter.values, 2, 0))
+    assert np.array_equal(top["residual"].get(), np.moveaxis(inter.fields.residual, 2, 0))
+    assert set(top) == {"fine", "residual"}
 
 
 @needs_pipeline

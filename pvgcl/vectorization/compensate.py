@@ -17,6 +17,7 @@ tint the highlights.  ε is not constrained; with no highlights at all
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -37,14 +38,31 @@ def fit_highlight_strength(image, retouched, highlight) -> float:
     -------
     float
     """
-    image, retouched, h = _inputs(image, retouched, highlight)
-    h = h.astype(np.float64)
-    h2 = h * h
-    denominator = float(np.sum(h2 * h2)) * (3 if h.shape[2] == 1 else 1)
+    return _strength(*_inputs(image, retouched, highlight))
+
+
+def _strength(image, retouched, h) -> float:
+    """ε of validated float32 inputs (``h`` is H×W×1 or H×W×3).
+
+    The per-pixel products stay float32 (they are exact to float32 rounding);
+    the two sums over all pixels are float64 dot products.  With an
+    achromatic ``h`` the channels are summed first: ``Σ_c D_c·h³``.
+    """
+    if h.shape[2] == 1:
+        hp = h[:, :, 0]
+        h2 = (hp * hp).ravel()
+        denominator = 3.0 * float(np.dot(h2.astype(np.float64), h2))
+        if denominator == 0.0:
+            return 0.0
+        residual = cv2.transform(image - retouched, np.ones((1, 3), np.float32))
+        numerator = float(np.dot((h2 * hp.ravel()).astype(np.float64), residual.ravel()))
+        return numerator / denominator
+    h2 = (h * h).ravel()
+    denominator = float(np.dot(h2.astype(np.float64), h2))
     if denominator == 0.0:
         return 0.0
-    residual = image.astype(np.float64) - retouched
-    numerator = float(np.sum(residual * (h2 * h)))
+    residual = (image - retouched).ravel()
+    numerator = float(np.dot((h2 * h.ravel()).astype(np.float64), residual))
     return numerator / denominator
 
 
@@ -73,10 +91,11 @@ def highlight_compensated(image, retouched, highlight):
     InputError
         If the shapes disagree or an input is not a valid image.
     """
-    eps = fit_highlight_strength(image, retouched, highlight)
-    _, retouched, h = _inputs(image, retouched, highlight)
-    out = retouched + np.float32(eps) * h
-    return np.clip(out, 0.0, 1.0).astype(np.float32, copy=False), eps
+    image, retouched, h = _inputs(image, retouched, highlight)
+    eps = _strength(image, retouched, h)
+    out = np.multiply(h, np.float32(eps))
+    out = np.add(retouched, out)
+    return np.clip(out, 0.0, 1.0, out=out), eps
 
 
 def _inputs(image, retouched, highlight):

@@ -21,6 +21,7 @@ a curve is along ``(dy, −dx)`` walking from its first vertex to its last.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -311,18 +312,41 @@ def trace_chains(mask):
     for s in range(m):
         if not visited[s]:
             pieces.append(follow(s))
-    rows, cols = ys - 1, xs - 1
     jpad = np.pad(junction, 1)
+    # All pieces at once: one (row, col) array sliced per piece; loops are
+    # pieces of > 2 pixels whose ends touch; open pieces' ends take an
+    # adjacent junction pixel (4-neighbours first), as _attach_junctions.
+    lengths = np.fromiter((len(piece) for piece in pieces), np.int64, len(pieces))
+    flat = np.fromiter(itertools.chain.from_iterable(pieces), np.int64, int(lengths.sum()))
+    rc_all = np.stack([ys[flat] - 1, xs[flat] - 1], axis=1)
+    ends = np.cumsum(lengths)
+    starts = ends - lengths
+    head, tail = rc_all[starts], rc_all[ends - 1]
+    closed = (lengths > 2) & (np.abs(head - tail).max(axis=1) <= 1)
+    hits = []
+    for end in (head, tail):
+        found = np.zeros(len(end), bool)
+        hit = np.zeros_like(end)
+        for k in (0, 2, 4, 6, 1, 3, 5, 7):
+            dy, dx = OFFSETS[k]
+            new = ~found & jpad[end[:, 0] + 1 + dy, end[:, 1] + 1 + dx]
+            hit[new] = end[new] + (dy, dx)
+            found |= new
+        hits.append((found & ~closed, hit))
+    (h_found, h_hit), (t_found, t_hit) = hits
     chains = []
-    for piece in pieces:
-        rc = np.stack([rows[piece], cols[piece]], axis=1)
-        closed = False
-        if len(rc) > 2:
-            d = np.abs(rc[0] - rc[-1])
-            closed = bool(d.max() <= 1)
-        if not closed:
-            rc = _attach_junctions(rc, jpad)
-        chains.append((rc, closed))
+    for p_i in range(len(pieces)):
+        rc = rc_all[starts[p_i]:ends[p_i]]
+        if h_found[p_i] or t_found[p_i]:
+            parts = [rc]
+            if h_found[p_i]:
+                parts.insert(0, h_hit[p_i:p_i + 1])
+            if t_found[p_i]:
+                parts.append(t_hit[p_i:p_i + 1])
+            rc = np.vstack(parts)
+        else:
+            rc = rc.copy()
+        chains.append((rc, bool(closed[p_i])))
     return chains
 
 
@@ -390,6 +414,10 @@ def _simplify_core(p, c, tolerance, color_tolerance, forced):
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
     keep = np.zeros(n, bool)
     keep[forced] = True
+    # Only the segments split by the previous pass can split again (the
+    # others keep their end vertices, hence their errors): each pass looks at
+    # the vertices of those segments only, `idx`, which are whole segments in
+    # increasing order.
     idx = np.arange(n)
     while True:
         kept = np.nonzero(keep)[0]
@@ -399,25 +427,31 @@ def _simplify_core(p, c, tolerance, color_tolerance, forced):
         a, b = p[i], p[j]
         chord = b - a
         length = np.hypot(chord[:, 0], chord[:, 1])
-        rel = p - a
+        rel = p[idx] - a
         cross = np.abs(chord[:, 0] * rel[:, 1] - chord[:, 1] * rel[:, 0])
         err = np.where(length > 1e-9, cross / np.maximum(length, 1e-9),
                        np.hypot(rel[:, 0], rel[:, 1])) / tolerance
         if c is not None:
             span = arc[j] - arc[i]
-            t = np.where(span > 0, (arc - arc[i]) / np.where(span > 0, span, 1.0), 0.0)
+            t = np.where(span > 0, (arc[idx] - arc[i]) / np.where(span > 0, span, 1.0), 0.0)
             interp = c[i] + (c[j] - c[i]) * t[:, None]
-            err = np.maximum(err, np.abs(c - interp).max(axis=1) / color_tolerance)
-        err[keep] = 0.0
-        # worst vertex of each segment
-        order = np.lexsort((-err, seg))
-        first = np.ones(n, bool)
-        first[1:] = seg[order][1:] != seg[order][:-1]
-        worst = order[first]
-        split = worst[err[worst] > 1.0]
-        if len(split) == 0:
+            err = np.maximum(err, np.abs(c[idx] - interp).max(axis=1) / color_tolerance)
+        err[keep[idx]] = 0.0
+        # worst vertex of each segment (the first one on ties): seg is
+        # sorted, so each segment's maximum is one reduceat away.
+        run = np.ones(len(idx), bool)
+        run[1:] = seg[1:] != seg[:-1]
+        run_start = np.flatnonzero(run)
+        seg_max = np.repeat(np.maximum.reduceat(err, run_start),
+                            np.diff(np.append(run_start, len(idx))))
+        cand = np.flatnonzero((err > 1.0) & (err == seg_max))
+        if len(cand) == 0:
             return kept
-        keep[split] = True
+        cseg = seg[cand]
+        first = np.ones(len(cand), bool)
+        first[1:] = cseg[1:] != cseg[:-1]
+        keep[idx[cand[first]]] = True
+        idx = idx[np.isin(seg, cseg[first])]
 
 
 def _simplify_batch(items, tolerance, color_tolerance):
@@ -487,6 +521,74 @@ def _tangents(points: np.ndarray, closed: bool) -> np.ndarray:
     return t / norm[:, None]
 
 
+def _batch_normals(cores, closed_flags) -> np.ndarray:
+    """Left normals ``(dy, −dx)`` of :func:`_tangents` for many polylines at
+    once, concatenated in order."""
+    lengths = np.fromiter((len(c) for c in cores), np.int64, len(cores))
+    allp = np.vstack(cores)
+    starts = np.cumsum(lengths) - lengths
+    cid = np.repeat(np.arange(len(cores)), lengths)
+    n = lengths[cid]
+    i = np.arange(len(allp)) - starts[cid]
+    closed = np.asarray(closed_flags, bool)[cid]
+    k = TANGENT_SPAN
+    fwd = np.where(closed, (i + k) % n, np.minimum(i + k, n - 1))
+    bwd = np.where(closed, (i - k) % n, np.maximum(i - k, 0))
+    t = allp[starts[cid] + fwd] - allp[starts[cid] + bwd]
+    norm = np.hypot(t[:, 0], t[:, 1])
+    bad = norm < 1e-9
+    if bad.any():  # degenerate (two-point) chains: fall back to the chord
+        for j in np.unique(cid[bad]):
+            core = cores[j]
+            chord = core[-1] - core[0]
+            sel = bad & (cid == j)
+            t[sel] = chord if np.hypot(*chord) > 0 else (1.0, 0.0)
+        norm = np.hypot(t[:, 0], t[:, 1])
+    t /= norm[:, None]
+    return np.stack([t[:, 1], -t[:, 0]], axis=1)
+
+
+def _window_index(lengths, closed_flags, window: int) -> np.ndarray:
+    """(M, window) indices into the concatenated curves of the centred window
+    of every point: wrapped on closed curves, clamped ("nearest") on open ones."""
+    lengths = np.asarray(lengths, np.int64)
+    starts = np.cumsum(lengths) - lengths
+    cid = np.repeat(np.arange(len(lengths)), lengths)
+    n = lengths[cid][:, None]
+    i = (np.arange(int(lengths.sum())) - starts[cid])[:, None]
+    off = np.arange(window) - window // 2
+    j = i + off[None, :]
+    closed = np.asarray(closed_flags, bool)[cid][:, None]
+    j = np.where(closed, j % n, np.clip(j, 0, n - 1))
+    return starts[cid][:, None] + j
+
+
+def _filter_along_batch(values: np.ndarray, lengths, closed_flags) -> np.ndarray:
+    """:func:`_filter_along` of many curves concatenated in ``values``.
+
+    Curves of at least COLOR_MEDIAN_WINDOW points (nearly all) are filtered
+    together with gathered windows (the same median and mean values as the
+    scipy filters); shorter ones, whose windows shrink, one by one.
+    """
+    lengths = np.asarray(lengths, np.int64)
+    closed_flags = np.asarray(closed_flags, bool)
+    out = np.empty_like(values)
+    starts = np.cumsum(lengths) - lengths
+    big = lengths >= max(COLOR_MEDIAN_WINDOW, COLOR_MEAN_WINDOW)
+    for j in np.flatnonzero(~big):
+        a, b = starts[j], starts[j] + lengths[j]
+        out[a:b] = _filter_along(values[a:b], bool(closed_flags[j]))
+    if big.any():
+        sel = np.concatenate([np.arange(starts[j], starts[j] + lengths[j])
+                              for j in np.flatnonzero(big)])
+        v = values[sel]
+        lb, cb = lengths[big], closed_flags[big]
+        windows = np.sort(v[_window_index(lb, cb, COLOR_MEDIAN_WINDOW)], axis=1)
+        med = windows[:, COLOR_MEDIAN_WINDOW // 2]
+        out[sel] = med[_window_index(lb, cb, COLOR_MEAN_WINDOW)].mean(axis=1)
+    return out
+
+
 def _sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """Bilinear samples of an H×W(×C) float32 image at (M, 2) points (x, y)."""
     m = len(xy)
@@ -509,8 +611,11 @@ def gradient_magnitude(image) -> np.ndarray:
     img = np.ascontiguousarray(image, dtype=np.float32)
     gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT)
     gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT)
-    g = gx * gx + gy * gy
-    return np.sqrt(g.sum(axis=2) if g.ndim == 3 else g)
+    g = cv2.multiply(gx, gx)
+    g = cv2.add(g, cv2.multiply(gy, gy))
+    if g.ndim == 3:
+        g = cv2.transform(g, np.ones((1, g.shape[2]), np.float32))
+    return cv2.sqrt(g)
 
 
 def _filter_along(values: np.ndarray, closed: bool) -> np.ndarray:
@@ -584,13 +689,12 @@ def _core(pts: np.ndarray, closed: bool) -> np.ndarray:
 
 def _side_colors_batch(img, gradient, curves, reach, gradient_scale):
     """:func:`side_colors` of many curves with one sampling call per side."""
+    if not curves:
+        return []
     offsets = np.arange(SIDE_NEAREST, reach + 1e-9, SIDE_STEP)
     cores = [_core(p, c) for p, c in curves]
-    normals = []
-    for core, (_, closed) in zip(cores, curves):
-        tangent = _tangents(core, closed)
-        normals.append(np.stack([tangent[:, 1], -tangent[:, 0]], axis=1))  # (dy, −dx)
-    allp, alln = np.vstack(cores), np.vstack(normals)
+    flags = [c for _, c in curves]
+    allp, alln = np.vstack(cores), _batch_normals(cores, flags)   # normals (dy, −dx)
     m = len(allp)
     penalty = SIDE_DISTANCE_PENALTY * (gradient_scale + 1e-4) * offsets[None, :]
     sides = []
@@ -599,17 +703,16 @@ def _side_colors_batch(img, gradient, curves, reach, gradient_scale):
         g = _sample(gradient, probes.reshape(-1, 2)).reshape(m, len(offsets))
         best = np.argmin(g + penalty, axis=1)
         sides.append(_sample(img, probes[np.arange(m), best]).astype(np.float64))
+    lengths = [len(core) for core in cores]
+    both = np.clip(_filter_along_batch(np.hstack(sides), lengths, flags), 0.0, 1.0)
     out = []
     start = 0
     for core, (pts, closed) in zip(cores, curves):
         stop = start + len(core)
-        pair = []
-        for colors in sides:
-            c = np.clip(_filter_along(colors[start:stop], closed), 0.0, 1.0)
-            if len(core) < len(pts):
-                c = np.vstack([c, c[:1]])
-            pair.append(c)
-        out.append(tuple(pair))
+        c = both[start:stop]
+        if len(core) < len(pts):
+            c = np.vstack([c, c[:1]])
+        out.append((c[:, :3], c[:, 3:]))
         start = stop
     return out
 
@@ -695,37 +798,46 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
     strength = np.asarray(edges.strength, np.float32)
 
     # 1. chains → pieces of uniform mask membership
-    pieces = []
+    # (each piece's length is computed once, by chain_length, and reused)
+    pieces, piece_length = [], []
     for rc, closed in trace_chains(edges.thin):
         xy = rc[:, ::-1].astype(np.float64)
-        if chain_length(xy, closed) < min_length:
+        length = chain_length(xy, closed)
+        if length < min_length:
             continue
         flags = (near_mask[rc[:, 0], rc[:, 1]] if near_mask is not None
                  else np.ones(len(rc), bool))
         s = strength[rc[:, 0], rc[:, 1]]
-        runs = _runs(flags, MASK_MIN_RUN, closed)
+        if flags.all() or not flags.any():   # one run (what _runs returns)
+            runs = [(0, len(flags), bool(flags[0]))]
+        else:
+            runs = _runs(flags, MASK_MIN_RUN, closed)
         if len(runs) == 1:
             pieces.append((xy, closed, runs[0][2], float(s.mean())))
+            piece_length.append(length)
             continue
         n = len(xy)
         for a, b, inside in runs:
             idx = np.arange(a, b + 1) % n if closed else np.arange(a, min(b + 1, n))
             part = xy[idx]
-            if chain_length(part) >= min_length:
+            length = chain_length(part)
+            if length >= min_length:
                 pieces.append((part, False, inside, float(s[idx].mean())))
+                piece_length.append(length)
 
     # 2. budget: the most salient first (strength, then length: short
     #    pieces are clutter more often than features)
     #    and the portrait before its background
     dense_all = [(np.vstack([xy, xy[:1]]) if closed else xy, closed) for xy, closed, _, _ in pieces]
     names_all = _curve_labels(lab, dense_all) if lab is not None else ["skin"] * len(pieces)
-    score = [_salience(p, min_length) * (PORTRAIT_BOOST if n != "background" else 1.0)
-             * (MASK_BOOST if p[2] else 1.0) for p, n in zip(pieces, names_all)]
+    score = [_salience(p, min_length, length) * (PORTRAIT_BOOST if n != "background" else 1.0)
+             * (MASK_BOOST if p[2] else 1.0)
+             for p, n, length in zip(pieces, names_all, piece_length)]
     budget = length_budget * h * w
     used = 0.0
     kept, names = [], []
     for i in np.argsort(-np.asarray(score), kind="stable"):
-        length = chain_length(pieces[i][0], pieces[i][1])
+        length = piece_length[i]
         if used + length > budget:
             continue
         used += length
@@ -746,9 +858,10 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
     return specs
 
 
-def _salience(piece, min_length) -> float:
+def _salience(piece, min_length, length=None) -> float:
     xy, closed, _, strength = piece
-    length = chain_length(xy, closed)
+    if length is None:
+        length = chain_length(xy, closed)
     return math.sqrt(strength) * math.sqrt(min(1.0, length / (SALIENT_LENGTH * min_length)))
 
 
@@ -774,17 +887,22 @@ def _curve_labels(lab: np.ndarray, curves) -> list:
         _PAIR_NAME = (table, names)
     table, names = _PAIR_NAME
     h, w = lab.shape
+    if not curves:
+        return []
     cores = [_core(d, c) for d, c in curves]
-    ids = []
-    for core, (_, closed) in zip(cores, curves):
-        tangent = _tangents(core, closed)
-        normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
-        side = []
-        for sign in (1.0, -1.0):
-            q = np.rint(core + sign * LABEL_OFFSET * normal).astype(np.int64)
-            side.append(np.clip(lab[np.clip(q[:, 1], 0, h - 1), np.clip(q[:, 0], 0, w - 1)], 0, 31))
-        ids.append(table[side[0], side[1]])
-    return [names[int(np.argmax(np.bincount(i, minlength=len(names))))] for i in ids]
+    allp = np.vstack(cores)
+    normal = _batch_normals(cores, [c for _, c in curves])
+    side = []
+    for sign in (1.0, -1.0):
+        q = np.rint(allp + sign * LABEL_OFFSET * normal).astype(np.int64)
+        side.append(np.clip(lab[np.clip(q[:, 1], 0, h - 1), np.clip(q[:, 0], 0, w - 1)], 0, 31))
+    ids = table[side[0], side[1]]
+    # votes per (curve, name); the most frequent name, the first on ties
+    lengths = np.fromiter((len(c) for c in cores), np.int64, len(cores))
+    cid = np.repeat(np.arange(len(cores)), lengths)
+    votes = np.bincount(cid * len(names) + ids, minlength=len(cores) * len(names))
+    best = np.argmax(votes.reshape(len(cores), len(names)), axis=1)
+    return [names[int(i)] for i in best]
 
 
 def add_curves(pvg, specs):

@@ -220,8 +220,9 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
     t_dev = ctx.to_device(np.ascontiguousarray(tensor, dtype=np.float32))
     strength = ctx.empty((h, w), np.float32)
     orientation = ctx.empty((h, w), np.float32)
+    normal = ctx.empty((2, h, w), np.float32)
     ctx.kernel("edges", "tensor_eigen", opts)(
-        ctx.queue, (w, h), None, t_dev.data, strength.data, orientation.data,
+        ctx.queue, (w, h), None, t_dev.data, strength.data, orientation.data, normal.data,
         np.int32(w), np.int32(h))
     s = strength.get()
     lo, hi = float(s.min()), float(s.max())
@@ -232,7 +233,7 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
                        window_radius(h, w))
     ridge = ctx.empty((h, w), np.float32)
     ctx.kernel("edges", "edge_nms", opts)(
-        ctx.queue, (w, h), None, strength.data, orientation.data, ridge.data,
+        ctx.queue, (w, h), None, strength.data, normal.data, ridge.data,
         np.int32(w), np.int32(h), np.int32(NMS_RADIUS), np.float32(lo + low * span))
     s = (s - lo) / span
     nms = ridge.get()

@@ -1,8 +1,9 @@
 """Stage 6: the top-level fields, fine details (fPR) and residuals (rPR).
 
 The paper (§5.2) defines ``rPR = ΔI_rh`` and ``fPR = ΔI − rPR`` with Δ the
-renderer's 5-point Neumann operator (:func:`pvgcl.laplacian.laplacian`,
-OpenCL).  Those Laplacians fix every pixel *off* the diffusion curves; the
+renderer's 5-point Neumann operator (:func:`pvgcl.laplacian.laplacian`, the
+OpenCL kernel of ``kernels/laplacian.cl``).  Those Laplacians fix every pixel
+*off* the diffusion curves; the
 curve pixels are Dirichlet with the curves' smooth boundary colours
 ``values``, which differ from the photo there.  So each field also carries
 colour offsets for the curve pixels (:attr:`pvgcl.model.Field.boundary`)::
@@ -104,6 +105,7 @@ def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:
     # One device pass over all six planes.
     lap = laplacian(np.concatenate([image, image_rh], axis=2), ctx)
     residual = np.ascontiguousarray(lap[:, :, 3:])
-    fine = np.ascontiguousarray(lap[:, :, :3] - residual)
-    return TopFields(fine=fine, fine_boundary=image - image_rh, residual=residual,
-                     residual_boundary=nearest_fill(image_rh - np.asarray(values, np.float32), m))
+    fine = cv2.subtract(lap[:, :, :3], residual)
+    return TopFields(fine=fine, fine_boundary=cv2.subtract(image, image_rh), residual=residual,
+                     residual_boundary=nearest_fill(
+                         cv2.subtract(image_rh, np.asarray(values, np.float32)), m))

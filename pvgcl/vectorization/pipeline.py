@@ -40,6 +40,7 @@ render or post-process on the device.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,6 +62,35 @@ def _preprocessing():
     """The retouch and compensation stages (the one place that imports them)."""
     from . import compensate, retouch
     return retouch, compensate
+
+
+class _DeviceLevel(Mapping):
+    """One level of :attr:`Vectorizer.buffers`: name → ``pyopencl.array.Array``.
+
+    Each buffer is uploaded the first time it is looked up (then kept), so a
+    run whose caller never touches the buffers spends nothing on them.
+    """
+
+    def __init__(self, ctx, sources: dict):
+        self._ctx = ctx
+        self._sources = dict(sources)   # name -> callable returning the host array
+        self._arrays: dict = {}
+
+    def __getitem__(self, name):
+        arr = self._arrays.get(name)
+        if arr is None:
+            arr = self._ctx.to_device(self._sources[name]())
+            self._arrays[name] = arr
+        return arr
+
+    def __iter__(self):
+        return iter(self._sources)
+
+    def __len__(self):
+        return len(self._sources)
+
+    def __repr__(self):
+        return f"{type(self).__name__}({sorted(self._sources)})"
 
 
 @dataclass
@@ -127,7 +157,8 @@ class Vectorizer:
     buffers : dict
         Device buffers of the last run by level: ``{"base": {"mask",
         "values"}, "top": {"fine", "residual"}}`` (``pyopencl.array.Array``,
-        planar ``C×H×W`` float32; the mask is ``H×W`` uint8).
+        planar ``C×H×W`` float32; the mask is ``H×W`` uint8).  Each level is
+        a read-only mapping; a buffer is uploaded on its first lookup.
 
     Examples
     --------
@@ -210,7 +241,7 @@ class Vectorizer:
         img, ret, labels = self._stage("read", read_inputs)
         inter.image = img
         # The later stages load only once the inputs are known to be good.
-        from ..illumination import highlights, shadows
+        from ..illumination import highlights_and_shadows
         from . import curves as curves_mod
         from . import dcmask, edges as edges_mod
         retouch, compensate = _preprocessing()
@@ -222,12 +253,11 @@ class Vectorizer:
         inter.labels = labels = np.asarray(labels)
         inter.skin = skin = self._stage("skin", retouch.skin_mask, img, labels)
 
-        def illumination():
-            return highlights(img, ctx), shadows(img, ctx)
-
-        inter.highlight, inter.shadow = self._stage("illumination", illumination)
+        inter.highlight, inter.shadow = self._stage("illumination", highlights_and_shadows,
+                                                    img, ctx)
         if ret is None:
-            ret = self._stage("retouch", retouch.auto_retouch, img, skin_mask=skin, ctx=ctx)
+            ret = self._stage("retouch", retouch.auto_retouch, img, skin_mask=skin, ctx=ctx,
+                              highlight=inter.highlight)
         else:
             self.timings["retouch"] = 0.0
         inter.retouched = ret
@@ -254,10 +284,10 @@ class Vectorizer:
         def rasterize():
             from ..rasterize import rasterize_base
             mask, values = rasterize_base(pvg)
-            self.buffers["base"] = {
-                "mask": ctx.to_device(mask.astype(np.uint8)),
-                "values": ctx.to_device(np.moveaxis(values, 2, 0)),
-            }
+            self.buffers["base"] = _DeviceLevel(ctx, {
+                "mask": lambda: mask.astype(np.uint8),
+                "values": lambda: np.moveaxis(values, 2, 0),
+            })
             return mask, values
 
         inter.dirichlet, inter.values = self._stage("rasterize", rasterize)
@@ -274,8 +304,10 @@ class Vectorizer:
         def fields():
             top = top_fields(img, inter.image_rh, inter.dirichlet, inter.values, ctx)
             top.add_to(pvg)
-            self.buffers["top"] = {"fine": ctx.to_device(np.moveaxis(top.fine, 2, 0)),
-                                   "residual": ctx.to_device(np.moveaxis(top.residual, 2, 0))}
+            self.buffers["top"] = _DeviceLevel(ctx, {
+                "fine": lambda: np.moveaxis(top.fine, 2, 0),
+                "residual": lambda: np.moveaxis(top.residual, 2, 0),
+            })
             return top
 
         inter.fields = self._stage("fields", fields)

@@ -456,7 +456,7 @@ def _support(mask: np.ndarray, margin: int):
             slice(max(0, x - margin), min(width, x + w + margin)))
 
 
-def auto_retouch(image, skin_mask=None, ctx=None, parsing=None) -> np.ndarray:
+def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) -> np.ndarray:
     """Automatic skin retouch ``I_r`` of a portrait.
 
     Parameters
@@ -471,6 +471,9 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None) -> np.ndarray:
         :func:`pvgcl.illumination.highlights`).
     parsing : array_like or path, optional
         Face-parsing label map used when ``skin_mask`` is not given.
+    highlight : numpy.ndarray, optional
+        ``H×W`` :func:`pvgcl.illumination.highlights` of ``image`` when the
+        caller already has it (the pipeline does); computed when not given.
 
     Returns
     -------
@@ -497,7 +500,13 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None) -> np.ndarray:
     # all would grey the face.  Only its local excess over the broad level
     # (a normalised Gaussian average inside the skin) is glare.  The level
     # (already computed on a strongly reduced copy) uses the whole frame.
-    specular = highlights(rgb, ctx)
+    if highlight is None:
+        specular = highlights(rgb, ctx)
+    else:
+        specular = np.asarray(highlight, dtype=np.float32)
+        if specular.shape != rgb.shape[:2]:
+            raise InputError(f"highlight image has shape {specular.shape}; expected "
+                             f"{rgb.shape[:2]} (H×W)")
     sigma = SHINE_SCALE * unit
     level = _broad_blur(specular * mask, sigma) / np.maximum(_broad_blur(mask, sigma), 1e-4)
 

@@ -1,0 +1,217 @@
+"""Rendering a hierarchical PVG: rasterize, upload, solve on the OpenCL device.
+
+:func:`render` is the one-off call.  :class:`Renderer` is the interactive
+pipeline: it keeps, per render scale, a :class:`~pvgcl.solver.MultigridSolver`
+with the Dirichlet mask on the device, and per (levels, scale) the right-hand
+side on the device and the last solution, so that a render after an edit
+
+- re-rasterizes only the level whose change counter moved
+  (``pvg.version("base" | "middle" | "top")``): the base (mask and values)
+  per (base version, scale), the top-level Laplacian and curve-pixel offsets
+  per (top version, kinds, scale), the middle-level regions whenever the
+  middle or the top version moved (they are applied onto a copy of the cached
+  top Laplacian, which is cheap);
+- uploads only what changed (the mask, the Dirichlet values — which include
+  the rendered fields' offsets, so they change with the levels — or ``f``);
+- warm-starts the solver from the previous solution of the same levels and
+  scale.
+
+``Renderer.last_stats`` says what the last render did (see
+:meth:`Renderer.render`).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .device import get_context
+from .rasterize import (apply_middle, parse_levels, rasterize_base, scaled_shape, top_boundary,
+                        top_laplacian)
+from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
+
+#: Output range of a render.
+CLAMP = (0.0, 1.0)
+
+
+@dataclass
+class _Grid:
+    """Per render scale: the solver and which base it holds."""
+
+    solver: MultigridSolver
+    base_version: int = -1
+
+
+@dataclass
+class _System:
+    """Per (kinds, scale): right-hand side and solution on the device."""
+
+    f_key: tuple = None           # (top version, middle version) of f_dev
+    f_dev: object = None          # H*W*3 float32 device array
+    state: object = None          # padded planar solution (solver.new_state())
+    solved_for: tuple = None      # (values key, f_key) the state solves
+    image: np.ndarray = field(default=None, repr=False)
+
+
+class Renderer:
+    """Incremental renderer of one :class:`~pvgcl.model.HierarchicalPVG`.
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+    device : optional
+        Device specification (see :func:`pvgcl.device.get_context`).
+    tol, max_iter :
+        Solver stop criteria (see :meth:`MultigridSolver.solve`).
+
+    Attributes
+    ----------
+    last_stats : dict or None
+        After each :meth:`render`: ``iterations``, ``coarse_iterations`` (of a
+        nested-iteration cold start), ``vcycles``, ``converged``,
+        ``residual`` (error estimate), ``warm`` (warm-started), ``cached``
+        (nothing changed: the previous image was returned), ``uploaded``
+        (list among ``"mask"``, ``"values"``, ``"f"``), ``rasterized`` (list
+        among ``"base"``, ``"top"``, ``"middle"``), ``times`` (seconds per phase:
+        ``base``, ``top``, ``middle``, ``upload``, ``solve`` (includes the
+        download), ``total``).
+    """
+
+    def __init__(self, pvg, device=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):
+        self.pvg = pvg
+        self.ctx = get_context(device)
+        self.tol, self.max_iter = tol, max_iter
+        self._grids: dict = {}
+        self._tops: dict = {}
+        self._systems: dict = {}
+        self.last_stats = None
+
+    def render(self, levels=None, scale=1.0):
+        """Render the chosen levels.
+
+        Parameters
+        ----------
+        levels : None, str or iterable of str
+            See :func:`pvgcl.rasterize.parse_levels`; default all.
+        scale : float
+            Render size relative to the PVG grid.
+
+        Returns
+        -------
+        (H, W, 3) float32 ndarray in [0, 1]
+        """
+        t_start = time.perf_counter()
+        pvg = self.pvg
+        kinds = parse_levels(levels)
+        shape = scaled_shape(pvg, scale)
+        scale = float(scale)
+        times = dict.fromkeys(("base", "top", "middle", "upload", "solve"), 0.0)
+        uploaded, rasterized = [], []
+
+        grid = self._grids.get(scale)
+        if grid is None:
+            grid = self._grids[scale] = _Grid(MultigridSolver(self.ctx, shape))
+        solver = grid.solver
+        key = (kinds, scale)
+        vb, vt, vm = pvg.version("base"), pvg.version("top"), pvg.version("middle")
+        top = self._tops.get(key)
+        if top is None or top[0] != vt:
+            t = time.perf_counter()
+            top = self._tops[key] = (vt, top_laplacian(pvg, kinds, scale),
+                                     top_boundary(pvg, kinds, scale))
+            times["top"] = time.perf_counter() - t
+            rasterized.append("top")
+        _, top_f, offsets = top
+
+        # Dirichlet values: the curves' colours plus the rendered top-level
+        # fields' offsets on the curve pixels (see pvgcl.rasterize).
+        mask_changed = grid.base_version != vb
+        if mask_changed:
+            t = time.perf_counter()
+            grid.mask, grid.values = rasterize_base(pvg, scale)
+            grid.base_version = vb
+            times["base"] = time.perf_counter() - t
+            rasterized.append("base")
+        values_key = (vb, None if offsets is None else (vt, kinds))
+        if mask_changed or grid.values_key != values_key:
+            values = grid.values
+            if offsets is not None:
+                values = values.copy()
+                values[grid.mask] += offsets[grid.mask]
+            t = time.perf_counter()
+            if mask_changed:
+                solver.set_mask(grid.mask, values)
+                uploaded += ["mask", "values"]
+            else:
+                solver.set_values(values)
+                uploaded.append("values")
+            times["upload"] += time.perf_counter() - t
+            grid.values_key = values_key
+
+        system = self._systems.get(key)
+        if system is None:
+            system = self._systems[key] = _System()
+        if system.f_key != (vt, vm):
+            t = time.perf_counter()
+            f = apply_middle(top_f.copy(), pvg, kinds, scale)
+            times["middle"] = time.perf_counter() - t
+            rasterized.append("middle")
+            t = time.perf_counter()
+            flat = np.ascontiguousarray(f, dtype=np.float32).ravel()
+            if system.f_dev is None:
+                system.f_dev = self.ctx.to_device(flat)
+            else:
+                system.f_dev.set(flat, queue=self.ctx.queue)
+            times["upload"] += time.perf_counter() - t
+            system.f_key = (vt, vm)
+            uploaded.append("f")
+        stats = {"uploaded": uploaded, "rasterized": rasterized, "times": times,
+                 "shape": shape, "kinds": sorted(kinds)}
+        solved_for = (values_key, system.f_key)
+        if system.solved_for == solved_for and system.image is not None:
+            stats.update(iterations=0, coarse_iterations=0, vcycles=0, converged=True,
+                         residual=0.0, warm=True, cached=True)
+        else:
+            warm = system.state is not None
+            if not warm:
+                system.state = solver.new_state()
+            t = time.perf_counter()
+            # The half-resolution correction of a warm start pays after edits
+            # of f (a region's or field's change is mostly smooth), not after
+            # a curve edit, whose error sits at the curve (measured: 5-6 → 3-4
+            # iterations after adding a region, 5 → 5 after a colour change).
+            res = solver.solve(system.f_dev, x0=system.state if warm else None,
+                               out=system.state, tol=self.tol, max_iter=self.max_iter,
+                               clamp=CLAMP, warm_correction="base" not in rasterized)
+            times["solve"] = time.perf_counter() - t
+            system.image = res.u
+            system.solved_for = solved_for
+            stats.update(iterations=res.iterations, coarse_iterations=res.coarse_iterations,
+                         vcycles=res.vcycles,
+                         converged=res.converged, residual=res.residual, warm=warm,
+                         cached=False)
+        times["total"] = time.perf_counter() - t_start
+        self.last_stats = stats
+        return system.image.copy()
+
+
+def render(pvg, levels=None, scale=1.0, device=None):
+    """Render a PVG once.
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+    levels : None, str or iterable of str
+        See :func:`pvgcl.rasterize.parse_levels`; default all levels.
+    scale : float
+        Render size relative to the PVG grid.
+    device : optional
+        Device specification (see :func:`pvgcl.device.get_context`).
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray in [0, 1]
+        The solution of :func:`pvgcl.rasterize.rasterize`'s system, clamped.
+    """
+    return Renderer(pvg, device=device).render(levels=levels, scale=scale)

@@ -1,0 +1,637 @@
+"""Multigrid-preconditioned conjugate gradient on an OpenCL device.
+
+The host code here only allocates buffers, uploads, launches the kernels of
+``kernels/multigrid.cl`` and reads back a 16-byte control block after a
+batch of iterations; all arithmetic, the CG dot products and the
+convergence test run on the device.
+
+Method (see ``kernels/multigrid.cl`` for the layout):
+
+- unknowns: the free pixels, three channels solved together (planar float32,
+  channel slowest), each channel its own CG with its own scalars;
+- preconditioner: one symmetric V(1,1)-cycle: red-black Gauss-Seidel
+  (pre red→black, post black→red), residual restricted by ``P^T`` (the
+  transpose of cell-centred bilinear prolongation ``P``), 5-point operator
+  re-discretised on each level with the Neumann border, a coarse cell
+  Dirichlet if any child is, coarsest level (≤ ``COARSEST_SIDE``) relaxed
+  by a fixed number of symmetric sweeps in one work-group;
+- cold start (``x0=None``): nested iteration: the half-resolution problem
+  (level 1 of the hierarchy, Dirichlet cells carrying their Dirichlet
+  children's mean) is solved loosely by the same PCG from its pull-push
+  guess and prolongated; measured to save 2-3 finest-level iterations for
+  ~5 quarter-cost ones (pull-push alone saves ~1 over a zero guess);
+- warm start (``x0``): optionally corrected first by 2 half-resolution PCG
+  iterations on its restricted residual (a two-grid correction), which
+  after an edit of ``f`` (a region added) cuts 5-6 finest-level
+  iterations to 3-4 (more coarse iterations do not help: what is left is
+  the fine-scale error at the region's border); after a curve edit it does
+  not pay (the renderer then skips it);
+- stop: when the V-cycle's estimate of the remaining error,
+  ``max |M⁻¹ r|`` over pixels and channels, is ≤ ``tol``, or after
+  ``max_iter`` iterations.  The estimate is computed on the device with the
+  CG dot products.  The host enqueues as many iterations as the previous
+  solve of the same kind needed, reads the control block, then goes on one
+  iteration per read; iterations enqueued past convergence return at once.
+  Measured on curve systems (256²–1024², cold and warm), the true max
+  error is 1–4× the estimate in the range that matters (smooth error modes
+  are underestimated by the V-cycle), so the default ``tol = 0.1/255``
+  keeps the true error under the 0.5/255 target with a factor ≥ 1.25 to
+  spare.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..device import get_context
+from ..errors import InputError
+from .reference import ISLAND_PIN_VALUE, check_inputs, pin_islands
+
+try:
+    import pyopencl as cl
+    import pyopencl.array as cla
+except Exception:  # pragma: no cover - device.get_context reports it
+    cl = cla = None
+
+NCH = 3
+#: Coarsening stops once both sides are at most this many cells.
+COARSEST_SIDE = 16
+#: Symmetric red-black sweeps on the coarsest level (fixed: keeps M linear).
+COARSEST_SWEEPS = 24
+#: Default stop tolerance on the multigrid error estimate (colour units 0..1):
+#: the 0.5/255 target over the measured worst ratio (4) of true error to
+#: estimate, rounded down.
+DEFAULT_TOL = 0.1 / 255
+DEFAULT_MAX_ITER = 50
+#: Iterations enqueued before the first look at the device's done flag, for
+#: a first cold and a first warm solve; later solves of the same kind use the
+#: previous one's count.  Over-enqueued iterations are not free (each no-op
+#: launch still schedules its work-groups: ~5 ms per iteration at 1024² on
+#: PoCL), so the guess errs low and the tail goes one iteration per look.
+FIRST_GUESS = {"cold": 6, "warm": 3, "coarse": 4, "coarse-level": 4, "coarse-correction": 4}
+#: The nested-iteration cold start solves the half-resolution problem to
+#: this error estimate (its own discretisation error near the curves is
+#: larger), in at most this many iterations.
+COARSE_GUESS_TOL = 2.0 / 255
+COARSE_GUESS_MAX_ITER = 8
+#: Half-resolution PCG iterations of the warm-start coarse correction.
+WARM_CORRECTION_ITERATIONS = 2
+#: Iterations enqueued per later look at the flag.
+BATCH = 1
+#: Work-items per work-group of the 2-D kernels; the shape is chosen per
+#: level so that narrow coarse levels do not leave most work-items idle.
+WG_SIZE = 64
+#: Pixels per work-item (explicit SIMD width, -DVW): CPU drivers only
+#: vectorise reliably with explicit vector types; GPUs prefer short vectors.
+CPU_VECTOR_WIDTH, GPU_VECTOR_WIDTH = 16, 4
+#: Entries of the device blocks (must match kernels/multigrid.cl).
+CG_SIZE, CG_ALPHA, CG_ERR = 16, 3, 9
+CTL_SIZE, CTL_DONE, CTL_ITER, CTL_CONVERGED, CTL_VCYCLES = 4, 0, 1, 2, 3
+NPART = 8
+
+_KERNELS = ("mg_merge_dirichlet", "mg_init_residual", "mg_unpack", "mg_smooth_pre",
+            "mg_residual", "mg_restrict", "mg_prolong_red", "mg_sweep", "mg_sweep_dot",
+            "mg_coarsest", "mg_cg_direction", "mg_cg_update", "mg_cg_beta", "mg_cg_alpha",
+            "mg_cg_finish", "mg_pull", "mg_push", "mg_setup_sd", "mg_coarsen", "mg_restrict_f")
+RED, BLACK = 0, 1
+#: Zero rows above and below each plane (PADT in the kernels).
+PAD_ROWS = 1
+
+
+def level_shapes(shape):
+    """(H, W) of every level, finest first: halve (rounding up) to ``COARSEST_SIDE``.
+
+    There are always at least two levels so that the finest level is a real
+    V-cycle level.
+    """
+    shapes = [tuple(int(s) for s in shape)]
+    while len(shapes) < 2 or max(shapes[-1]) > COARSEST_SIDE:
+        h, w = shapes[-1]
+        shapes.append(((h + 1) // 2, (w + 1) // 2))
+    return shapes
+
+
+def coarsen_dirichlet(dirichlet):
+    """Coarse Dirichlet mask: a cell is Dirichlet if any of its 2×2 children is.
+
+    Host statement of the rule that ``mg_coarsen`` applies on the device
+    (the tests compare the two).
+    """
+    h, w = dirichlet.shape
+    padded = np.zeros((h + (h & 1), w + (w & 1)), dtype=bool)
+    padded[:h, :w] = dirichlet
+    return padded.reshape(padded.shape[0] // 2, 2, padded.shape[1] // 2, 2).any(axis=(1, 3))
+
+
+def free_over_degree(dirichlet, level):
+    """The padded ``sd`` plane of a level: free/deg, 0 on Dirichlet and padding.
+
+    Host statement of what ``mg_setup_sd`` computes on the device.
+    """
+    h, w = dirichlet.shape
+    deg = np.full((h, w), 4.0, np.float32)
+    deg[0, :] -= 1
+    deg[-1, :] -= 1
+    deg[:, 0] -= 1
+    deg[:, -1] -= 1
+    sd = np.zeros((h + 2 * PAD_ROWS, level.P), np.float32)
+    with np.errstate(divide="ignore"):
+        inner = np.where(dirichlet | (deg == 0), 0.0, 1.0 / deg)
+    rows, cols = level.index()
+    sd[rows, cols] = inner
+    return sd.ravel()
+
+
+def _roundup(n, m):
+    return (n + m - 1) // m * m
+
+
+@dataclass
+class _Level:
+    """One grid level: padded planar buffers (see kernels/multigrid.cl)."""
+
+    H: int
+    W: int
+    vw: int
+    sd: object = None        # float plane: free/deg, 0 on Dirichlet and padding
+    r: object = None         # float, NCH planes: right-hand side of the level
+    e: object = None         # float, NCH planes: correction
+    e2: object = None        # float, NCH planes: half-sweep ping-pong
+    w: object = None         # float plane: pull-push weights (coarse levels)
+    dm: object = None        # uchar H*W: Dirichlet flags of the level
+
+    @property
+    def P(self):
+        # left padding vw, then whole vectors, then at least one vector
+        return self.vw + _roundup(self.W, self.vw) + self.vw
+
+    @property
+    def plane(self):
+        return self.P * (self.H + 2 * PAD_ROWS)
+
+    @property
+    def dims(self):
+        return np.int32(self.W), np.int32(self.H), np.int32(self.P)
+
+    def launch(self, per_item=None):
+        """(global, local) sizes of a kernel with ``per_item`` pixels per work-item along x
+        (default the vector width) and one row per work-item."""
+        items = -(-self.W // (per_item or self.vw))
+        lx = min(WG_SIZE, 1 << max(items - 1, 0).bit_length())
+        ly = WG_SIZE // lx
+        return (_roundup(items, lx), _roundup(self.H, ly)), (lx, ly)
+
+    def index(self):
+        """(row slice, column slice) of the image inside a padded plane."""
+        return slice(PAD_ROWS, self.H + PAD_ROWS), slice(self.vw, self.vw + self.W)
+
+
+@dataclass
+class SolveResult:
+    """Outcome of :meth:`MultigridSolver.solve`.
+
+    Attributes
+    ----------
+    u : (H, W, 3) float32 ndarray, or pyopencl Array of that shape if not downloaded
+    iterations : int
+        CG iterations (solution updates).
+    vcycles : int
+        V-cycles applied (iterations + the one that confirmed convergence).
+    residual : float
+        Final multigrid error estimate ``max |M⁻¹ r|`` (colour units).
+    converged : bool
+        Whether ``residual <= tol`` was reached within ``max_iter``.
+    state : pyopencl Array
+        The padded planar solution buffer (``out``, or the solver's own one,
+        which the next solve without ``out`` overwrites); pass it as ``x0``
+        (and ``out``) to warm-start a later solve in place.
+    coarse_iterations : int
+        Half-resolution PCG iterations (each about 1/4 of a finest-level
+        one) of the nested-iteration cold start or of the warm-start
+        correction, else 0.
+    """
+
+    u: object
+    iterations: int
+    vcycles: int
+    residual: float
+    converged: bool
+    state: object = field(default=None, repr=False)
+    coarse_iterations: int = 0
+
+
+class MultigridSolver:
+    """Masked geometric multigrid + PCG for one image shape, buffers on device.
+
+    Parameters
+    ----------
+    ctx : DeviceContext, device specification or None
+        See :func:`pvgcl.device.get_context`.
+    shape : (H, W)
+        Image size in pixels.
+    vector_width : {4, 8, 16}, optional
+        Pixels per work-item (default 16 on CPUs, 4 on GPUs).
+
+    Examples
+    --------
+    >>> s = MultigridSolver(None, (256, 256))          # doctest: +SKIP
+    >>> s.set_mask(mask, values)                         # doctest: +SKIP
+    >>> res = s.solve(f)                                 # doctest: +SKIP
+    """
+
+    def __init__(self, ctx, shape, vector_width=None):
+        self.ctx = get_context(ctx)
+        try:
+            H, W = (int(s) for s in shape)
+        except (TypeError, ValueError):
+            raise InputError(f"shape must be (H, W), got {shape!r}") from None
+        if H < 1 or W < 1:
+            raise InputError(f"shape must be positive, got {(H, W)}")
+        self.shape = (H, W)
+        q = self.ctx.queue
+        dev = self.ctx.device
+        self.red_wg = int(min(256, dev.max_work_group_size))
+        self.red_wg = 1 << (self.red_wg.bit_length() - 1)  # a power of two
+        if vector_width is None:
+            vector_width = GPU_VECTOR_WIDTH if self.ctx.is_gpu else CPU_VECTOR_WIDTH
+        if vector_width not in (4, 8, 16):
+            raise InputError(f"vector_width must be 4, 8 or 16, got {vector_width!r}")
+        self.vw = int(vector_width)
+        opts = (f"-DVW={self.vw}", f"-DRED_WG={self.red_wg}")
+        prog = self.ctx.program("multigrid", opts)
+        self.k = {name: cl.Kernel(prog, name) for name in _KERNELS}
+
+        self.levels = []
+        for h, w in level_shapes(self.shape):
+            lv = _Level(h, w, self.vw)
+            lv.sd = cla.zeros(q, lv.plane, np.float32)
+            lv.r = cla.zeros(q, NCH * lv.plane, np.float32)
+            lv.e = cla.zeros(q, NCH * lv.plane, np.float32)
+            lv.e2 = cla.zeros(q, NCH * lv.plane, np.float32)
+            lv.w = cla.zeros(q, lv.plane, np.float32)
+            lv.dm = cla.zeros(q, h * w, np.uint8)
+            self.levels.append(lv)
+        fine = self.levels[0]
+        n = NCH * fine.plane
+        # CG vectors of the levels PCG runs on (the finest, and level 1 for
+        # the nested-iteration cold start): r ping-pongs with r2 and p with
+        # itself (their kernels read neighbours).  Separate per level, as the
+        # zero padding differs between layouts.
+        self._own_x = self.x = cla.zeros(q, n, np.float32)
+        self._cg_vectors = {}
+        for top in (0, 1):
+            m = NCH * self.levels[top].plane
+            self._cg_vectors[top] = (cla.zeros(q, m, np.float32),
+                                     [cla.zeros(q, m, np.float32), cla.zeros(q, m, np.float32)],
+                                     cla.zeros(q, m, np.float32))
+        self.interleaved = cla.empty(q, H * W * NCH, np.float32)  # f / x0 upload
+        # half-resolution problem of the nested-iteration cold start
+        c1 = self.levels[1]
+        self.xc = cla.zeros(q, NCH * c1.plane, np.float32)
+        self.fc = cla.zeros(q, c1.H * c1.W * NCH, np.float32)
+        self.values = cla.zeros(q, H * W * NCH, np.float32)
+        (gx, gy), _ = fine.launch()
+        self.ngroups = gx * gy          # work-items storing CG partials
+        self.part = cla.zeros(q, self.ngroups * NPART, np.float32)
+        self.cg = cla.zeros(q, CG_SIZE, np.float32)
+        self.ctl = cla.zeros(q, CTL_SIZE, np.int32)
+        self._ctl_host = np.zeros(CTL_SIZE, np.int32)
+        self.n_free = None
+        self.pinned = False
+        self._expected = dict(FIRST_GUESS)
+
+    # ------------------------------------------------------------------ mask
+    def set_mask(self, mask, values):
+        """Upload the Dirichlet mask and values; rebuild the coarse masks.
+
+        Parameters
+        ----------
+        mask : (H, W) bool
+            True on Dirichlet pixels.  An empty mask is pinned as documented
+            in :mod:`pvgcl.solver.reference`.
+        values : (H, W, 3) float32
+            Dirichlet values (read on the mask).
+        """
+        mask, values, _ = check_inputs(mask, values)
+        if mask.shape != self.shape:
+            raise InputError(f"mask has shape {mask.shape}, solver was built for {self.shape}")
+        mask, values, self.pinned = pin_islands(mask, values)
+        q = self.ctx.queue
+        # Coarse masks and the sd planes are built on the device from the
+        # 1-byte mask (host numpy took ~50 ms at 1024²).
+        self.levels[0].dm.set(mask.view(np.uint8).ravel(), queue=q)
+        for l, lv in enumerate(self.levels):
+            if l > 0:
+                a = self.levels[l - 1]
+                self._launch("mg_coarsen", *lv.launch(1), a.dm.data, np.int32(a.W), np.int32(a.H),
+                             lv.dm.data, np.int32(lv.W), np.int32(lv.H))
+            self._launch("mg_setup_sd", *lv.launch(1), lv.dm.data, lv.sd.data, *lv.dims)
+        self.values.set(np.ascontiguousarray(values).ravel(), queue=q)
+        self.n_free = int((~mask).sum())
+
+    def set_values(self, values):
+        """Upload new Dirichlet values for the mask already set (no mask rebuild).
+
+        Parameters
+        ----------
+        values : (H, W, 3) float32
+            Dirichlet values (read on the mask).
+        """
+        if self.n_free is None:
+            raise InputError("set_mask must be called before set_values")
+        values = np.asarray(values, dtype=np.float32)
+        if values.shape != self.shape + (NCH,):
+            raise InputError(f"values must have shape {self.shape + (NCH,)}, got {values.shape}")
+        if not np.all(np.isfinite(values)):
+            raise InputError("values contains NaN or infinite values")
+        if self.pinned:
+            values = values.copy()
+            values[0, 0] = ISLAND_PIN_VALUE
+        self.values.set(np.ascontiguousarray(values).ravel(), queue=self.ctx.queue)
+
+    # ----------------------------------------------------------------- solve
+    def _launch(self, name, grid, local, *args):
+        kern = self.k[name]
+        kern.set_args(*args)
+        cl.enqueue_nd_range_kernel(self.ctx.queue, kern, grid, local)
+
+    def _vcycle_body(self, it, top, x):
+        """Enqueue one PCG iteration on level ``top`` (solution buffer ``x``):
+        V-cycle on z, convergence test, update."""
+        L = self.levels[top:]
+        fine = L[0]
+        ngroups = np.int32(np.prod(fine.launch()[0]))
+        ctl = self.ctl.data
+        r2, p, qv = self._cg_vectors[top]
+        r_cur, r_next = (fine.r, r2) if it % 2 == 0 else (r2, fine.r)
+        p_in, p_out = p[it % 2], p[(it + 1) % 2]
+        # Down: restrict the residual left by pre-smoothing; pre-smooth below.
+        for l in range(len(L) - 1):
+            a, b = L[l], L[l + 1]
+            self._launch("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
+            self._launch("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
+                         b.r.data, b.sd.data, *b.dims, ctl)
+            if l + 1 < len(L) - 1:
+                self._launch("mg_smooth_pre", *b.launch(), b.r.data, b.e.data, b.sd.data,
+                             *b.dims, ctl)
+        c = L[-1]
+        self._launch("mg_coarsest", (self.red_wg,), (self.red_wg,), c.r.data, c.e.data,
+                     c.sd.data, *c.dims, np.int32(COARSEST_SWEEPS), ctl)
+        # Up: correct the red pixels, then half-sweeps black and red.
+        for l in range(len(L) - 2, -1, -1):
+            a, b = L[l], L[l + 1]
+            r_l = r_cur if l == 0 else a.r
+            self._launch("mg_prolong_red", *a.launch(), r_l.data, b.e.data, a.e.data,
+                         a.sd.data, *a.dims, *b.dims, ctl)
+            self._launch("mg_sweep", *a.launch(), r_l.data, a.e.data, a.e2.data, a.sd.data,
+                         *a.dims, np.int32(BLACK), ctl)
+            if l > 0:
+                self._launch("mg_sweep", *a.launch(), r_l.data, a.e2.data, a.e.data, a.sd.data,
+                             *a.dims, np.int32(RED), ctl)
+        z = fine.e
+        self._launch("mg_sweep_dot", *fine.launch(), r_cur.data, fine.e2.data, z.data,
+                     fine.sd.data, *fine.dims, self.part.data, ctl)
+        self._launch("mg_cg_beta", (self.red_wg,), (self.red_wg,), self.part.data,
+                     ngroups, self.cg.data, ctl, np.float32(self._tol),
+                     np.int32(self._max_iter))
+        self._launch("mg_cg_direction", *fine.launch(), z.data, p_in.data, p_out.data,
+                     qv.data, x.data, fine.sd.data, *fine.dims, self.cg.data,
+                     self.part.data, ctl)
+        self._launch("mg_cg_alpha", (self.red_wg,), (self.red_wg,), self.part.data,
+                     ngroups, self.cg.data, ctl)
+        self._launch("mg_cg_update", *fine.launch(), r_cur.data, qv.data,
+                     r_next.data, z.data, fine.sd.data, *fine.dims, self.cg.data, ctl)
+
+    def _read_ctl(self):
+        cl.enqueue_copy(self.ctx.queue, self._ctl_host, self.ctl.data)
+        return self._ctl_host
+
+    def _pull_push(self, down_to=0):
+        """Replace x on the free pixels by the pull-push fill of the Dirichlet
+        values (or stop the push at level ``down_to``, leaving the filled
+        colours of that level in its ``e``)."""
+        L = self.levels
+        for l in range(len(L) - 1):
+            a, b = L[l], L[l + 1]
+            c_a, w_a = (self.x, a.sd) if l == 0 else (a.e, a.w)
+            self._launch("mg_pull", *b.launch(1), c_a.data, w_a.data, np.int32(l == 0),
+                         *a.dims, b.e.data, b.w.data, *b.dims)
+        for l in range(len(L) - 2, down_to - 1, -1):
+            a, b = L[l], L[l + 1]
+            c_a, w_a = (self.x, a.sd) if l == 0 else (a.e, a.w)
+            self._launch("mg_push", *a.launch(), c_a.data, w_a.data, np.int32(l == 0),
+                         *a.dims, b.e.data, *b.dims, np.int32(0))
+
+    def solve(self, f, x0=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER, out=None,
+              download=True, clamp=None, initial="coarse", warm_correction=True):
+        """Solve for the current mask.
+
+        Parameters
+        ----------
+        f : (H, W, 3) float32 ndarray or pyopencl Array of H*W*3 float32
+            Right-hand side (Laplacian) on the free pixels.
+        x0 : None, (H, W, 3) ndarray, SolveResult or padded planar pyopencl Array
+            Initial guess on the free pixels (warm start); ``None``: cold
+            start (see ``initial``).
+        tol : float
+            Stop when the error estimate ``max |M⁻¹ r|`` ≤ ``tol``.
+        max_iter : int
+            Maximum CG iterations.
+        out : padded planar pyopencl Array, optional
+            Buffer to hold the solution (default: the solver's own).  Passing
+            the same array as ``x0`` and ``out`` warm-starts in place.
+        download : bool
+            Return ``u`` as a numpy array (else a device array).
+        clamp : (lo, hi) or None
+            Clamp ``u`` to this range when unpacking.
+        initial : {"coarse", "pullpush", "zero"}
+            Cold-start guess (``x0=None``): nested iteration from a loose
+            solve of the half-resolution problem, the pull-push fill of the
+            Dirichlet values, or zero.
+        warm_correction : bool
+            With ``x0``: first correct it by a few half-resolution PCG
+            iterations on its residual (a two-grid correction).
+
+        Returns
+        -------
+        SolveResult
+        """
+        if self.n_free is None:
+            raise InputError("call set_mask(mask, values) before solve()")
+        H, W = self.shape
+        q = self.ctx.queue
+        fine = self.levels[0]
+        self._tol, self._max_iter = float(tol), int(max_iter)
+        if isinstance(x0, SolveResult):
+            x0 = x0.state
+        if out is not None:
+            if out.size != self._own_x.size or out.dtype != np.float32:
+                raise InputError("out must be a padded planar float32 array from this solver")
+            self.x = out
+        else:
+            self.x = self._own_x
+        # Dirichlet values and initial guess into x.
+        dims = fine.dims
+        if x0 is None:
+            self.x.fill(0.0, queue=q)
+            guess, planar = self.x, 1
+        elif isinstance(x0, np.ndarray):
+            _, _, x0 = check_inputs(np.zeros(self.shape, bool), np.zeros(self.shape + (3,)), x0)
+            self.interleaved.set(x0.ravel(), queue=q)
+            guess, planar = self.interleaved, 0
+        else:
+            if x0.size != self.x.size:
+                raise InputError("x0 device array must be a state from this solver")
+            if x0 is not self.x:
+                cl.enqueue_copy(q, self.x.data, x0.data)
+            guess, planar = self.x, 1
+        self._launch("mg_merge_dirichlet", *fine.launch(), self.x.data,
+                     self.values.data, guess.data, np.int32(planar), fine.sd.data, *dims)
+        if initial not in ("coarse", "pullpush", "zero"):
+            raise InputError(f"initial must be 'coarse', 'pullpush' or 'zero', got {initial!r}")
+        nested = x0 is None and initial == "coarse" and len(self.levels) > 2
+        if x0 is None and (initial == "pullpush" or (initial == "coarse" and not nested)):
+            self._pull_push()
+        if self.n_free == 0:
+            return self._result(0, 0, 0.0, True, download, clamp)
+        # Right-hand side.
+        if isinstance(f, np.ndarray):
+            _, _, f = check_inputs(np.zeros(self.shape, bool), np.zeros(self.shape + (3,)), f)
+            self.interleaved.set(f.ravel(), queue=q)
+            f_dev = self.interleaved
+        else:
+            if f.size != H * W * NCH:
+                raise InputError(f"f must hold H*W*3 = {H * W * NCH} floats, got {f.size}")
+            f_dev = f
+        kind = "cold" if x0 is None else "warm"
+        coarse_iters = 0
+        if nested:
+            coarse_iters = self._coarse_guess(f_dev)
+            kind = "coarse"
+        elif x0 is not None and warm_correction and len(self.levels) > 2:
+            coarse_iters = self._coarse_correction(f_dev)
+        iters, ctl, err = self._iterate(0, self.x, f_dev, kind)
+        res = self._result(iters, int(ctl[CTL_VCYCLES]), err, bool(ctl[CTL_CONVERGED]),
+                           download, clamp)
+        res.coarse_iterations = coarse_iters
+        return res
+
+    def _iterate(self, top, x, f_dev, kind, init=True):
+        """PCG on level ``top`` from the guess in ``x`` with right-hand side
+        ``f_dev`` (interleaved, that level's size) to self._tol / _max_iter;
+        with ``init=False`` the initial residual is already in that level's r."""
+        q = self.ctx.queue
+        lv = self.levels[top]
+        dims = lv.dims
+        self.cg.fill(0.0, queue=q)
+        self.ctl.fill(0, queue=q)
+        if init:
+            self._launch("mg_init_residual", *lv.launch(), x.data, f_dev.data, lv.sd.data,
+                         lv.r.data, *dims)
+        self._launch("mg_smooth_pre", *lv.launch(), lv.r.data, lv.e.data, lv.sd.data, *dims,
+                     self.ctl.data)
+        # Enqueue iterations; the device stops itself, we look every batch.
+        it = 0
+        batch = min(self._expected.get(kind, 1), self._max_iter + 1)
+        while True:
+            for _ in range(batch):
+                self._vcycle_body(it, top, x)
+                it += 1
+            ctl = self._read_ctl()
+            if ctl[CTL_DONE] or it > self._max_iter + 1:
+                break
+            batch = BATCH
+        iters = int(ctl[CTL_ITER])
+        # The last x update is deferred into mg_cg_direction; apply it.
+        self._launch("mg_cg_finish", *lv.launch(), x.data, self._cg_vectors[top][1][iters % 2].data,
+                     *dims, self.cg.data)
+        self._expected[kind] = max(iters, 1)
+        err = np.empty(CG_SIZE, np.float32)
+        cl.enqueue_copy(q, err, self.cg.data)
+        return iters, ctl.copy(), float(err[CG_ERR:CG_ERR + NCH].max())
+
+    def _coarse_guess(self, f_dev):
+        """Cold-start guess by nested iteration: solve the level-1 problem (its
+        Dirichlet cells carry the mean of their Dirichlet children, f is
+        restricted as 4 × the children's mean) loosely, from its pull-push
+        guess, and prolongate it onto the free pixels of x."""
+        L = self.levels
+        a, b = L[0], L[1]
+        self._pull_push(down_to=1)
+        cl.enqueue_copy(self.ctx.queue, self.xc.data, b.e.data)
+        self._launch("mg_restrict_f", *b.launch(1), f_dev.data, np.int32(a.W), np.int32(a.H),
+                     self.fc.data, np.int32(b.W), np.int32(b.H))
+        tol, max_iter = self._tol, self._max_iter
+        self._tol, self._max_iter = COARSE_GUESS_TOL, COARSE_GUESS_MAX_ITER
+        try:
+            iters = self._iterate(1, self.xc, self.fc, "coarse-level")[0]
+        finally:
+            self._tol, self._max_iter = tol, max_iter
+        self._launch("mg_push", *a.launch(), self.x.data, a.sd.data, np.int32(1), *a.dims,
+                     self.xc.data, *b.dims, np.int32(0))
+        return iters
+
+    def _coarse_correction(self, f_dev):
+        """Warm-start improvement: the residual of the guess in x, restricted,
+        solved on level 1 by a few PCG iterations, prolongated and added on
+        the free pixels (a two-grid correction with an accurate coarse solve:
+        the error an edit leaves is mostly smooth)."""
+        L = self.levels
+        a, b = L[0], L[1]
+        self.ctl.fill(0, queue=self.ctx.queue)
+        self._launch("mg_init_residual", *a.launch(), self.x.data, f_dev.data, a.sd.data,
+                     a.r.data, *a.dims)
+        self._launch("mg_restrict", *b.launch(self.vw // 2), a.r.data, *a.dims, b.r.data,
+                     b.sd.data, *b.dims, self.ctl.data)
+        self.xc.fill(0.0, queue=self.ctx.queue)
+        tol, max_iter = self._tol, self._max_iter
+        self._tol, self._max_iter = 0.0, WARM_CORRECTION_ITERATIONS
+        try:
+            iters = self._iterate(1, self.xc, None, "coarse-correction", init=False)[0]
+        finally:
+            self._tol, self._max_iter = tol, max_iter
+        self._launch("mg_push", *a.launch(), self.x.data, a.sd.data, np.int32(1), *a.dims,
+                     self.xc.data, *b.dims, np.int32(1))
+        return iters
+
+    def _result(self, iters, vcycles, residual, converged, download, clamp):
+        H, W = self.shape
+        fine = self.levels[0]
+        lo, hi = clamp if clamp is not None else (-np.inf, np.inf)
+        u = cla.empty(self.ctx.queue, (H, W, NCH), np.float32)
+        self._launch("mg_unpack", *fine.launch(), self.x.data, u.data, *fine.dims,
+                     np.float32(lo), np.float32(hi))
+        if download:
+            u = u.get(queue=self.ctx.queue)
+        return SolveResult(u, iters, vcycles, residual, converged, self.x)
+
+    def new_state(self):
+        """A fresh padded planar buffer usable as ``out`` / ``x0``."""
+        return cla.zeros(self.ctx.queue, self.x.size, np.float32)
+
+
+def solve(mask, values, f, x0=None, device=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):
+    """One-off solve of the discrete problem on an OpenCL device.
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+        Dirichlet pixels.
+    values : (H, W, 3) float32
+        Dirichlet values.
+    f : (H, W, 3) float32
+        Laplacian on the free pixels.
+    x0 : (H, W, 3) float32, optional
+        Initial guess.
+    device : optional
+        Device specification for :func:`pvgcl.device.get_context`.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+    """
+    mask, values, f = check_inputs(mask, values, f)
+    solver = MultigridSolver(device, mask.shape)
+    solver.set_mask(mask, values)
+    return solver.solve(f, x0=x0, tol=tol, max_iter=max_iter).u

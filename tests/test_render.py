@@ -1,0 +1,107 @@
+"""Rendering pipeline: one-off render and the incremental Renderer."""
+import numpy as np
+import pytest
+
+from pvgcl.rasterize import rasterize
+from pvgcl.renderer import Renderer, render
+from pvgcl.solver import reference_solve
+from pvgcl.solver.synthetic import add_random_region, synthetic_pvg
+
+TARGET = 0.5 / 255
+
+
+def exact(pvg, levels=None, scale=1.0):
+    s = rasterize(pvg, levels, scale)
+    return np.clip(reference_solve(s.mask, s.values, s.laplacian), 0, 1)
+
+
+@pytest.fixture()
+def pvg():
+    return synthetic_pvg(192, 160, seed=4)
+
+
+def test_render_512_matches_exact_solve():
+    pvg = synthetic_pvg(512, 512, seed=1, n_regions=8)
+    assert len(pvg.regions) == 8 and "residual" in pvg.fields
+    img = render(pvg)
+    assert img.shape == (512, 512, 3) and img.dtype == np.float32
+    assert img.min() >= 0 and img.max() <= 1
+    assert np.abs(img - exact(pvg)).max() <= TARGET
+
+
+def test_renderer_incremental_uploads_and_warm_start(pvg):
+    r = Renderer(pvg)
+    r.render()
+    cold = r.last_stats
+    assert not cold["warm"] and set(cold["uploaded"]) == {"mask", "values", "f"}
+    assert cold["converged"] and cold["iterations"] > 0
+    assert set(cold["times"]) >= {"base", "top", "middle", "upload", "solve", "total"}
+
+    # nothing changed: the previous image, no work
+    r.render()
+    assert r.last_stats["cached"] and r.last_stats["uploaded"] == []
+
+    # middle edit: only f is rebuilt (from the cached top) and uploaded
+    add_random_region(pvg, np.random.default_rng(0))
+    img = r.render()
+    st = r.last_stats
+    assert st["uploaded"] == ["f"] and st["rasterized"] == ["middle"]
+    assert st["warm"] and st["iterations"] < cold["iterations"]
+    assert np.abs(img - exact(pvg)).max() <= TARGET
+
+    # base edit (colours): mask and values, f stays on the device
+    c = pvg.curves[0]
+    c.set_colors(left=np.clip(c.left * 0.9 + 0.05, 0, 1))
+    img = r.render()
+    st = r.last_stats
+    assert st["uploaded"] == ["mask", "values"] and st["rasterized"] == ["base"]
+    assert st["warm"]
+    assert np.abs(img - exact(pvg)).max() <= TARGET
+
+    # top edit: the top Laplacian is recomputed, then the middle on top of it
+    pvg.set_field("residual", pvg.fields["residual"].laplacian * 0.5)
+    img = r.render()
+    assert r.last_stats["rasterized"] == ["top", "middle"]
+    assert np.abs(img - exact(pvg)).max() <= TARGET
+
+
+def test_levels_and_scale(pvg):
+    r = Renderer(pvg)
+    base_only = r.render(levels="base")
+    assert np.abs(base_only - exact(pvg, "base")).max() <= TARGET
+    full = r.render()
+    assert np.abs(full - base_only).max() > 1e-3          # regions and field matter
+    half = r.render(scale=0.5)
+    assert half.shape == (80, 96, 3)
+    assert np.abs(half - exact(pvg, None, 0.5)).max() <= TARGET
+    # back to the first levels: its own warm state, nothing re-uploaded
+    again = r.render(levels="base")
+    assert r.last_stats["cached"]
+    np.testing.assert_array_equal(again, base_only)
+
+
+def test_render_without_curves_is_finite():
+    from pvgcl.model import HierarchicalPVG
+    pvg = HierarchicalPVG(40, 30)
+    img = render(pvg)
+    assert img.shape == (30, 40, 3) and np.all(np.isfinite(img))
+    assert np.all(img == 0)
+
+
+def test_field_offsets_follow_the_levels(pvg):
+    rng = np.random.default_rng(7)
+    offsets = rng.normal(0, 0.05, (160, 192, 3)).astype(np.float32)
+    pvg.set_field("residual", pvg.fields["residual"].laplacian, boundary=offsets)
+    r = Renderer(pvg)
+    full = r.render()
+    assert np.abs(full - exact(pvg)).max() <= TARGET
+    base = r.render(levels="base")  # no offsets: only the values are re-uploaded
+    assert r.last_stats["uploaded"] == ["values", "f"]
+    assert np.abs(base - exact(pvg, "base")).max() <= TARGET
+    again = r.render()  # the solver gets the offset values back; the image is the cached one
+    assert r.last_stats["uploaded"] == ["values"] and r.last_stats["cached"]
+    np.testing.assert_array_equal(again, full)
+    pvg.fields["residual"].coefficient = 0.5  # top edit: new offsets and f
+    half = r.render()
+    assert set(r.last_stats["uploaded"]) == {"values", "f"} and r.last_stats["warm"]
+    assert np.abs(half - exact(pvg)).max() <= TARGET

@@ -1,0 +1,279 @@
+"""Multigrid-PCG solver against the exact sparse solve of the same system."""
+import numpy as np
+import pytest
+
+from pvgcl.errors import InputError
+from pvgcl.solver import (MultigridSolver, SolveResult, build_system, reference_solve,
+                          pin_islands, solve)
+from pvgcl.solver.multigrid import coarsen_dirichlet, level_shapes
+from pvgcl.solver.synthetic import curve_system
+
+#: The accuracy target: half an 8-bit step.
+TARGET = 0.5 / 255
+
+
+@pytest.fixture(scope="module")
+def system512():
+    mask, values, f = curve_system((512, 512), seed=3)
+    return mask, values, f, reference_solve(mask, values, f)
+
+
+@pytest.fixture(scope="module")
+def solver512(system512):
+    mask, values, _, _ = system512
+    s = MultigridSolver(None, mask.shape)
+    s.set_mask(mask, values)
+    return s
+
+
+def residual_of(mask, values, f, u):
+    """Max |A u - b| of the free pixels, with the shared assembly."""
+    A, b, idx = build_system(mask, values, f)
+    return np.abs(A @ u[idx >= 0].astype(np.float64) - b).max()
+
+
+def test_curve_system_is_curve_like():
+    mask, values, f = curve_system((256, 256), seed=0)
+    assert 0.02 < mask.mean() < 0.06
+    assert np.all(f[mask] == 0)
+    assert values.min() >= 0 and values.max() <= 1
+
+
+def test_build_system_is_spd_and_reference_satisfies_it():
+    mask, values, f = curve_system((64, 48), seed=1)
+    A, b, idx = build_system(mask, values, f)
+    n = int((~mask).sum())
+    assert A.shape == (n, n) and b.shape == (n, 3)
+    assert abs(A - A.T).max() == 0
+    u = reference_solve(mask, values, f)
+    np.testing.assert_allclose(A @ u[idx >= 0], b, atol=1e-9)
+    assert np.array_equal(u[mask], values[mask].astype(np.float64))
+
+
+def test_accuracy_512_curves(system512, solver512):
+    mask, values, f, ref = system512
+    res = solver512.solve(f)
+    assert isinstance(res, SolveResult)
+    assert res.converged
+    assert res.u.shape == (512, 512, 3) and res.u.dtype == np.float32
+    err = np.abs(res.u - ref).max()
+    assert err <= TARGET, f"max error {err * 255:.3f}/255 after {res.iterations} iterations"
+    assert np.array_equal(res.u[mask], values[mask])
+    assert res.vcycles == res.iterations + 1
+    assert 2 <= res.iterations <= 15
+
+
+def test_tight_tolerance_reaches_float32_accuracy(system512, solver512):
+    mask, values, f, ref = system512
+    res = solver512.solve(f, tol=1e-6)
+    assert res.converged
+    assert np.abs(res.u - ref).max() < 1e-4
+
+
+def test_max_iter_stops_unconverged(system512, solver512):
+    _, _, f, _ = system512
+    res = solver512.solve(f, tol=1e-9, max_iter=2)
+    assert res.iterations == 2 and not res.converged
+
+
+def test_warm_start_needs_fewer_iterations(system512, solver512):
+    mask, values, f, _ = system512
+    first = solver512.solve(f)
+    # a colour edit: one side's colours shift a little
+    edited = values.copy()
+    edited[mask] = np.clip(edited[mask] * 0.97 + 0.01, 0, 1)
+    solver512.set_mask(mask, edited)
+    cold = solver512.solve(f)
+    warm = solver512.solve(f, x0=first.u)
+    ref = reference_solve(mask, edited, f)
+    assert np.abs(warm.u - ref).max() <= TARGET
+    assert warm.iterations < cold.iterations
+    solver512.set_mask(mask, values)
+
+
+def test_warm_start_in_place_on_device(system512, solver512):
+    mask, values, f, ref = system512
+    state = solver512.new_state()
+    cold = solver512.solve(f, out=state)
+    again = solver512.solve(f, x0=state, out=state)
+    assert again.iterations <= 1
+    assert np.abs(again.u - ref).max() <= TARGET
+    assert cold.state is state
+
+
+@pytest.mark.parametrize("initial", ["zero", "pullpush"])
+def test_other_cold_guesses_also_converge(system512, solver512, initial):
+    mask, values, f, ref = system512
+    res = solver512.solve(f, initial=initial)
+    assert np.abs(res.u - ref).max() <= TARGET
+
+
+def test_neumann_ramp_exact():
+    """Left column 0, right column 1, f = 0: the exact answer is x / (W - 1) on every row."""
+    H, W = 37, 100
+    mask = np.zeros((H, W), bool)
+    mask[:, 0] = mask[:, -1] = True
+    values = np.zeros((H, W, 3), np.float32)
+    values[:, -1] = [1.0, 0.5, 0.25]
+    f = np.zeros((H, W, 3), np.float32)
+    u = solve(mask, values, f)
+    ramp = np.arange(W) / (W - 1)
+    expected = ramp[None, :, None] * np.array([1.0, 0.5, 0.25])[None, None, :]
+    assert np.abs(u - expected).max() <= TARGET
+
+
+def test_neumann_quadratic_1d_like():
+    """u(0) = 0, f = c, Neumann elsewhere: compare with the direct solve (a parabola)."""
+    H, W = 20, 64
+    mask = np.zeros((H, W), bool)
+    mask[:, 0] = True
+    values = np.zeros((H, W, 3), np.float32)
+    f = np.full((H, W, 3), 1e-4, np.float32)
+    f[mask] = 0
+    u = solve(mask, values, f)
+    ref = reference_solve(mask, values, f)
+    assert np.abs(u - ref).max() <= TARGET
+    # constant along the Neumann direction
+    assert np.abs(u - u[:1]).max() < 1e-4
+
+
+def test_enclosed_region_inside_closed_curve():
+    H = W = 96
+    yy, xx = np.mgrid[:H, :W]
+    ring = np.abs(np.hypot(yy - 48, xx - 48) - 30) < 0.8
+    mask = ring
+    values = np.zeros((H, W, 3), np.float32)
+    values[ring] = [0.9, 0.2, 0.4]
+    f = np.zeros((H, W, 3), np.float32)
+    f[~mask] = 1e-4
+    u = solve(mask, values, f)
+    ref = reference_solve(mask, values, f)
+    assert np.abs(u - ref).max() <= TARGET
+
+
+def test_pure_neumann_island_is_pinned():
+    """No Dirichlet pixel: pixel (0, 0) is pinned to 0 (documented rule)."""
+    H, W = 40, 33
+    rng = np.random.default_rng(0)
+    f = rng.standard_normal((H, W, 3)).astype(np.float32) * 1e-3
+    f -= f.mean(axis=(0, 1))            # compatible: sum f = 0
+    mask = np.zeros((H, W), bool)
+    values = np.zeros((H, W, 3), np.float32)
+    pm, pv, pinned = pin_islands(mask, values)
+    assert pinned and pm.sum() == 1 and pm[0, 0]
+    u = solve(mask, values, f, tol=1e-6)
+    ref = reference_solve(mask, values, f)
+    assert np.all(u[0, 0] == 0)
+    assert np.abs(u - ref).max() <= TARGET
+    # every equation holds, also the pinned pixel's, since f is compatible
+    lap = np.zeros_like(ref)
+    for ax, sh in ((0, 1), (0, -1), (1, 1), (1, -1)):
+        nb = np.roll(ref, sh, axis=ax)
+        inside = np.ones((H, W), bool)
+        if ax == 0:
+            inside[0 if sh == 1 else -1, :] = False
+        else:
+            inside[:, 0 if sh == 1 else -1] = False
+        lap += np.where(inside[..., None], nb - ref, 0)
+    assert np.abs(lap - f).max() < 1e-6
+
+
+@pytest.mark.parametrize("shape", [(16, 16), (17, 31), (31, 17), (1, 40), (40, 1), (2, 2),
+                                   (3, 5), (130, 67)])
+def test_small_and_odd_sizes(shape):
+    H, W = shape
+    rng = np.random.default_rng(H * 1000 + W)
+    mask = rng.random((H, W)) < 0.08
+    mask[H // 2, W // 2] = True
+    values = rng.random((H, W, 3)).astype(np.float32)
+    f = (rng.standard_normal((H, W, 3)) * 1e-3).astype(np.float32)
+    f[mask] = 0
+    u = solve(mask, values, f)
+    ref = reference_solve(mask, values, f)
+    assert u.shape == (H, W, 3)
+    assert np.abs(u - ref).max() <= TARGET
+
+
+def test_one_pixel_and_all_dirichlet():
+    values = np.full((1, 1, 3), 0.3, np.float32)
+    assert np.allclose(solve(np.ones((1, 1), bool), values, np.zeros((1, 1, 3))), 0.3)
+    assert np.allclose(solve(np.zeros((1, 1), bool), values, np.zeros((1, 1, 3))), 0.0)
+    mask = np.ones((5, 7), bool)
+    vals = np.random.default_rng(1).random((5, 7, 3)).astype(np.float32)
+    assert np.array_equal(solve(mask, vals, np.zeros((5, 7, 3))), vals)
+
+
+def test_channels_are_independent():
+    mask, values, f = curve_system((96, 128), seed=5)
+    u = solve(mask, values, f)
+    perm = [2, 0, 1]
+    up = solve(mask, values[..., perm], f[..., perm])
+    np.testing.assert_array_equal(up, u[..., perm])
+    # a channel with zero data stays exactly zero whatever the others do
+    v0, f0 = values.copy(), f.copy()
+    v0[..., 1] = 0
+    f0[..., 1] = 0
+    assert np.all(solve(mask, v0, f0)[..., 1] == 0)
+
+
+def test_coarsening_rules():
+    d = np.zeros((5, 7), bool)
+    d[4, 6] = True
+    c = coarsen_dirichlet(d)
+    assert c.shape == (3, 4) and c[2, 3] and c.sum() == 1
+    assert level_shapes((1024, 1024))[-1] == (16, 16)
+    assert len(level_shapes((8, 8))) == 2
+    assert level_shapes((1, 40)) == [(1, 40), (1, 20), (1, 10)]
+
+
+def test_input_errors():
+    s = MultigridSolver(None, (8, 8))
+    with pytest.raises(InputError):
+        s.solve(np.zeros((8, 8, 3), np.float32))          # no mask yet
+    with pytest.raises(InputError):
+        s.set_mask(np.zeros((8, 9), bool), np.zeros((8, 9, 3)))
+    s.set_mask(np.eye(8, dtype=bool), np.zeros((8, 8, 3)))
+    with pytest.raises(InputError):
+        s.solve(np.zeros((8, 8), np.float32))
+    with pytest.raises(InputError):
+        s.solve(np.full((8, 8, 3), np.nan, np.float32))
+    with pytest.raises(InputError):
+        MultigridSolver(None, (0, 4))
+
+
+def test_device_level_setup_matches_host_rules():
+    from pvgcl.solver.multigrid import free_over_degree
+    mask, values, _ = curve_system((75, 130), seed=2)
+    s = MultigridSolver(None, mask.shape)
+    s.set_mask(mask, values)
+    d = mask
+    for lv in s.levels:
+        assert np.array_equal(lv.dm.get().reshape(lv.H, lv.W).astype(bool), d)
+        np.testing.assert_array_equal(lv.sd.get(), free_over_degree(d, lv))
+        d = coarsen_dirichlet(d)
+
+
+@pytest.mark.parametrize("vw", [4, 8])
+def test_other_vector_widths(vw):
+    """The GPU default (4) and 8 give the same answers as the CPU default."""
+    mask, values, f = curve_system((70, 101), seed=6)
+    s = MultigridSolver(None, mask.shape, vector_width=vw)
+    s.set_mask(mask, values)
+    res = s.solve(f)
+    assert np.abs(res.u - reference_solve(mask, values, f)).max() <= TARGET
+
+
+def test_warm_correction_after_an_f_edit(system512, solver512):
+    mask, values, f, _ = system512
+    first = solver512.solve(f).u
+    yy, xx = np.mgrid[:512, :512]
+    bump = (np.exp(-((yy - 200) ** 2 + (xx - 300) ** 2) / (2 * 40.0 ** 2)) * 2e-3).astype(np.float32)
+    f2 = f + bump[..., None] * np.array([1.0, -0.5, 0.2], np.float32)
+    f2[mask] = 0
+    ref = reference_solve(mask, values, f2)
+    plain = solver512.solve(f2, x0=first, warm_correction=False)
+    corrected = solver512.solve(f2, x0=first)
+    assert corrected.coarse_iterations > 0 and plain.coarse_iterations == 0
+    assert corrected.iterations <= plain.iterations
+    for res in (plain, corrected):
+        assert np.abs(res.u - ref).max() <= TARGET

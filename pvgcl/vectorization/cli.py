@@ -80,7 +80,7 @@ def vectorize_command(args) -> int:
             if name != "total":
                 print(f"  {name:<13}{seconds:8.3f} s")
         print(f"  {'pipeline':<13}{vec.timings['total']:8.3f} s on {vec.ctx.name}")
-        print(f"  {'+ save':<13}{total:8.3f} s")
+        print(f"  {'with save':<13}{total:8.3f} s")
     if want:
         from .preview import write_previews
         t = time.perf_counter()

@@ -74,11 +74,24 @@ LUMA_SPREAD = 2.0
 CENTRE = (0.5, 0.5)
 CENTRE_RADII = (0.18, 0.22)
 
+#: A feature component at most GLARE_RADIUS face units across whose pixels
+#: are (GLARE_LIT of them) brighter than mean + GLARE_BRIGHT·σ is glare: skin.
+GLARE_RADIUS = 15.0
+GLARE_LIT = 0.9
+GLARE_BRIGHT = 0.5
+
 # -- retouching strengths ----------------------------------------------------
 #: Fraction of the specular component removed inside the skin.
 SHINE_REMOVAL = 0.7
-#: Scale (face units) of the broad specular level that is not glare.
+#: Scale (face units) of the local skin colour and level glare is measured
+#: against, and of the pre-smoothing of the pixels (sensor noise is not glare).
 SHINE_SCALE = 20.0
+SHINE_DETAIL = 1.0
+#: White excess left in place (a little sheen keeps skin alive).
+SHINE_FLOOR = 0.01
+#: Skin whose channel range is below this is treated as grey (no glare test);
+#: the test is fully on at twice this.
+SHINE_MIN_CHROMA = 0.03
 #: Luminance contrast above which a small spot counts as a blemish.
 BLEMISH_CONTRAST = 0.03
 #: Largest blemish radius, in face units.
@@ -95,6 +108,12 @@ TEXTURE_SIGMA = 1.0
 #: How much of the mid frequencies (blotches) and of the fine texture survive.
 MID_KEEP = 0.5
 TEXTURE_KEEP = 0.7
+#: Chromaticity evening: fraction kept of the skin's chroma variations around
+#: their normalised average of this scale (face units).
+CHROMA_KEEP = 0.6
+CHROMA_SIGMA = 4.0
+#: Luma floor when dividing out the chromaticity.
+CHROMA_MIN_LUMA = 0.02
 #: A wide blur is run on an image reduced so that σ spans this many pixels.
 BROAD_BLUR_STEP = 4.0
 #: Soft-mask values below this are set to 0 (no imperceptible retouching).
@@ -276,6 +295,7 @@ def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
     features = face & ((d2 > FEATURE_D2) | (y < luma_mean - FEATURE_DARK * luma_std))
     features = cv2.morphologyEx(features.astype(np.uint8), cv2.MORPH_OPEN, _disk(unit)) > 0
     features &= ~_compact_spots(features, unit)      # blemishes are skin to be retouched
+    features &= ~_glare_spots(features, y > luma_mean + GLARE_BRIGHT * luma_std, unit)
     near_features = cv2.dilate(features.astype(np.uint8), _disk(3.0 * unit)) > 0
     return _soften(face & ~near_features, unit)
 
@@ -339,6 +359,30 @@ def _compact_spots(mask: np.ndarray, unit: float) -> np.ndarray:
     compact = (extent <= side) & (stats[:, cv2.CC_STAT_AREA] >= BLEMISH_FILL * extent ** 2)
     compact[0] = False
     out[window] = compact[labels]
+    return out
+
+
+def _glare_spots(features: np.ndarray, bright: np.ndarray, unit: float) -> np.ndarray:
+    """The components of ``features`` that are glare on the skin, not facial
+    features: nearly all of their pixels brighter than the skin, and no
+    larger than :data:`GLARE_RADIUS` units.  (An eye white is joined to the
+    dark iris and lashes, teeth to the lips, so neither qualifies.)  Left out
+    of the mask, a glare spot would keep its shine while the skin around it
+    is de-shined, and stand out as a white patch."""
+    out = np.zeros(features.shape, dtype=bool)
+    binary = features.astype(np.uint8)
+    x, y, width, height = cv2.boundingRect(binary)
+    if width == 0:
+        return out
+    window = (slice(y, y + height), slice(x, x + width))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(binary[window], connectivity=8)
+    lit = np.bincount(labels.ravel(), weights=bright[window].ravel(), minlength=count)
+    area = stats[:, cv2.CC_STAT_AREA]
+    side = 2.0 * GLARE_RADIUS * unit + 1.0
+    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    glare = (extent <= side) & (lit >= GLARE_LIT * area)
+    glare[0] = False
+    out[window] = glare[labels]
     return out
 
 
@@ -411,7 +455,8 @@ def _broad_blur(plane: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR)
 
 
-def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float) -> np.ndarray:
+def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float,
+                            valid: np.ndarray | None = None) -> np.ndarray:
     """Replace ``holes`` (soft, H×W) by a normalised Gaussian average of the rest.
 
     The average is wide (σ = ``BLEMISH_RADIUS`` units) and therefore smooth:
@@ -419,6 +464,8 @@ def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float) -> 
     in :func:`_broad_blur`; only the blend with the holes is full size.
     """
     weight = 1.0 - holes
+    if valid is not None:
+        weight = weight * valid
     sigma = BLEMISH_RADIUS * unit
     factor = int(sigma // BROAD_BLUR_STEP)
     if factor < 2:
@@ -445,6 +492,119 @@ def _guided_self(image: np.ndarray, radius: int, eps: float) -> np.ndarray:
     small = _shrink(image, factor)
     low = cv2.ximgproc.guidedFilter(small, small, max(1, int(round(radius / factor))), eps)
     return _expand(low, image.shape[:2])
+
+
+def _box(plane: np.ndarray, radius: int) -> np.ndarray:
+    size = 2 * radius + 1
+    return cv2.boxFilter(plane, -1, (size, size), borderType=cv2.BORDER_REFLECT)
+
+
+def _guided_luma(luma: np.ndarray, radius: int, eps: float):
+    """Self-guided grey guided filter of ``luma`` (He et al.): returns
+    ``(low, a)``, the edge-preserving low layer and the mean of the local
+    linear coefficient ``a`` (≈ 1 on edges and features, ≈ 0 on flat skin).
+
+    The coefficients are smooth, so they are computed on a copy reduced so
+    the window keeps :data:`GUIDED_MIN_RADIUS` pixels and enlarged
+    bilinearly; the linear model ``low = a·luma + b`` is then applied at full
+    resolution, so edges stay as sharp as in the input (the "fast guided
+    filter" of He & Sun 2015).  A grey guide is a true edge-preserving
+    filter; a colour guide on skin, whose channels are nearly collinear, is
+    ill-conditioned and acts like a box blur.
+    """
+    factor = _reduction(radius, GUIDED_MIN_RADIUS)
+    small = _shrink(luma, factor)
+    r = max(1, int(round(radius / factor)))
+    mean = _box(small, r)
+    var = np.maximum(_box(small * small, r) - mean * mean, 0.0)
+    a = var / (var + np.float32(eps))
+    b = mean - a * mean
+    a = _expand(_box(a, r), luma.shape)
+    b = _expand(_box(b, r), luma.shape)
+    return a * luma + b, a
+
+
+def _masked_blur(image: np.ndarray, weight: np.ndarray, sigma: float) -> np.ndarray:
+    """Normalised Gaussian average of ``image`` (H×W or H×W×C) with the
+    per-pixel ``weight`` (H×W), on a reduced copy as in :func:`_broad_blur`."""
+    w = weight if image.ndim == 2 else weight[:, :, None]
+    num = _broad_blur(image * w, sigma)
+    den = _broad_blur(weight, sigma)
+    if image.ndim == 3:
+        den = den[:, :, None]
+    return num / np.maximum(den, 1e-4)
+
+
+def _shine(work: np.ndarray, luma: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
+    """Achromatic glare (H×W) to subtract from ``work``.
+
+    Under white light a skin pixel is ``k·M + s`` (``M`` the local diffuse
+    skin colour, ``s`` a white specular term): the channel range gives
+    ``k = range(p) / range(M)`` and so ``s = p_hi − k·M_hi``, where ``hi`` /
+    ``lo`` are ``M``'s strongest and weakest channels.  ``M`` is the skin's
+    broad mean colour (normalised Gaussian inside the mask), so ``s`` is the
+    *local* excess of whiteness, consistent with the local chroma; removing
+    it restores the surrounding skin's colour instead of greying it (the
+    image-wide clusters of Shen & Zheng split a face into patches whose
+    ratios differ, and subtracting their ``S`` left grey blotches).  Only a
+    brightening counts (``s`` is capped by the luma's excess over the local
+    level) and a little sheen is left (``SHINE_FLOOR``).
+    """
+    sigma = SHINE_SCALE * unit
+    weight = (region > 0.5).astype(np.float32)
+    local = _masked_blur(work, weight, sigma)
+    smooth = cv2.GaussianBlur(work, (0, 0), SHINE_DETAIL * unit)
+    hi = local.argmax(axis=2)[:, :, None]
+    lo = local.argmin(axis=2)[:, :, None]
+    m_hi = np.take_along_axis(local, hi, axis=2)[:, :, 0]
+    m_lo = np.take_along_axis(local, lo, axis=2)[:, :, 0]
+    p_hi = np.take_along_axis(smooth, hi, axis=2)[:, :, 0]
+    p_lo = np.take_along_axis(smooth, lo, axis=2)[:, :, 0]
+    m_range = m_hi - m_lo
+    k = (p_hi - p_lo) / np.maximum(m_range, 1e-3)
+    excess = p_hi - k * m_hi
+    # Grey skin (monochrome photos) has no chroma to tell glare by.
+    excess *= np.clip(m_range / SHINE_MIN_CHROMA - 1.0, 0.0, 1.0)
+    level = cv2.transform(local, _LUMA[None, :])
+    brighter = cv2.GaussianBlur(luma, (0, 0), SHINE_DETAIL * unit) - level
+    glare = np.minimum(excess - SHINE_FLOOR, brighter)
+    return np.maximum(glare, 0.0) * (SHINE_REMOVAL * region)
+
+
+def _retouch_window(original: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
+    """The retouched skin of a window (before blending with ``region``)."""
+    # Shine: subtract the local white excess (restores the skin's chroma).
+    luma = cv2.transform(original, _LUMA[None, :])
+    work = np.maximum(original - _shine(original, luma, region, unit)[:, :, None], 0.0)
+
+    # Blemishes: small spots in the luminance, filled from the surrounding skin.
+    luma = cv2.transform(work, _LUMA[None, :])
+    spots = _blemish_mask(luma, region > 0.5, unit) * region
+    if spots.any():
+        work = _fill_from_surroundings(work, spots, unit, valid=region)
+        luma = cv2.transform(work, _LUMA[None, :])
+
+    # Frequency separation of the luminance only (colour is treated apart,
+    # so nothing is desaturated):
+    #   luma' = low + MID_KEEP·blur(detail) + TEXTURE_KEEP·(detail − blur(detail)),
+    #   detail = luma − low,
+    # with ``low`` from a grey guided filter, so detail ≈ 0 across strong
+    # edges (contours, nostrils, lash lines): they stay sharp, no halo.
+    low, _ = _guided_luma(luma, max(1, int(round(SMOOTH_RADIUS * unit))), SMOOTH_EPS)
+    detail = luma - low
+    mid = cv2.GaussianBlur(detail, (0, 0), TEXTURE_SIGMA * unit)
+    new_luma = low + TEXTURE_KEEP * detail + (MID_KEEP - TEXTURE_KEEP) * mid
+
+    # Colour: chromaticity ``rgb / luma`` (luma 1 by construction) evened
+    # towards its normalised average over the skin; shading and the new
+    # luminance multiply back, so tone is evened without a colour shift.
+    safe = np.maximum(luma, CHROMA_MIN_LUMA)
+    chroma = work / safe[:, :, None]
+    if CHROMA_KEEP < 1.0:
+        weight = (region > 0.5).astype(np.float32)
+        even = _masked_blur(chroma, weight, CHROMA_SIGMA * unit)
+        chroma = cv2.addWeighted(chroma, CHROMA_KEEP, even, 1.0 - CHROMA_KEEP, 0.0)
+    return chroma * (new_luma + (safe - luma))[:, :, None]
 
 
 def _support(mask: np.ndarray, margin: int):
@@ -500,41 +660,17 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) 
     # all would grey the face.  Only its local excess over the broad level
     # (a normalised Gaussian average inside the skin) is glare.  The level
     # (already computed on a strongly reduced copy) uses the whole frame.
-    if highlight is None:
-        specular = highlights(rgb, ctx)
-    else:
-        specular = np.asarray(highlight, dtype=np.float32)
-        if specular.shape != rgb.shape[:2]:
-            raise InputError(f"highlight image has shape {specular.shape}; expected "
-                             f"{rgb.shape[:2]} (H×W)")
-    sigma = SHINE_SCALE * unit
-    level = _broad_blur(specular * mask, sigma) / np.maximum(_broad_blur(mask, sigma), 1e-4)
+    del ctx
+    if highlight is not None and np.shape(highlight) != rgb.shape[:2]:
+        raise InputError(f"highlight image has shape {np.shape(highlight)}; expected "
+                         f"{rgb.shape[:2]} (H×W)")
 
-    # Everything else only matters where the mask is non-zero: work on its
+    # Everything only matters where the mask is non-zero: work on its
     # bounding box, grown by the widest support used below.
     rows, cols = _support(mask, int(np.ceil(SUPPORT_MARGIN * unit)))
     region = mask[rows, cols]
     original = rgb[rows, cols]
-    shine = np.maximum(specular[rows, cols] - level[rows, cols], 0.0)
-    shine *= SHINE_REMOVAL * region
-    # Only a positive amount is removed, so clipping at 0 suffices.
-    work = np.maximum(original - shine[:, :, None], 0.0)
-
-    # Blemishes: small spots in the luminance, filled from their surroundings.
-    luma = cv2.transform(work, _LUMA[None, :])
-    spots = _blemish_mask(luma, region > 0.5, unit) * region
-    if spots.any():
-        work = _fill_from_surroundings(work, spots, unit)
-
-    # Frequency separation: edge-preserving low layer + attenuated details.
-    #   skin = low + MID_KEEP·mid + TEXTURE_KEEP·fine,  mid = work − low − fine,
-    #   fine = work − blur(work)
-    # is folded into three weighted sums (fewer full-size passes).
-    low = _guided_self(work, max(1, int(round(SMOOTH_RADIUS * unit))), SMOOTH_EPS)
-    blurred = cv2.GaussianBlur(work, (0, 0), TEXTURE_SIGMA * unit)
-    details = cv2.addWeighted(work, TEXTURE_KEEP, blurred, MID_KEEP - TEXTURE_KEEP, 0.0)
-    skin = cv2.addWeighted(low, 1.0 - MID_KEEP, details, 1.0, 0.0)
-
+    skin = _retouch_window(original, region, unit)
     out = rgb.copy()
     blended = original + region[:, :, None] * (skin - original)
     out[rows, cols] = np.clip(blended, 0.0, 1.0, out=blended)

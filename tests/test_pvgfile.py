@@ -196,3 +196,30 @@ def test_missing_file_and_folder(tmp_path):
         load(tmp_path / "nope.pvg")
     with pytest.raises(PVGFormatError, match="is a folder"):
         load(tmp_path)
+
+
+def test_save_load_render_within_half_a_level(tmp_path):
+    """Issue #2: a round trip renders within 0.5/255 (bound: 0.3125/255 for two fields)."""
+    from pvgcl.solver import reference_solve
+    from pvgcl.solver.synthetic import synthetic_pvg
+
+    rng = np.random.default_rng(5)
+    pvg = synthetic_pvg(160, 128, seed=3, n_regions=4)
+    photo = np.clip(np.cumsum(np.cumsum(rng.normal(0, 0.004, (128, 160, 3)), 0), 1) + 0.5
+                    + rng.normal(0, 0.05, (128, 160, 3)), 0, 1)
+    detail = rng.normal(0, 0.03, (128, 160, 3))
+    pvg.set_field("residual", laplacian_numpy(photo), boundary=photo - 0.5)
+    pvg.set_field("fine", laplacian_numpy(detail), boundary=detail)
+    save(pvg, tmp_path / "r.pvg")
+    back = load(tmp_path / "r.pvg")
+    for levels in (None, "base+top", "dc,rpr", "base+middle"):
+        a, b = rasterize_pair(pvg, back, levels)
+        ua = reference_solve(a.mask, a.values, a.laplacian)
+        ub = reference_solve(b.mask, b.values, b.laplacian)
+        assert np.abs(ua - ub).max() <= 0.3125 / 255 + 1e-6, levels
+    # and through the OpenCL renderer, clamped, as a user sees it
+    assert np.abs(pvgcl.render(pvg) - pvgcl.render(back)).max() <= 0.5 / 255
+
+
+def rasterize_pair(a, b, levels):
+    return pvgcl.rasterize(a, levels), pvgcl.rasterize(b, levels)

@@ -3,20 +3,14 @@
 Random scattered constraint pixels make a misleading benchmark (easy for
 iterative, hard for direct solvers), so these systems look like rasterised
 diffusion curves: random smooth closed and open curves, each with two sides
-(offset ±1 px, rasterised 8-connected so colour cannot leak through
-diagonal gaps) carrying different, slowly varying colours, plus a smooth
-random Laplacian like a residual field.
+carrying different, slowly varying colours (rasterized by
+:func:`pvgcl.rasterize.rasterize`), plus a smooth random Laplacian like a
+residual field.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
-
-#: Sampling step along a curve, in pixels (< 1/√2 gives 8-connected runs).
-STEP = 0.35
-#: Offset of each side from the centre line, in pixels.
-SIDE_OFFSET = 0.75
-
 
 def _closed_curve(rng, H, W):
     t = np.linspace(0, 2 * np.pi, 4000, endpoint=False)
@@ -36,17 +30,8 @@ def _open_curve(rng, H, W):
     return pts, False
 
 
-def _resample(pts, closed):
-    seg = np.diff(np.vstack([pts, pts[:1]]) if closed else pts, axis=0)
-    s = np.concatenate([[0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
-    n = max(int(s[-1] / STEP), 2)
-    src = np.vstack([pts, pts[:1]]) if closed else pts
-    u = np.linspace(0, s[-1], n, endpoint=not closed)
-    return np.stack([np.interp(u, s, src[:, 0]), np.interp(u, s, src[:, 1])], 1), u / max(s[-1], 1e-9)
-
-
 def curve_system(shape, seed=0, coverage=0.03, f_scale=2e-3):
-    """A two-sided curve Dirichlet system.
+    """A two-sided curve Dirichlet system: :func:`synthetic_pvg` rasterized.
 
     Parameters
     ----------
@@ -63,28 +48,11 @@ def curve_system(shape, seed=0, coverage=0.03, f_scale=2e-3):
     values : (H, W, 3) float32 in [0, 1]
     f : (H, W, 3) float32
     """
+    from ..rasterize import rasterize
     H, W = shape
-    rng = np.random.default_rng(seed)
-    mask = np.zeros((H, W), bool)
-    values = np.zeros((H, W, 3), np.float32)
-    while mask.mean() < coverage:
-        pts, closed = (_closed_curve if rng.random() < 0.5 else _open_curve)(rng, H, W)
-        pts, s = _resample(pts, closed)
-        d = np.gradient(pts, axis=0)
-        normal = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
-        for side in (-1, 1):
-            c0, c1 = rng.uniform(0, 1, 3), rng.uniform(0, 1, 3)
-            colour = c0 + (c1 - c0) * (0.5 - 0.5 * np.cos(2 * np.pi * s))[:, None]
-            q = np.rint(pts + side * SIDE_OFFSET * normal).astype(int)
-            ok = (q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)
-            mask[q[ok, 1], q[ok, 0]] = True
-            values[q[ok, 1], q[ok, 0]] = colour[ok]
-    noise = rng.standard_normal((H, W, 3))
-    sigma = max(min(H, W) / 64, 1.0)
-    f = np.stack([ndimage.gaussian_filter(noise[..., c], sigma) for c in range(3)], -1)
-    f *= f_scale / max(np.abs(f).max(), 1e-12)
-    f[mask] = 0
-    return mask, values.astype(np.float32), f.astype(np.float32)
+    system = rasterize(synthetic_pvg(W, H, seed=seed, coverage=coverage, n_regions=0,
+                                     residual_scale=f_scale))
+    return system.mask, system.values, system.laplacian
 
 
 def synthetic_pvg(width, height, seed=0, coverage=0.03, n_regions=6, residual_scale=1e-3):

@@ -175,50 +175,8 @@ def _side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
     return bisector / np.maximum(cos_half, 1.0 / MAX_MITER)[:, None]
 
 
-def _curve_side_samples(curve, scale: float):
-    """Sample points and colours of both sides of one curve (render coords)."""
-    pts = to_render_coords(curve.points, scale)
-    keep = np.ones(len(pts), dtype=bool)
-    keep[1:] = np.any(np.diff(pts, axis=0) != 0, axis=1)
-    pts, left, right = pts[keep], curve.left[keep], curve.right[keep]
-    if len(pts) < 2:
-        return []
-    closed = curve.closed and len(pts) > 2 and np.allclose(pts[0], pts[-1])
-    if closed:
-        pts, left, right = pts[:-1], left[:-1], right[:-1]
-        pts = np.vstack([pts, pts[:1]])
-        left = np.vstack([left, left[:1]])
-        right = np.vstack([right, right[:1]])
-        normals = _side_normals(pts[:-1], closed=True)
-        normals = np.vstack([normals, normals[:1]])
-    else:
-        normals = _side_normals(pts, closed=False)
-    out = []
-    for sign, colors in ((1.0, left), (-1.0, right)):
-        side = pts + sign * SIDE_OFFSET * normals
-        out.append(_sample_polyline(side, colors))
-    return out
-
-
-def _sample_polyline(pts: np.ndarray, colors: np.ndarray):
-    """Points every ≤ SAMPLE_STEP px along a polyline, with interpolated colours."""
-    a, b = pts[:-1], pts[1:]
-    seg_len = np.hypot(*(b - a).T)
-    n = np.maximum(np.ceil(seg_len / SAMPLE_STEP).astype(np.int64), 1)
-    seg = np.repeat(np.arange(len(a)), n)
-    start = np.cumsum(n) - n
-    t = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
-    t = t[:, None]
-    xy = a[seg] * (1 - t) + b[seg] * t
-    rgb = colors[:-1][seg] * (1 - t) + colors[1:][seg] * t
-    # the final vertex closes the chain
-    xy = np.vstack([xy, pts[-1:]])
-    rgb = np.vstack([rgb, colors[-1:]])
-    return xy, rgb
-
-
 def _all_side_samples(curves, scale: float):
-    """:func:`_curve_side_samples` of all curves at once, concatenated in the
+    """Both sides' samples of all curves at once, concatenated in the
     same order (curve by curve, left side then right), with the same values:
     every step is elementwise or a per-curve gather, so batching changes no
     bit.  None when no curve has two distinct vertices."""
@@ -297,7 +255,7 @@ def _ranges(lengths: np.ndarray) -> np.ndarray:
 
 
 def _sample_polylines(pts: np.ndarray, colors: np.ndarray, lengths: np.ndarray):
-    """:func:`_sample_polyline` of consecutive polylines (``lengths`` vertices
+    """Samples every ≤ SAMPLE_STEP px along consecutive polylines (``lengths`` vertices
     each) concatenated.  Each polyline's last vertex is a segment of length 0
     to itself: one sample at t = 0, which is the vertex exactly."""
     nxt = np.arange(1, len(pts) + 1)

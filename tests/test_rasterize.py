@@ -3,7 +3,8 @@ import pytest
 from scipy import ndimage
 
 from pvgcl import HierarchicalPVG, InputError, parse_levels, rasterize
-from pvgcl.rasterize import rasterize_base, region_pattern, top_laplacian
+from pvgcl.rasterize import (SAMPLE_STEP, SIDE_OFFSET, _side_normals, rasterize_base, region_pattern,
+                             scaled_shape, to_render_coords, top_laplacian)
 
 LEFT, RIGHT = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 FOUR = ndimage.generate_binary_structure(2, 1)
@@ -174,9 +175,50 @@ def test_field_boundaries_offset_the_curve_values_when_rendered():
                        rasterize(pvg, "base", scale=2.0).values[rasterize(pvg, "base", scale=2.0).mask] + 0.1)
 
 
+def _curve_side_samples(curve, scale: float):
+    """Reference: both sides of one curve sampled on their own (render coords)."""
+    pts = to_render_coords(curve.points, scale)
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.any(np.diff(pts, axis=0) != 0, axis=1)
+    pts, left, right = pts[keep], curve.left[keep], curve.right[keep]
+    if len(pts) < 2:
+        return []
+    closed = curve.closed and len(pts) > 2 and np.allclose(pts[0], pts[-1])
+    if closed:
+        pts, left, right = pts[:-1], left[:-1], right[:-1]
+        pts = np.vstack([pts, pts[:1]])
+        left = np.vstack([left, left[:1]])
+        right = np.vstack([right, right[:1]])
+        normals = _side_normals(pts[:-1], closed=True)
+        normals = np.vstack([normals, normals[:1]])
+    else:
+        normals = _side_normals(pts, closed=False)
+    out = []
+    for sign, colors in ((1.0, left), (-1.0, right)):
+        side = pts + sign * SIDE_OFFSET * normals
+        out.append(_sample_polyline(side, colors))
+    return out
+
+
+def _sample_polyline(pts: np.ndarray, colors: np.ndarray):
+    """Points every ≤ SAMPLE_STEP px along a polyline, with interpolated colours."""
+    a, b = pts[:-1], pts[1:]
+    seg_len = np.hypot(*(b - a).T)
+    n = np.maximum(np.ceil(seg_len / SAMPLE_STEP).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(a)), n)
+    start = np.cumsum(n) - n
+    t = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
+    t = t[:, None]
+    xy = a[seg] * (1 - t) + b[seg] * t
+    rgb = colors[:-1][seg] * (1 - t) + colors[1:][seg] * t
+    # the final vertex closes the chain
+    xy = np.vstack([xy, pts[-1:]])
+    rgb = np.vstack([rgb, colors[-1:]])
+    return xy, rgb
+
+
 def _per_curve_base(pvg, scale):
     """rasterize_base as one loop per curve (the batched version must match it bit for bit)."""
-    from pvgcl.rasterize import _curve_side_samples, scaled_shape
     h, w = scaled_shape(pvg, scale)
     samples = [s for c in pvg.curves for s in _curve_side_samples(c, scale)]
     values = np.zeros((h, w, 3), np.float32)

@@ -1,4 +1,5 @@
 """Stage 1 (auto retouch, skin mask) and stage 3 (highlight compensation)."""
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -125,18 +126,6 @@ def _large_face(scale=4):
     return cv2.resize(image, size, interpolation=cv2.INTER_LINEAR)
 
 
-def test_reduced_guided_filter_matches_full_resolution():
-    import cv2
-    from pvgcl.vectorization import retouch
-    image = _large_face()
-    radius = 13                                       # a 1024² portrait's radius
-    assert retouch._reduction(radius, retouch.GUIDED_MIN_RADIUS) == 4
-    fast = retouch._guided_self(image, radius, retouch.SMOOTH_EPS)
-    exact = cv2.ximgproc.guidedFilter(image, image, radius, retouch.SMOOTH_EPS)
-    assert fast.shape == exact.shape and fast.dtype == np.float32
-    assert np.abs(fast - exact).mean() < 0.003
-
-
 def test_reduced_fill_matches_full_resolution():
     import cv2
     from pvgcl.vectorization import retouch
@@ -224,3 +213,79 @@ def test_disk_morphology_by_rectangles_is_exact():
                                       cv2.dilate(image, element))
         np.testing.assert_array_equal(retouch._disk_morph(image, radius, dilate=False),
                                       cv2.erode(image, element))
+
+
+# -- no grey blotches: colour is kept, only glare and blotches change -----------
+def _chroma(image):
+    luma = image @ np.array([0.299, 0.587, 0.114], np.float32)
+    return np.abs(image - luma[..., None]).sum(axis=-1)
+
+
+def _saturation(image):
+    return (image.max(axis=-1) - image.min(axis=-1)) / np.maximum(image.max(axis=-1), 1e-6)
+
+
+def test_retouch_keeps_skin_chroma():
+    """Shine removal and frequency separation must not desaturate the skin
+    (the old Shen-cluster de-shining left grey patches) nor shift its hue."""
+    image, clean, face, spots = _face()
+    rng = np.random.default_rng(7)
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE]
+    # Mild, broad sheen and fine grain: neither is glare to grey out.
+    sheen = 0.03 * np.exp(-((yy - 128) ** 2 + (xx - 128) ** 2) / (2 * 30.0 ** 2))
+    extra = (sheen[..., None] + rng.normal(0, 0.004, (SIZE, SIZE, 1))).astype(np.float32)
+    noisy = np.clip(image + extra, 0, 1)
+    reference = np.clip(clean + extra, 0, 1)
+    mask = skin_mask(noisy)
+    retouched = auto_retouch(noisy, skin_mask=mask)
+    inside = (mask > 0.99) & ~spots
+    before, after = _chroma(noisy)[inside].mean(), _chroma(retouched)[inside].mean()
+    assert after == pytest.approx(before, rel=0.03), (before, after)
+    sat_before, sat_after = _saturation(noisy)[inside].mean(), _saturation(retouched)[inside].mean()
+    assert sat_after == pytest.approx(sat_before, rel=0.03), (sat_before, sat_after)
+    # Hue: the mean chromaticity (channel ratios) of the skin stays put.
+    ratio = lambda im: (im[inside] / im[inside].sum(axis=1, keepdims=True)).mean(axis=0)
+    np.testing.assert_allclose(ratio(retouched), ratio(noisy), atol=0.003)
+    # Blemishes are still removed (at least 70 % of their depth) ...
+    assert abs(_blemish_contrast(retouched, reference, spots)) < 0.3 * BLEMISH_DEPTH
+    # ... and the rest is evened out, not repainted.
+    assert np.abs(retouched - noisy)[inside].mean() < 0.01
+
+
+def test_glare_removed_without_greying():
+    """A white glare is removed towards the surrounding skin colour: its
+    saturation comes back (an achromatic subtraction of a mis-estimated
+    specular term leaves it grey)."""
+    image, clean, face, _ = _face()
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE]
+    glare = 0.12 * np.exp(-((yy - 110) ** 2 + (xx - 150) ** 2) / (2 * 6.0 ** 2))
+    shiny = np.clip(clean + glare[:, :, None].astype(np.float32), 0, 1)
+    retouched = auto_retouch(shiny)
+    centre = (slice(104, 117), slice(144, 157))
+    clean_sat, shiny_sat = _saturation(clean)[centre].mean(), _saturation(shiny)[centre].mean()
+    sat = _saturation(retouched)[centre].mean()
+    assert sat - shiny_sat > 0.4 * (clean_sat - shiny_sat), (clean_sat, shiny_sat, sat)
+    assert sat < 1.05 * clean_sat                         # and not over-saturated
+
+
+@pytest.mark.skipif(not (DATA / "retouch_pairs").is_dir(), reason="FFHQR pair is absent")
+def test_ffhqr_retouch_moves_towards_the_artist():
+    """On the FFHQR pair the automatic retouch stays close to the artist's
+    (the old one, with grey de-shining blotches, was at FLIP ≈ 4.5 %), while
+    still visibly retouching, and keeps the skin's saturation."""
+    flip = pytest.importorskip("flip_evaluator")
+    from pvgcl.io.images import read_image
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")                   # RGBA composited on white
+        artist = read_image(DATA / "retouch_pairs" / "ffhqr_00000_retouched.png")
+    raw = read_image(DATA / "retouch_pairs" / "ffhqr_00000_raw.png")
+    mask = skin_mask(raw)
+    ours = auto_retouch(raw, skin_mask=mask)
+
+    def mean_flip(ref, test):
+        return flip.evaluate(np.ascontiguousarray(ref), np.ascontiguousarray(test), "LDR",
+                             inputsRGB=True, applyMagma=False, computeMeanError=True)[1]
+    assert mean_flip(artist, ours) < 0.032
+    assert mean_flip(raw, ours) > 0.005                   # it does retouch
+    inside = mask > 0.99
+    assert _chroma(ours)[inside].mean() == pytest.approx(_chroma(raw)[inside].mean(), rel=0.02)

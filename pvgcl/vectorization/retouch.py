@@ -8,15 +8,23 @@ module is a self-contained, model-free version of that:
 1. **Skin mask** (:func:`skin_mask`) from a face-parsing map when one is
    given, else from an adaptive colour model.  Soft-edged, and kept clear of
    eyes, brows, lips and mouth so they stay sharp.
-2. **Shine removal**: the Shen & Zheng specular component
-   (:func:`pvgcl.illumination.highlights`) is reduced inside the skin.
+2. **Shine removal**: the white excess of each pixel over the *local* skin
+   colour (a normalised average inside the mask, with glare left out of it)
+   is reduced where the pixel is also brighter than that level
+   (:func:`_shine`).  Removing it restores the surrounding chroma.  (Shen &
+   Zheng's image-wide clusters split a face into patches of different
+   ratios; subtracting their achromatic term left grey blotches.)
 3. **Blemish removal**: small dark (and bright) spots are found as the
    difference between the luminance and its morphological closing (opening)
    -- exactly the structures smaller than the structuring element -- and
    filled from their surroundings by normalised Gaussian convolution.
-4. **Frequency separation**: an edge-preserving guided filter gives the
-   low-frequency layer; blotchy mid frequencies are attenuated, fine texture
-   (pores) is kept in part so skin does not look plastic.
+4. **Frequency separation of the luminance**: a grey (luma-guided) guided
+   filter gives an edge-preserving low layer, so contours, nostrils and lash
+   lines carry no detail to attenuate; blotchy mid frequencies of the
+   detail are attenuated, fine texture (pores) is kept in part so skin does
+   not look plastic.  **Colour** is handled apart: the chromaticity
+   ``rgb / luma`` is pulled part-way to its average over the skin (evens
+   redness), and the new luminance multiplies it back -- no desaturation.
 
 All sizes are in *face units*: pixels scaled by the face size estimated from
 the skin mask (a 1024² aligned portrait has a unit of about 2 px), so the
@@ -24,8 +32,8 @@ result does not depend on resolution.
 
 Speed (the pipeline's budget is ~0.3 s for this stage at 1024² on two CPU
 cores): only the mask's bounding box is retouched; the smooth layers (the
-guided filter's low layer, the blemish fill, the shine level) are computed
-on reduced copies and enlarged; the blemish morphology runs on 8-bit
+guided filter's low layer, the blemish fill, the shine map, the chroma average) are
+computed on reduced copies and enlarged; the blemish morphology runs on 8-bit
 luminance; and the colour model avoids BLAS, einsum and scipy.ndimage (see
 the helpers' notes).  Against the straightforward full-resolution version
 the output differs by about 0.001 on average inside the skin.
@@ -38,7 +46,6 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..illumination import highlights
 from ..io.images import read_image, read_label_map
 
 # -- parsing labels (CelebAMask-HQ) -----------------------------------------
@@ -82,11 +89,17 @@ GLARE_BRIGHT = 0.5
 
 # -- retouching strengths ----------------------------------------------------
 #: Fraction of the specular component removed inside the skin.
-SHINE_REMOVAL = 0.7
+SHINE_REMOVAL = 0.8
 #: Scale (face units) of the local skin colour and level glare is measured
 #: against, and of the pre-smoothing of the pixels (sensor noise is not glare).
-SHINE_SCALE = 20.0
+SHINE_SCALE = 10.0
 SHINE_DETAIL = 1.0
+#: White excess up to which glare is fully removed (none beyond twice it).
+SHINE_MAX = 0.35
+#: White excess at which a pixel's weight in the reference level falls by e.
+SHINE_EXCLUDE = 0.05
+#: Distance (face units) from the mask's edge over which de-shining fades in.
+SHINE_FADE = 10.0
 #: White excess left in place (a little sheen keeps skin alive).
 SHINE_FLOOR = 0.01
 #: Skin whose channel range is below this is treated as grey (no glare test);
@@ -112,6 +125,8 @@ TEXTURE_KEEP = 0.7
 #: their normalised average of this scale (face units).
 CHROMA_KEEP = 0.6
 CHROMA_SIGMA = 4.0
+#: Least σ (pixels) of the chroma average on its reduced copy.
+CHROMA_MIN_STEP = 2.0
 #: Luma floor when dividing out the chromaticity.
 CHROMA_MIN_LUMA = 0.02
 #: A wide blur is run on an image reduced so that σ spans this many pixels.
@@ -478,22 +493,6 @@ def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float,
     return rgb + (fill - rgb) * holes[:, :, None]
 
 
-def _guided_self(image: np.ndarray, radius: int, eps: float) -> np.ndarray:
-    """``cv2.ximgproc.guidedFilter(image, image, radius, eps)``, computed on a
-    copy reduced so the window keeps :data:`GUIDED_MIN_RADIUS` pixels, then
-    enlarged bilinearly.
-
-    The stage was tuned with OpenCV's colour guided filter, whose output on
-    skin (channels strongly correlated, so a near-singular colour
-    covariance) is close to a twice-applied box mean: smooth, so the reduced
-    computation changes it far less than a grey level on average.
-    """
-    factor = _reduction(radius, GUIDED_MIN_RADIUS)
-    small = _shrink(image, factor)
-    low = cv2.ximgproc.guidedFilter(small, small, max(1, int(round(radius / factor))), eps)
-    return _expand(low, image.shape[:2])
-
-
 def _box(plane: np.ndarray, radius: int) -> np.ndarray:
     size = 2 * radius + 1
     return cv2.boxFilter(plane, -1, (size, size), borderType=cv2.BORDER_REFLECT)
@@ -524,18 +523,35 @@ def _guided_luma(luma: np.ndarray, radius: int, eps: float):
     return a * luma + b, a
 
 
-def _masked_blur(image: np.ndarray, weight: np.ndarray, sigma: float) -> np.ndarray:
+def _masked_blur(image: np.ndarray, weight: np.ndarray, sigma: float,
+                 reduce: bool = True) -> np.ndarray:
     """Normalised Gaussian average of ``image`` (H×W or H×W×C) with the
-    per-pixel ``weight`` (H×W), on a reduced copy as in :func:`_broad_blur`."""
+    per-pixel ``weight`` (H×W).  Smooth, so (as in :func:`_broad_blur`)
+    weighted image and weight are reduced, blurred and divided small, and
+    only the quotient is enlarged."""
+    factor = int(sigma // BROAD_BLUR_STEP) if reduce else 1
+    factor, step = (1, sigma) if factor < 2 else (factor, sigma / factor)
     w = weight if image.ndim == 2 else weight[:, :, None]
-    num = _broad_blur(image * w, sigma)
-    den = _broad_blur(weight, sigma)
+    num = cv2.GaussianBlur(_shrink(image * w, factor), (0, 0), step)
+    den = cv2.GaussianBlur(_shrink(weight, factor), (0, 0), step)
     if image.ndim == 3:
         den = den[:, :, None]
-    return num / np.maximum(den, 1e-4)
+    return _expand(num / np.maximum(den, 1e-4), weight.shape)
 
 
-def _shine(work: np.ndarray, luma: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
+def _white_excess(pixels: np.ndarray, local: np.ndarray, hi: int, lo: int) -> np.ndarray:
+    """``s`` of ``pixels = k·local + s`` (per pixel, from the range between
+    the skin's strongest channel ``hi`` and weakest ``lo``; see
+    :func:`_shine`); 0 where ``local`` is nearly grey."""
+    m_hi, m_lo = local[:, :, hi], local[:, :, lo]
+    p_hi, p_lo = pixels[:, :, hi], pixels[:, :, lo]
+    m_range = m_hi - m_lo
+    excess = p_hi - (p_hi - p_lo) / np.maximum(m_range, 1e-3) * m_hi
+    # Grey skin (monochrome photos) has no chroma to tell glare by.
+    return excess * np.clip(m_range * (1.0 / SHINE_MIN_CHROMA) - 1.0, 0.0, 1.0)
+
+
+def _shine(work: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
     """Achromatic glare (H×W) to subtract from ``work``.
 
     Under white light a skin pixel is ``k·M + s`` (``M`` the local diffuse
@@ -552,30 +568,42 @@ def _shine(work: np.ndarray, luma: np.ndarray, region: np.ndarray, unit: float) 
     """
     sigma = SHINE_SCALE * unit
     weight = (region > 0.5).astype(np.float32)
-    local = _masked_blur(work, weight, sigma)
     smooth = cv2.GaussianBlur(work, (0, 0), SHINE_DETAIL * unit)
-    hi = local.argmax(axis=2)[:, :, None]
-    lo = local.argmin(axis=2)[:, :, None]
-    m_hi = np.take_along_axis(local, hi, axis=2)[:, :, 0]
-    m_lo = np.take_along_axis(local, lo, axis=2)[:, :, 0]
-    p_hi = np.take_along_axis(smooth, hi, axis=2)[:, :, 0]
-    p_lo = np.take_along_axis(smooth, lo, axis=2)[:, :, 0]
-    m_range = m_hi - m_lo
-    k = (p_hi - p_lo) / np.maximum(m_range, 1e-3)
-    excess = p_hi - k * m_hi
-    # Grey skin (monochrome photos) has no chroma to tell glare by.
-    excess *= np.clip(m_range / SHINE_MIN_CHROMA - 1.0, 0.0, 1.0)
+    smooth_luma = cv2.transform(smooth, _LUMA[None, :])
+    # The skin's strongest and weakest channels (red and blue for any skin
+    # tone), from its mean colour: one choice for the window.
+    mean = work[region > 0.5].mean(axis=0) if (region > 0.5).any() else work.mean(axis=(0, 1))
+    hi, lo = int(np.argmax(mean)), int(np.argmin(mean))
+    # Two passes: the second measures against a level that leaves out the
+    # whitish pixels found by the first, so a glare does not raise its own
+    # reference.
+    for _ in range(2):
+        local = _masked_blur(work, weight, sigma)
+        excess = _white_excess(smooth, local, hi, lo)
+        weight = (region > 0.5) * np.exp(-np.maximum(excess - SHINE_FLOOR, 0.0)
+                                         * (1.0 / SHINE_EXCLUDE))
+        weight = weight.astype(np.float32)
     level = cv2.transform(local, _LUMA[None, :])
-    brighter = cv2.GaussianBlur(luma, (0, 0), SHINE_DETAIL * unit) - level
-    glare = np.minimum(excess - SHINE_FLOOR, brighter)
-    return np.maximum(glare, 0.0) * (SHINE_REMOVAL * region)
+    glare = np.minimum(excess - SHINE_FLOOR, smooth_luma - level)
+    # A white excess far beyond skin glare is a reflection (spectacle
+    # lenses) or blown-out light: de-shining it would only grey it.
+    glare *= np.clip(2.0 - excess * (1.0 / SHINE_MAX), 0.0, 1.0)
+    # Fade in over SHINE_FADE units from the mask's edge: de-shining is a
+    # broad change, and a step at the edge (a hole for an eye, a stray hair
+    # strand, the hairline) would show as a bright rim.
+    inside = cv2.distanceTransform((region > 0.5).astype(np.uint8), cv2.DIST_L2, 3)
+    fade = np.minimum(inside * (1.0 / (SHINE_FADE * unit)), 1.0)
+    return np.maximum(glare, 0.0) * (SHINE_REMOVAL * region * fade)
 
 
 def _retouch_window(original: np.ndarray, region: np.ndarray, unit: float) -> np.ndarray:
     """The retouched skin of a window (before blending with ``region``)."""
     # Shine: subtract the local white excess (restores the skin's chroma).
-    luma = cv2.transform(original, _LUMA[None, :])
-    work = np.maximum(original - _shine(original, luma, region, unit)[:, :, None], 0.0)
+    # The glare map is smooth (pre-smoothed by SHINE_DETAIL units): computed
+    # on a reduced copy and enlarged.
+    factor = _reduction(2.0 * SHINE_DETAIL * unit, 1.5)
+    glare = _shine(_shrink(original, factor), _shrink(region, factor), unit / factor)
+    work = np.maximum(original - _expand(glare, region.shape)[:, :, None], 0.0)
 
     # Blemishes: small spots in the luminance, filled from the surrounding skin.
     luma = cv2.transform(work, _LUMA[None, :])
@@ -598,13 +626,20 @@ def _retouch_window(original: np.ndarray, region: np.ndarray, unit: float) -> np
     # Colour: chromaticity ``rgb / luma`` (luma 1 by construction) evened
     # towards its normalised average over the skin; shading and the new
     # luminance multiply back, so tone is evened without a colour shift.
+    #   out = (CHROMA_KEEP·c + (1 − CHROMA_KEEP)·even) · luma',  c = work / luma,
+    # with ``even`` the normalised average of ``c`` over the skin: smooth, so
+    # computed on a reduced copy; the full-size work is two weighted sums.
     safe = np.maximum(luma, CHROMA_MIN_LUMA)
-    chroma = work / safe[:, :, None]
-    if CHROMA_KEEP < 1.0:
-        weight = (region > 0.5).astype(np.float32)
-        even = _masked_blur(chroma, weight, CHROMA_SIGMA * unit)
-        chroma = cv2.addWeighted(chroma, CHROMA_KEEP, even, 1.0 - CHROMA_KEEP, 0.0)
-    return chroma * (new_luma + (safe - luma))[:, :, None]
+    target = new_luma + (safe - luma)         # = new_luma except in deep shadow
+    if CHROMA_KEEP >= 1.0:
+        return work * (target / safe)[:, :, None]
+    sigma = CHROMA_SIGMA * unit
+    factor = _reduction(sigma, CHROMA_MIN_STEP)
+    small = _shrink(work, factor) / np.maximum(_shrink(luma, factor), CHROMA_MIN_LUMA)[:, :, None]
+    weight = (_shrink(region, factor) > 0.5).astype(np.float32)
+    even = _expand(_masked_blur(small, weight, sigma / factor, reduce=False), luma.shape)
+    return (work * (CHROMA_KEEP * target / safe)[:, :, None]
+            + even * ((1.0 - CHROMA_KEEP) * target)[:, :, None])
 
 
 def _support(mask: np.ndarray, margin: int):
@@ -627,13 +662,14 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) 
         ``H×W`` soft mask in [0, 1] of where to retouch; default
         :func:`skin_mask` of the image (with ``parsing`` if given).
     ctx : optional
-        OpenCL context for the highlight extraction (see
-        :func:`pvgcl.illumination.highlights`).
+        Accepted for API compatibility (nothing here runs on OpenCL).
     parsing : array_like or path, optional
         Face-parsing label map used when ``skin_mask`` is not given.
     highlight : numpy.ndarray, optional
-        ``H×W`` :func:`pvgcl.illumination.highlights` of ``image`` when the
-        caller already has it (the pipeline does); computed when not given.
+        ``H×W`` :func:`pvgcl.illumination.highlights` of ``image`` (the
+        pipeline passes it).  Only its shape is checked: glare is measured
+        against the *local* skin colour (:func:`_shine`), because subtracting
+        Shen & Zheng's clustered term left grey blotches on the skin.
 
     Returns
     -------
@@ -655,11 +691,8 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) 
         return rgb
     unit = _face_unit(mask > 0.5)
 
-    # Shine: Shen's specular term is positive over much of the skin (about
-    # half of a material's pixels lie above its median ratio), so removing it
-    # all would grey the face.  Only its local excess over the broad level
-    # (a normalised Gaussian average inside the skin) is glare.  The level
-    # (already computed on a strongly reduced copy) uses the whole frame.
+    # The shine model is local (see _shine): Shen & Zheng's image-wide
+    # specular term is not needed, only checked when given.
     del ctx
     if highlight is not None and np.shape(highlight) != rgb.shape[:2]:
         raise InputError(f"highlight image has shape {np.shape(highlight)}; expected "

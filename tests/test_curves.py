@@ -238,3 +238,43 @@ def test_real_portrait_budget_and_labels(ctx):
     names = {s.label for s in specs}
     assert {"eye", "hair", "lip"} <= names
     assert any(s.in_mask for s in specs) and not all(s.in_mask for s in specs)
+
+
+def _all_inside(spec, box):
+    x0, y0, x1, y1 = box
+    p = spec.points
+    return bool(np.all((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)))
+
+
+def test_astronaut_base_level_carries_the_facial_features(ctx):
+    """The face is ~110 px of a 512² photo: its eyes, nose and mouth still get curves."""
+    from skimage import data
+
+    from pvgcl.vectorization import Vectorizer
+
+    pvg, inter = Vectorizer(ctx).run(data.astronaut(), return_intermediates=True)
+    assert inter.dirichlet.mean() <= 0.05
+    face = (185, 90, 265, 170)            # inside her face, off its contour
+    eyes = (185, 90, 265, 125)
+    mouth = (185, 130, 265, 168)
+    assert sum(_all_inside(s, face) for s in inter.curve_specs) >= 8
+    assert sum(_all_inside(s, eyes) for s in inter.curve_specs) >= 2
+    assert sum(_all_inside(s, mouth) for s in inter.curve_specs) >= 3
+    # every curve with a facial-feature label or inside the face is in the PVG
+    assert sum(1 for c in pvg.curves if c.label in ("eye", "brow", "lip", "nose", "mouth")
+               or _all_inside(c, face)) >= 8
+
+
+def test_face_saliency_scales_with_the_face():
+    small = np.zeros((512, 512), np.uint8)
+    small[90:190, 180:270] = 1                 # a 90×100 face
+    small[120:130, 200:215] = 4                # an eye: part of the face, not a hole
+    big = np.zeros((512, 512), np.uint8)
+    big[60:460, 80:430] = 1
+    fs, fb = curves.face_saliency(small), curves.face_saliency(big)
+    assert fs.box == (180, 90, 270, 190)
+    assert fs.min_length < fb.min_length <= curves.default_min_length((512, 512))
+    assert fs.min_length >= curves.FACE_MIN_LENGTH_PX
+    assert fs.weight[125, 207] == curves.FACE_INTERIOR_BOOST
+    assert fs.weight[140, 275] == curves.FACE_NEAR_BOOST and fs.weight[10, 10] == 1.0
+    assert curves.face_saliency(np.zeros((64, 64), np.uint8)) is None

@@ -137,3 +137,35 @@ def test_unit_response_solves_the_poisson_problem():
 def test_bad_inputs(args, message):
     with pytest.raises(InputError, match=message):
         extract_regions(*args)
+
+
+def test_shading_on_saturated_skin_gives_a_shadow():
+    """I_s is zero on saturated skin; its shading still makes an sPR, darkening it."""
+    skin = np.array([0.85, 0.45, 0.30], np.float32)
+    g = _blob(sigma=10.0)[:, :, None]
+    image = np.clip(skin * (1 - 0.3 * g), 0, 1).astype(np.float32)
+    eye = image.copy()
+    eye[14:18, 20:28] = (0.1, 0.1, 0.1)        # a dark feature of another colour
+    specs = extract_regions(np.zeros((SIZE, SIZE), np.float32),
+                            np.zeros((SIZE, SIZE), np.float32), eye)
+    shadows_ = [s for s in specs if s.kind == "shadow"]
+    assert len(shadows_) == 1
+    assert _inside(shadows_[0], CENTRE) and not _inside(shadows_[0], (24, 16))
+    assert np.all(shadows_[0].laplacian < 0)
+    # flat skin has no shading, hence no shadow
+    flat = np.broadcast_to(skin, (SIZE, SIZE, 3)).copy()
+    assert extract_regions(np.zeros((SIZE, SIZE)), np.zeros((SIZE, SIZE)), flat) == []
+
+
+def test_astronaut_gets_both_kinds(ctx):
+    from skimage import data
+
+    from pvgcl.vectorization import Vectorizer
+
+    pvg = Vectorizer(ctx).run(data.astronaut())
+    counts = pvg.counts()
+    assert counts["hpr"] >= 1 and counts["spr"] >= 1
+    assert counts["hpr"] + counts["spr"] <= MAX_REGIONS
+    for region in pvg.regions:
+        sign = 1 if region.kind == "highlight" else -1
+        assert np.all(sign * np.asarray(region.laplacian) > 0)

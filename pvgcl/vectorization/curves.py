@@ -796,14 +796,22 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
         if lab.shape != (h, w):
             raise InputError(f"labels are {lab.shape}, image_rh is {(h, w)}")
     strength = np.asarray(edges.strength, np.float32)
+    face = face_saliency(lab, min_length) if lab is not None else None
+    face_min = face.min_length if face is not None else min_length
 
     # 1. chains → pieces of uniform mask membership
-    # (each piece's length is computed once, by chain_length, and reused)
-    pieces, piece_length = [], []
+    # (each piece's length is computed once, by chain_length, and reused;
+    # chains that touch the face may be as short as its features)
+    pieces, piece_length, piece_min = [], [], []
     for rc, closed in trace_chains(edges.thin):
         xy = rc[:, ::-1].astype(np.float64)
         length = chain_length(xy, closed)
-        if length < min_length:
+        if length < face_min:
+            continue
+        local_min = min_length
+        if face is not None and face_min < min_length and face.near[rc[:, 0], rc[:, 1]].any():
+            local_min = face_min
+        if length < local_min:
             continue
         flags = (near_mask[rc[:, 0], rc[:, 1]] if near_mask is not None
                  else np.ones(len(rc), bool))
@@ -815,34 +823,58 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
         if len(runs) == 1:
             pieces.append((xy, closed, runs[0][2], float(s.mean())))
             piece_length.append(length)
+            piece_min.append(local_min)
             continue
         n = len(xy)
         for a, b, inside in runs:
             idx = np.arange(a, b + 1) % n if closed else np.arange(a, min(b + 1, n))
             part = xy[idx]
             length = chain_length(part)
-            if length >= min_length:
+            if length >= local_min:
                 pieces.append((part, False, inside, float(s[idx].mean())))
                 piece_length.append(length)
+                piece_min.append(local_min)
 
     # 2. budget: the most salient first (strength, then length: short
-    #    pieces are clutter more often than features)
-    #    and the portrait before its background
+    #    pieces are clutter more often than features), the person before
+    #    its background.  Then the face's allowance: the face's curves left
+    #    out (its features are short and faint next to a flag or a suit)
+    #    ranked by their face weight (features inside it first, then the
+    #    face and hair contours around it) fill FACE_EXTRA_BUDGET more.
     dense_all = [(np.vstack([xy, xy[:1]]) if closed else xy, closed) for xy, closed, _, _ in pieces]
     names_all = _curve_labels(lab, dense_all) if lab is not None else ["skin"] * len(pieces)
-    score = [_salience(p, min_length, length) * (PORTRAIT_BOOST if n != "background" else 1.0)
-             * (MASK_BOOST if p[2] else 1.0)
-             for p, n, length in zip(pieces, names_all, piece_length)]
+    base_score = np.array([_salience(p, min_length, length)
+                           * (PORTRAIT_BOOST if n != "background" else 1.0)
+                           * (MASK_BOOST if p[2] else 1.0)
+                           for p, n, length in zip(pieces, names_all, piece_length)])
+    piece_length = np.asarray(piece_length, np.float64)
     budget = length_budget * h * w
+    taken = np.zeros(len(pieces), bool)
+    # the plain ranking sees only curves of the global minimum length, so
+    # everything it keeps is what it keeps without a face
+    order = np.argsort(-base_score, kind="stable")
     used = 0.0
-    kept, names = [], []
-    for i in np.argsort(-np.asarray(score), kind="stable"):
-        length = piece_length[i]
-        if used + length > budget:
+    for i in order:
+        if piece_length[i] < min_length or used + piece_length[i] > budget:
             continue
-        used += length
-        kept.append(pieces[i])
-        names.append(names_all[i])
+        used += piece_length[i]
+        taken[i] = True
+    if face is not None and len(pieces):
+        face_w = face.weights([p[0] for p in pieces])
+        feature = np.array([FEATURE_BOOST if n in FEATURE_NAMES else 1.0 for n in names_all])
+        face_score = np.array([_salience(p, m, length) * (MASK_BOOST if p[2] else 1.0)
+                               for p, m, length in zip(pieces, piece_min, piece_length)])
+        face_score *= face_w * feature
+        extra = FACE_EXTRA_BUDGET * budget
+        for i in np.argsort(-face_score, kind="stable"):
+            if taken[i] or face_w[i] <= 1.0 + 1e-6:
+                continue
+            if piece_length[i] > extra:
+                continue
+            extra -= piece_length[i]
+            taken[i] = True
+    kept = [pieces[i] for i in order if taken[i]]
+    names = [names_all[i] for i in order if taken[i]]
 
     # 3. colours, simplification, labels (batched over all curves)
     grad = gradient_magnitude(img)
@@ -867,6 +899,129 @@ def _salience(piece, min_length, length=None) -> float:
 
 #: Curves shorter than this many minimum lengths rank lower in the budget.
 SALIENT_LENGTH = 4.0
+#: Face saliency (:func:`face_saliency`): ranking boosts of curves inside the
+#: face (its features) and of curves near it (face and hair contours), as a
+#: weight averaged along the curve.
+FACE_INTERIOR_BOOST = 3.0
+#: The face's allowance on top of the length budget, as a fraction of it:
+#: only curves near the face may use it (DC pixels stay under 5 %).
+FACE_EXTRA_BUDGET = 0.1
+FACE_NEAR_BOOST = 2.0
+#: The face's interior is the face eroded by this fraction of its size
+#: (√area); "near" is the face dilated by FACE_NEAR_FRACTION of it.
+FACE_INSET_FRACTION = 0.04
+FACE_NEAR_FRACTION = 0.12
+#: Shortest kept curve touching the face: this fraction of the face size,
+#: at least FACE_MIN_LENGTH_PX (and never above the global minimum length).
+FACE_MIN_LENGTH_FRACTION = 0.05
+FACE_MIN_LENGTH_PX = 4.0
+#: Curve labels of facial features (from a full parsing map) and their boost.
+FEATURE_NAMES = frozenset({"eye", "brow", "lip", "mouth", "nose"})
+FEATURE_BOOST = 1.5
+#: CelebAMask-HQ ids that make up the face (skin, nose, glasses, eyes, brows,
+#: mouth, lips); the coarse parser's skin blob also holds the neck.
+FACE_IDS = (1, 2, 3, 4, 5, 6, 7, 10, 11, 12)
+#: Face components smaller than this fraction of the largest one are ignored.
+FACE_COMPONENT_FRACTION = 0.25
+#: Longer side of the grid the face's shape is worked out on.
+FACE_WORK_SIDE = 256
+
+
+@dataclass
+class FaceSaliency:
+    """Where the face is, for ranking curves (see :func:`face_saliency`).
+
+    Attributes
+    ----------
+    weight : (H, W) float32
+        FACE_INTERIOR_BOOST inside the face, FACE_NEAR_BOOST around it, 1 elsewhere.
+    near : (H, W) bool
+        The face dilated (weight > 1).
+    box : (x0, y0, x1, y1)
+        Bounding box of the face (undilated), pixels.
+    size : float
+        √area of the face, pixels.
+    min_length : float
+        Shortest kept curve near the face.
+    """
+
+    weight: np.ndarray
+    near: np.ndarray
+    box: tuple
+    size: float
+    min_length: float
+
+    def weights(self, polylines) -> np.ndarray:
+        """Mean weight along each (x, y) polyline."""
+        if not polylines:
+            return np.ones(0)
+        h, w = self.weight.shape
+        lengths = np.fromiter((len(p) for p in polylines), np.int64, len(polylines))
+        xy = np.rint(np.vstack(polylines)).astype(np.int64)
+        vals = self.weight[np.clip(xy[:, 1], 0, h - 1), np.clip(xy[:, 0], 0, w - 1)]
+        cid = np.repeat(np.arange(len(polylines)), lengths)
+        return np.bincount(cid, weights=vals, minlength=len(polylines)) / np.maximum(lengths, 1)
+
+
+def face_saliency(labels, min_length=None):
+    """The face of a label map and a ranking weight that favours it.
+
+    The face is the union of the :data:`FACE_IDS` components at least
+    :data:`FACE_COMPONENT_FRACTION` of the largest one, holes filled (eyes
+    and mouth of a coarse parse are holes of the skin).  Its size is √area,
+    whatever the portrait's framing, so a small face (the astronaut's) gets
+    a minimum curve length that fits its features and a CelebA-HQ close-up
+    one near the global minimum.
+
+    Returns
+    -------
+    FaceSaliency or None
+        None when the labels hold no face.
+    """
+    lab = np.asarray(labels)
+    h, w = lab.shape
+    face = np.isin(lab, FACE_IDS).astype(np.uint8)
+    if not face.any():
+        return None
+    # the shape work runs on a coarse grid (the face is large and smooth)
+    factor = min(1.0, FACE_WORK_SIDE / max(h, w))
+    wh, ww = max(1, round(h * factor)), max(1, round(w * factor))
+    small = (cv2.resize(face, (ww, wh), interpolation=cv2.INTER_AREA) if factor < 1
+             else face)
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
+    if n <= 1:
+        return None
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = 1 + np.flatnonzero(areas >= FACE_COMPONENT_FRACTION * areas.max())
+    small = np.isin(comp, keep).astype(np.uint8)
+    # fill holes: the background is what a flood from outside reaches
+    pad = np.pad(1 - small, 1, constant_values=1)
+    ff = np.zeros((wh + 4, ww + 4), np.uint8)
+    cv2.floodFill(pad, ff, (0, 0), 2)
+    small = (pad[1:-1, 1:-1] != 2).astype(np.uint8)
+    sx, sy = w / ww, h / wh
+    area = float(small.sum()) * sx * sy
+    if area < 16:
+        return None
+    size = math.sqrt(area)
+    scale = math.sqrt(sx * sy)
+    inset = max(1.0, FACE_INSET_FRACTION * size / scale)
+    reach = max(2.0, FACE_NEAR_FRACTION * size / scale)
+    inside = cv2.distanceTransform(small, cv2.DIST_L2, 3)
+    outside = cv2.distanceTransform(1 - small, cv2.DIST_L2, 3)
+    weight = np.ones((wh, ww), np.float32)
+    weight[outside <= reach] = FACE_NEAR_BOOST
+    weight[inside > inset] = FACE_INTERIOR_BOOST
+    if factor < 1:
+        weight = cv2.resize(weight, (w, h), interpolation=cv2.INTER_NEAREST)
+    near = weight > 1.0
+    ys, xs = np.nonzero(small)
+    box = (int(xs.min() * sx), int(ys.min() * sy),
+           int(math.ceil((xs.max() + 1) * sx)), int(math.ceil((ys.max() + 1) * sy)))
+    if min_length is None:
+        min_length = default_min_length((h, w))
+    face_min = min(min_length, max(FACE_MIN_LENGTH_PX, FACE_MIN_LENGTH_FRACTION * size))
+    return FaceSaliency(weight, near, box, size, face_min)
 #: Ranking boosts: curves on the person (label not background) and curves
 #: in the DC mask (material features) go before background clutter.
 PORTRAIT_BOOST = 1.5

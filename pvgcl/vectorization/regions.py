@@ -83,6 +83,14 @@ PAD_MIN = 8
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
 
+#: Shading fallback (:func:`shading_map`): chromaticity tolerance (per
+#: channel of ``I / ΣI``) of the skin's own material, the least darkening
+#: below the skin's median that counts (luma units), and the least share of
+#: the support that must keep the skin's chromaticity.
+SHADING_CHROMA_TOLERANCE = 0.03
+SHADING_MIN_CONTRAST = 0.06
+SHADING_MIN_SUPPORT = 0.3
+
 _KIND_SIGN = {"highlight": 1.0, "shadow": -1.0}
 
 
@@ -147,10 +155,10 @@ def _to_work(arr: np.ndarray, wshape) -> np.ndarray:
     return cv2.resize(arr.astype(np.float32), (wshape[1], wshape[0]), interpolation=cv2.INTER_AREA)
 
 
-def _threshold(values: np.ndarray):
+def _threshold(values: np.ndarray, min_contrast: float = MIN_CONTRAST):
     """``(threshold, median)`` of a map's values on the support."""
     median, upper = np.quantile(values, [0.5, THRESHOLD_QUANTILE])
-    return float(max(upper, median + MIN_CONTRAST)), float(median)
+    return float(max(upper, median + min_contrast)), float(median)
 
 
 def _binary(comp: np.ndarray, support: np.ndarray, thresh: float, min_area: float) -> np.ndarray:
@@ -199,12 +207,13 @@ def _simplify(contour):
     return pts if len(pts) >= 3 else None
 
 
-def _candidates(kind, comp, support, image_w, labels_w, scale_xy, min_area):
+def _candidates(kind, comp, support, image_w, labels_w, scale_xy, min_area,
+                min_contrast=MIN_CONTRAST):
     """All regions of one kind on the working grid, with P and mass."""
     values = comp[support]
     if values.size == 0:
         return []
-    thresh, level = _threshold(values)
+    thresh, level = _threshold(values, min_contrast)
     binary = _binary(comp, support, thresh, min_area)
     if not binary.any():
         return []
@@ -371,7 +380,66 @@ def extract_regions(highlight, shadow, image, support=None, labels=None,
     for index, kind in enumerate(("highlight", "shadow")):
         specs += _candidates(kind, filtered[:, :, index], support_w, image_w, labels_w,
                              (sx, sy), min_area)
+    if max_regions > 0 and not any(s.kind == "shadow" for s in specs):
+        specs += _fallback_shadows(filtered[:, :, 1], support_w, image_w, labels_w,
+                                   (sx, sy), min_area, ctx)
     return _select(specs, max_regions)
+
+
+def shading_map(image_w: np.ndarray, support: np.ndarray):
+    """Darkness ``1 − Y`` of a working-grid image where its chromaticity is the support's.
+
+    Shading scales a surface's colour, so it keeps its chromaticity
+    ``I / ΣI``; pixels farther than :data:`SHADING_CHROMA_TOLERANCE` from
+    the support's median chromaticity (eyes, brows, lips, hair strands on a
+    coarse skin mask) are another material and are left out.
+
+    Returns
+    -------
+    darkness : (h, w) float32
+        ``1 − Y`` (Rec. 601 luma), in [0, 1].
+    same : (h, w) bool
+        Support pixels of the support's own material.
+    """
+    img = np.clip(image_w.astype(np.float32), 0.0, 1.0)
+    luma = img @ np.array([0.299, 0.587, 0.114], np.float32)
+    total = img.sum(axis=2, keepdims=True)
+    chroma = img / np.maximum(total, 1e-4)
+    same = support & (total[..., 0] > 0.05)
+    if same.sum() < 16:
+        return 1.0 - luma, np.zeros_like(support)
+    ref = np.median(chroma[same], axis=0)
+    same &= np.abs(chroma - ref).max(axis=2) <= SHADING_CHROMA_TOLERANCE
+    return (1.0 - luma).astype(np.float32), same
+
+
+def _fallback_shadows(s_filtered, support_w, image_w, labels_w, scale_xy, min_area, ctx):
+    """Shadow regions when ``I_s`` has none on the skin (see :func:`extract_regions`).
+
+    ``I_s`` is the specular part of ``1 − I``, so it only answers where a
+    shadow greys the colour; on saturated, evenly tinted skin (the
+    astronaut's) it is zero even under the chin.  Then, in order, until one
+    step finds a shadow: the skin's shading (its darkness where the colour
+    keeps the skin's chromaticity, at least :data:`SHADING_MIN_CONTRAST`
+    below the median), and ``I_s`` on the rest of the person (hair,
+    clothes: label ids other than background), eroded like the skin.
+    """
+    if support_w.any():
+        darkness, same = shading_map(image_w, support_w)
+        if same.sum() >= SHADING_MIN_SUPPORT * support_w.sum():
+            comp = median_filter(darkness, MEDIAN_RADIUS, ctx=ctx)
+            found = _candidates("shadow", comp, same, image_w, labels_w, scale_xy, min_area,
+                                SHADING_MIN_CONTRAST)
+            if found:
+                return found
+    if labels_w is None:
+        return []
+    person = (labels_w != 0) & ~support_w
+    person = cv2.erode(person.astype(np.uint8), _disk(SUPPORT_EROSION)) > 0
+    if not person.any():
+        return []
+    area = max(4.0, MIN_AREA_FRACTION * float(person.sum()))
+    return _candidates("shadow", s_filtered, person, image_w, labels_w, scale_xy, area)
 
 
 def add_regions(pvg, specs) -> list:

@@ -53,7 +53,7 @@ def test_primitives_round_trip_exactly(tmp_path):
     assert back.fields["fine"].enabled is False and back.fields["fine"].coefficient == 0.5
     assert back.fields["fine"].boundary is None
     err = np.abs(back.fields["residual"].boundary - pvg.fields["residual"].boundary).max()
-    assert err <= 0.5 / 4080 + 1e-6
+    assert err <= 0.5 / 8160 + 1e-6
 
 
 def test_field_potential_is_exact_and_quantization_bounded():
@@ -199,7 +199,7 @@ def test_missing_file_and_folder(tmp_path):
 
 
 def test_save_load_render_within_half_a_level(tmp_path):
-    """Issue #2: a round trip renders within 0.5/255 (bound: 0.3125/255 for two fields)."""
+    """Issue #2: a round trip renders within 0.5/255 (bound: 0.156/255 for two fields)."""
     from pvgcl.solver import reference_solve
     from pvgcl.solver.synthetic import synthetic_pvg
 
@@ -216,7 +216,7 @@ def test_save_load_render_within_half_a_level(tmp_path):
         a, b = rasterize_pair(pvg, back, levels)
         ua = reference_solve(a.mask, a.values, a.laplacian)
         ub = reference_solve(b.mask, b.values, b.laplacian)
-        assert np.abs(ua - ub).max() <= 0.3125 / 255 + 1e-6, levels
+        assert np.abs(ua - ub).max() <= 0.15625 / 255 + 1e-6, levels
     # and through the OpenCL renderer, clamped, as a user sees it
     assert np.abs(pvgcl.render(pvg) - pvgcl.render(back)).max() <= 0.5 / 255
 

@@ -24,9 +24,9 @@ Error bound: the potential's quantization error ``d = φ' − φ`` has
 with ``e = b`` on it (``|b| ≤ BOUNDARY_STEP/2``, the boundary's error), so
 ``e − d`` is discrete-harmonic there and, by the maximum principle,
 ``|e| ≤ 2·max|d| + max|b| ≤ FIELD_STEP + BOUNDARY_STEP/2`` per unit of the
-field's coefficient.  With ``FIELD_STEP = 1/2040`` and
-``BOUNDARY_STEP = 1/4080`` a PVG with both fields at coefficient 1 renders
-within ``2·(1/2040 + 1/8160) = 0.3125/255`` of the original (plus float32
+field's coefficient.  With ``FIELD_STEP = 1/4080`` and
+``BOUNDARY_STEP = 1/8160`` a PVG with both fields at coefficient 1 renders
+within ``2·(1/4080 + 1/16320) = 0.156/255`` of the original (plus float32
 rounding and the solver's tolerance).
 
 :func:`load` accepts only what :func:`save` writes: anything else raises
@@ -55,9 +55,9 @@ FORMAT_NAME = "pvgcl.pvg"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 #: Quantization step of the field potentials, in colour units (see module doc).
-FIELD_STEP = 1.0 / 2040.0
+FIELD_STEP = 1.0 / 4080.0
 #: Quantization step of the fields' colour offsets on curve pixels.
-BOUNDARY_STEP = 1.0 / 4080.0
+BOUNDARY_STEP = 1.0 / 8160.0
 #: Refuse members or manifests larger than these before reading them.
 MAX_MANIFEST_BYTES = 256 * 1024 * 1024
 MAX_MEMBERS = 64

@@ -1,6 +1,6 @@
 """Vectorize a portrait, edit it the ways the paper shows, and score the edits.
 
-Run from anywhere (writes PNGs, a .pvg and an SVG into ``edit_out/``)::
+After ``pip install .`` (writes PNGs, a .pvg and an SVG into ``edit_out/``)::
 
     python examples/edit_portrait.py [portrait.png] [-o edit_out]
 
@@ -66,18 +66,23 @@ def main():
             region.scale_laplacian(2.5)
         else:
             region.opacity = 0.3
-    h, w = pvg.height, pvg.width
-    cx, cy, rad = 0.42 * w, 0.45 * h, 0.06 * w
+    # the new highlight goes on the face: the centre of the skin curves
+    skin = np.vstack([c.points for c in pvg.curves if "skin" in c.side_labels] or
+                     [np.array([[pvg.width / 2, pvg.height / 2]])])
+    cx, cy = np.median(skin, axis=0)
+    rad = 0.03 * pvg.width
     t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
     pvg.add_region(np.c_[cx + rad * np.cos(t), cy + rad * np.sin(t)], laplacian=(20, 20, 20),
                    kind="highlight", blend="dodge", opacity=0.4)
     lit = show("light_edit")
 
-    # Semantic colour edit of the base level: tint every hair curve's colours.
+    # Semantic colour edit of the base level: tint the hair side of every curve
+    # (a hairline curve keeps its skin or background side as it is).
     tint = np.array([1.15, 0.85, 0.7])
     for curve in pvg.curves:
-        if curve.label == "hair":
-            curve.set_colors(left=np.clip(curve.left * tint, 0, 1), right=np.clip(curve.right * tint, 0, 1))
+        left_part, right_part = curve.side_labels
+        curve.set_colors(left=np.clip(curve.left * tint, 0, 1) if left_part == "hair" else None,
+                         right=np.clip(curve.right * tint, 0, 1) if right_part == "hair" else None)
     show("hair_tint")
 
     # Resolution independence: the same PVG at twice the size.

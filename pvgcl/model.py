@@ -123,7 +123,13 @@ class Curve(_Primitive):
         when walking from the first vertex to the last in image coordinates
         (``y`` down), i.e. along the normal ``(dy, −dx)``.
     label : str, optional
-        Semantic part (``"hair"``, ``"skin"``, ``"eye"``, …) for semantic edits.
+        Semantic part the curve outlines (``"hair"``, ``"skin"``, ``"eye"``,
+        …) for semantic edits.
+    side_labels : (str or None, str or None), optional
+        The part on each side, ``(left, right)``: a hairline curve is
+        ``("hair", "background")`` or ``("hair", "skin")``, so a colour edit
+        of the hair changes only the hair side.  ``None`` for a side means
+        "same as ``label``".
     in_mask : bool
         Whether the curve lies in the DC mask I_m (paper §4): the
         illumination-free subset used for colour and light edits.
@@ -131,7 +137,7 @@ class Curve(_Primitive):
 
     level = "base"
 
-    def __init__(self, points, left, right, label=None, in_mask=True):
+    def __init__(self, points, left, right, label=None, in_mask=True, side_labels=None):
         super().__init__()
         pts = _as_points(points)
         if len(pts) < 2:
@@ -140,7 +146,18 @@ class Curve(_Primitive):
         self._left = _readonly(_as_colors(left, len(pts), "left colours"))
         self._right = _readonly(_as_colors(right, len(pts), "right colours"))
         self._label = None if label is None else str(label)
+        self._side_labels = self._check_side_labels(side_labels)
         self._in_mask = bool(in_mask)
+
+    @staticmethod
+    def _check_side_labels(side_labels):
+        if side_labels is None:
+            return (None, None)
+        try:
+            left, right = side_labels
+        except (TypeError, ValueError):
+            raise InputError(f"side_labels must be a pair (left, right), got {side_labels!r}") from None
+        return tuple(None if v is None else str(v) for v in (left, right))
 
     # -- read-only views ---------------------------------------------------
     @property
@@ -174,6 +191,16 @@ class Curve(_Primitive):
     @label.setter
     def label(self, value):
         self._label = None if value is None else str(value)
+        self._changed()
+
+    @property
+    def side_labels(self) -> tuple:
+        """``(left, right)`` parts, each falling back to :attr:`label`."""
+        return tuple(self._label if v is None else v for v in self._side_labels)
+
+    @side_labels.setter
+    def side_labels(self, value):
+        self._side_labels = self._check_side_labels(value)
         self._changed()
 
     @property
@@ -549,9 +576,10 @@ class HierarchicalPVG:
         return primitive
 
     # -- base --------------------------------------------------------------
-    def add_curve(self, points, left, right, label=None, in_mask=True) -> Curve:
+    def add_curve(self, points, left, right, label=None, in_mask=True, side_labels=None) -> Curve:
         """Add a two-sided diffusion curve; see :class:`Curve` for the arguments."""
-        return self._adopt(Curve(points, left, right, label=label, in_mask=in_mask), self._curves)
+        curve = Curve(points, left, right, label=label, in_mask=in_mask, side_labels=side_labels)
+        return self._adopt(curve, self._curves)
 
     def remove_curve(self, curve: Curve):
         self._remove(curve, self._curves)

@@ -166,7 +166,16 @@ def test_labels_from_a_parsing_map(ctx):
     specs = curves.extract_curves(img, em, None, lab)
     assert {s.label for s in specs} == {"eye"}
     lab = np.where(inside, 13, 0).astype(np.uint8)        # hair on background
-    assert {s.label for s in curves.extract_curves(img, em, None, lab)} == {"hair"}
+    specs = curves.extract_curves(img, em, None, lab)
+    assert {s.label for s in specs} == {"hair"}
+    # each side names its own part: hair inside the disc, background outside
+    spec = max(specs, key=lambda s: s.length)
+    n = _left_normals(spec.points[:-1])
+    left_inside = np.sum(n * (np.array([47.3, 49.1]) - spec.points[:-1]), axis=1) > 0
+    expect = ("hair", "background") if left_inside.mean() > 0.5 else ("background", "hair")
+    assert spec.side_labels == expect
+    pvg = HierarchicalPVG(96, 96)
+    assert curves.add_curves(pvg, [spec])[0].side_labels == expect
     assert parsing.curve_label((1, 11)) == "lip"
     assert parsing.curve_label((0, 1)) == "skin"
     assert parsing.CURVE_LABEL_OF[5] == "eye" and parsing.LABELS[17] == "neck"

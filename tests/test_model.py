@@ -98,3 +98,13 @@ def test_primitive_cannot_join_two_pvgs():
     with pytest.raises(InputError, match="already belongs to another PVG"):
         b._adopt(curve, b._curves)
     assert issubclass(pvgcl.PVGFormatError, ValueError)
+
+
+def test_side_labels_fall_back_to_the_label():
+    pvg, curve, _ = make()
+    assert curve.side_labels == ("skin", "skin")
+    before = pvg.version("base")
+    curve.side_labels = ("hair", None)
+    assert curve.side_labels == ("hair", "skin") and pvg.version("base") == before + 1
+    with pytest.raises(InputError, match="side_labels must be a pair"):
+        curve.side_labels = "hair"

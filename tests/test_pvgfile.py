@@ -22,7 +22,7 @@ def sample_pvg(h=48, w=64, seed=0):
     t = np.linspace(0, 2 * np.pi, 30)
     loop = np.c_[32 + 10 * np.cos(t), 24 + 10 * np.sin(t)]
     loop[-1] = loop[0]
-    pvg.add_curve(loop, left=(1, 1, 1), right=(0, 0, 0), label="eye")
+    pvg.add_curve(loop, left=(1, 1, 1), right=(0, 0, 0), label="eye", side_labels=("eye", "skin"))
     poly = [(5, 5), (25, 5), (25, 25), (5, 25)]
     pvg.add_region(poly, laplacian=(20, 10, -5), kind="highlight", opacity=0.7, holes=[[(10, 10), (15, 10), (15, 15)]],
                    origin={"polygon": poly, "laplacian": (18, 9, -4), "opacity": 1.0})
@@ -44,6 +44,7 @@ def test_primitives_round_trip_exactly(tmp_path):
     for a, b in zip(pvg.curves, back.curves):
         assert np.array_equal(a.points, b.points) and np.array_equal(a.left, b.left)
         assert np.array_equal(a.right, b.right) and (a.label, a.in_mask) == (b.label, b.in_mask)
+        assert a.side_labels == b.side_labels
     for a, b in zip(pvg.regions, back.regions):
         assert np.array_equal(a.polygon, b.polygon) and np.array_equal(a.laplacian, b.laplacian)
         assert (a.kind, a.blend, a.opacity, a.delta) == (b.kind, b.blend, b.opacity, b.delta)

@@ -134,6 +134,7 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
         "left": _colors_json(c.left),
         "right": _colors_json(c.right),
         "label": c.label,
+        "side_labels": list(c._side_labels),
         "in_mask": c.in_mask,
     } for c in pvg.curves]
     regions = []
@@ -306,7 +307,7 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
         with _context(f"curve {i}"):
             _require_keys(c, ("points", "left", "right"))
             pvg.add_curve(c["points"], c["left"], c["right"], label=c.get("label"),
-                          in_mask=c.get("in_mask", True))
+                          in_mask=c.get("in_mask", True), side_labels=c.get("side_labels"))
     for i, r in enumerate(regions):
         with _context(f"region {i}"):
             _require_keys(r, ("polygon", "laplacian", "kind"))

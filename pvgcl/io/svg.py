@@ -64,9 +64,10 @@ def _curve_svg(curve) -> str:
         for a, b in _runs(colors):
             color = _hex(colors[a:b + 1].mean(axis=0))
             parts.append(f'<polyline points="{_fmt(side[a:b + 1])}" stroke="{color}"/>')
-    label = quoteattr(curve.label or "")
-    return (f'<g class="curve" data-label={label} data-in-mask="{str(curve.in_mask).lower()}">'
-            + "".join(parts) + "</g>")
+    left_label, right_label = (quoteattr(v or "") for v in curve.side_labels)
+    return (f'<g class="curve" data-label={quoteattr(curve.label or "")} '
+            f'data-left-label={left_label} data-right-label={right_label} '
+            f'data-in-mask="{str(curve.in_mask).lower()}">' + "".join(parts) + "</g>")
 
 
 def _region_svg(region) -> str:

@@ -87,6 +87,8 @@ class CurveSpec:
         Whether the curve lies in the DC mask ``I_m``.
     strength : float
         Mean edge strength along the curve (for ranking; not stored in the PVG).
+    side_labels : (str, str) or (None, None)
+        The part on the left and on the right side.
     """
 
     points: np.ndarray
@@ -95,6 +97,7 @@ class CurveSpec:
     label: str = "skin"
     in_mask: bool = True
     strength: float = 0.0
+    side_labels: tuple = (None, None)
 
     @property
     def closed(self) -> bool:
@@ -842,7 +845,9 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
     #    ranked by their face weight (features inside it first, then the
     #    face and hair contours around it) fill FACE_EXTRA_BUDGET more.
     dense_all = [(np.vstack([xy, xy[:1]]) if closed else xy, closed) for xy, closed, _, _ in pieces]
-    names_all = _curve_labels(lab, dense_all) if lab is not None else ["skin"] * len(pieces)
+    labelled = (_curve_labels(lab, dense_all) if lab is not None
+                else [("skin", (None, None))] * len(pieces))
+    names_all = [name for name, _ in labelled]
     base_score = np.array([_salience(p, min_length, length)
                            * (PORTRAIT_BOOST if n != "background" else 1.0)
                            * (MASK_BOOST if p[2] else 1.0)
@@ -874,7 +879,7 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
             extra -= piece_length[i]
             taken[i] = True
     kept = [pieces[i] for i in order if taken[i]]
-    names = [names_all[i] for i in order if taken[i]]
+    names = [labelled[i] for i in order if taken[i]]
 
     # 3. colours, simplification, labels (batched over all curves)
     grad = gradient_magnitude(img)
@@ -885,8 +890,9 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
     keeps = _simplify_batch([(d, np.hstack(c)) for (d, _), c in zip(dense, colours)],
                             tolerance, color_tolerance)
     specs = []
-    for (d, _), (left, right), keep, name, piece in zip(dense, colours, keeps, names, kept):
-        specs.append(CurveSpec(d[keep], left[keep], right[keep], name, bool(piece[2]), piece[3]))
+    for (d, _), (left, right), keep, (name, sides), piece in zip(dense, colours, keeps, names, kept):
+        specs.append(CurveSpec(d[keep], left[keep], right[keep], name, bool(piece[2]), piece[3],
+                               sides))
     return specs
 
 
@@ -1031,7 +1037,8 @@ _PAIR_NAME = None
 
 
 def _curve_labels(lab: np.ndarray, curves) -> list:
-    """Per curve, the most frequent per-point label; a point names the part it bounds."""
+    """Per curve, the most frequent per-point label (a point names the part it
+    bounds) and the most frequent part on each side: ``(label, (left, right))``."""
     global _PAIR_NAME
     if _PAIR_NAME is None:
         names = list(dict.fromkeys(CURVE_LABEL_PRIORITY))
@@ -1051,13 +1058,18 @@ def _curve_labels(lab: np.ndarray, curves) -> list:
     for sign in (1.0, -1.0):
         q = np.rint(allp + sign * LABEL_OFFSET * normal).astype(np.int64)
         side.append(np.clip(lab[np.clip(q[:, 1], 0, h - 1), np.clip(q[:, 0], 0, w - 1)], 0, 31))
-    ids = table[side[0], side[1]]
-    # votes per (curve, name); the most frequent name, the first on ties
     lengths = np.fromiter((len(c) for c in cores), np.int64, len(cores))
     cid = np.repeat(np.arange(len(cores)), lengths)
-    votes = np.bincount(cid * len(names) + ids, minlength=len(cores) * len(names))
-    best = np.argmax(votes.reshape(len(cores), len(names)), axis=1)
-    return [names[int(i)] for i in best]
+
+    def majority(ids):
+        # votes per (curve, name); the most frequent name, the first on ties
+        votes = np.bincount(cid * len(names) + ids, minlength=len(cores) * len(names))
+        return [names[int(i)] for i in np.argmax(votes.reshape(len(cores), len(names)), axis=1)]
+
+    # the part of one side alone: the pair (id, id)
+    both, left, right = majority(table[side[0], side[1]]), majority(table[side[0], side[0]]), \
+        majority(table[side[1], side[1]])
+    return [(b, (l, r)) for b, l, r in zip(both, left, right)]
 
 
 def add_curves(pvg, specs):
@@ -1065,5 +1077,6 @@ def add_curves(pvg, specs):
     out = []
     for spec in specs:
         out.append(pvg.add_curve(spec.points, np.clip(spec.left, 0, 1), np.clip(spec.right, 0, 1),
-                                 label=spec.label, in_mask=spec.in_mask))
+                                 label=spec.label, in_mask=spec.in_mask,
+                                 side_labels=spec.side_labels))
     return out

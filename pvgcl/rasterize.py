@@ -164,6 +164,11 @@ def _side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
     seg_n = np.stack([seg[:, 1], -seg[:, 0]], axis=1)
     before = np.vstack([seg_n[-1:] if closed else seg_n[:1], seg_n])
     after = np.vstack([seg_n, seg_n[:1] if closed else seg_n[-1:]])
+    return _mitre(before, after)
+
+
+def _mitre(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Mitred normal at a vertex from the unit normals of the segments before and after it."""
     bisector = before + after
     length = np.hypot(bisector[:, 0], bisector[:, 1])
     # Opposite segments (a 180° turn) have no bisector: fall back to one side.
@@ -226,14 +231,7 @@ def _all_side_samples(curves, scale: float):
     before = seg_n[np.where(local >= 1, idx - 1, np.where(c_closed, last_seg, first_seg))]
     after = seg_n[np.where(is_last | (local >= m[cid]), np.where(c_closed, first_seg, last_seg),
                            idx)]
-    bisector = before + after
-    length = np.hypot(bisector[:, 0], bisector[:, 1])
-    flat = length < 1e-9
-    bisector[flat] = before[flat]
-    length[flat] = 1.0
-    bisector /= length[:, None]
-    cos_half = np.abs(np.sum(bisector * after, axis=1))
-    normals = bisector / np.maximum(cos_half, 1.0 / MAX_MITER)[:, None]
+    normals = _mitre(before, after)
     normals[last] = normals[start[closed]]
     # both sides of every curve as polylines, interleaved curve by curve
     side_pts = np.stack([pts + SIDE_OFFSET * normals, pts + -1.0 * SIDE_OFFSET * normals])

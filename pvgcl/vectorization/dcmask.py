@@ -31,6 +31,7 @@ import numpy as np
 
 from ..device import get_context
 from ..errors import InputError
+from .edges import _check_rgb
 
 # -- smoothing (paper §4, edges.md) ------------------------------------------
 #: Gaussian σ (pixels) of the two smoothing steps; truncated at 3σ.
@@ -77,18 +78,6 @@ def _check_map(prob, what="probability map") -> np.ndarray:
     if arr.ndim != 2 or arr.size == 0 or arr.dtype.kind not in "fuib":
         raise InputError(f"{what} must be a non-empty H×W real array, got shape {arr.shape} "
                          f"dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float32)
-    if not np.isfinite(arr).all():
-        raise InputError(f"{what} contains NaN or infinite values")
-    return arr
-
-
-def _check_rgb(image, what="image") -> np.ndarray:
-    arr = np.asarray(image)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.shape[0] < 2 or arr.shape[1] < 2:
-        raise InputError(f"{what} must be an H×W×3 RGB array, got shape {arr.shape}")
-    if arr.dtype.kind not in "fui":
-        raise InputError(f"{what} must be a real array, got dtype {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float32)
     if not np.isfinite(arr).all():
         raise InputError(f"{what} contains NaN or infinite values")

@@ -219,3 +219,11 @@ def test_cli_vectorize_with_previews(tmp_path, astronaut, capsys):
     for stem in ("original", "dc", "dc_hpr", "dc_spr", "base_middle", "base_top", "dc_rpr",
                  "primitives", "contact_sheet"):
         assert (tmp_path / "prev" / f"{stem}.png").is_file()
+
+
+@pytest.mark.parametrize("image", [np.full((40, 56, 3), 0.5, np.float32),
+                                   np.zeros((16, 16, 3), np.float32)])
+def test_featureless_image_gets_an_anchor_curve_and_still_reconstructs(image):
+    pvg = vectorize(image)
+    assert len(pvg.curves) >= 1  # without Dirichlet pixels u would float by a constant
+    assert np.abs(_solve(pvg, "base+top") - image).max() <= EXACT

@@ -1072,6 +1072,23 @@ def _curve_labels(lab: np.ndarray, curves) -> list:
     return [(b, (l, r)) for b, l, r in zip(both, left, right)]
 
 
+def anchor_curve(image_rh) -> CurveSpec:
+    """A curve along the top row, for images in which no edge qualifies.
+
+    A PVG needs Dirichlet pixels (without any, Δu = f fixes u only up to a
+    constant).  Its left side falls outside the image; its right side, one
+    row down, takes the row's colours at the two ends (the top-level
+    fields' offsets make the render exact there).
+    """
+    img = np.asarray(image_rh, dtype=np.float64)
+    h, w = img.shape[:2]
+    row = min(1, h - 1)
+    points = np.array([[0.0, 0.0], [w - 1.0, 0.0]])
+    right = np.clip(img[row, [0, w - 1]], 0, 1)
+    return CurveSpec(points, right.copy(), right, "background", False, 0.0,
+                     ("background", "background"))
+
+
 def add_curves(pvg, specs):
     """Add :class:`CurveSpec` curves to a PVG's base level; returns the new curves."""
     out = []

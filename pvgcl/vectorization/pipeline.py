@@ -276,6 +276,8 @@ class Vectorizer:
 
         def curves():
             specs = curves_mod.extract_curves(inter.image_rh, inter.edges, inter.dc_mask, labels)
+            if not specs:  # a featureless image: a PVG needs at least one curve
+                specs = [curves_mod.anchor_curve(inter.image_rh)]
             curves_mod.add_curves(pvg, specs)
             return specs
 

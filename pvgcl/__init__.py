@@ -21,6 +21,9 @@ def __getattr__(name):
     if name in ("save", "load", "export_svg"):
         from .io import pvgfile, svg
         return {"save": pvgfile.save, "load": pvgfile.load, "export_svg": svg.export_svg}[name]
+    if name in ("read_image", "write_image"):
+        from .io import images
+        return getattr(images, name)
     if name == "vectorize":
         from .vectorization import vectorize
         return vectorize
@@ -32,4 +35,5 @@ def __getattr__(name):
 
 __all__ = ["HierarchicalPVG", "Curve", "Region", "Field", "rasterize", "DiscreteSystem",
            "parse_levels", "render", "Renderer", "save", "load", "export_svg", "vectorize",
+           "read_image", "write_image",
            "metrics", "PVGError", "PVGFormatError", "InputError", "DeviceError"]

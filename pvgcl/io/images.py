@@ -20,18 +20,16 @@ Decoding policy
 from __future__ import annotations
 
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..model import MAX_PIXELS, MAX_SIDE
+from .atomic import atomic_write
 
-#: Largest accepted image, in pixels (width × height): 64 Mi.
-MAX_PIXELS = 64 * 1024 * 1024
-#: Largest accepted width or height, in pixels.
-MAX_SIDE = 16384
+# MAX_PIXELS (64 Mi pixels) and MAX_SIDE (16384) are the model's size limits.
 #: Smallest accepted width or height, in pixels.
 MIN_SIDE = 16
 #: How far outside [0, 1] a float input may stray (rounding noise) before it
@@ -326,30 +324,13 @@ def write_image(path, image, bits: int = 8) -> None:
     if path.suffix.lower() != ".png":
         raise InputError(f"write_image writes PNG files only; {str(path)!r} does not end "
                          "in .png")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"cannot write {str(path)!r}: folder {str(folder)!r} does not exist")
     rgb = _validate_array(image, "image to write")
     scale, dtype = (255.0, np.uint8) if bits == 8 else (65535.0, np.uint16)
     quantised = np.round(rgb * scale).astype(dtype)
     ok, encoded = cv2.imencode(".png", np.ascontiguousarray(quantised[:, :, ::-1]))
     if not ok:  # pragma: no cover - OpenCV only fails here on exhausted memory
         raise InputError(f"cannot encode {str(path)!r} as PNG")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(encoded.tobytes())
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp_name, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp_name)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise InputError(f"cannot write {str(path)!r}: {exc}") from None
-        raise
+    atomic_write(path, lambda handle: handle.write(encoded.tobytes()))
 
 
 def read_label_map(source, shape) -> np.ndarray:

@@ -38,8 +38,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -50,6 +48,7 @@ from scipy import fft
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
 from ..model import FIELD_NAMES, HierarchicalPVG, check_size
+from .atomic import atomic_write
 
 FORMAT_NAME = "pvgcl.pvg"
 FORMAT_VERSION = 1
@@ -206,31 +205,6 @@ def _write_zip(handle, manifest_text: str, arrays: dict):
             buffer = io.BytesIO()
             np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
             zf.writestr(member, buffer.getvalue())
-
-
-def atomic_write(path, write) -> None:
-    """Call ``write(binary_handle)`` on a temporary file beside ``path``, then rename it over ``path``.
-
-    Nothing is left behind if ``write`` fails, and an existing ``path`` is
-    untouched until the new content is complete on disk.
-    """
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise InputError(f"cannot write {path}: folder {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 # ------------------------------------------------------------------ load

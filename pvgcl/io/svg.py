@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import InputError
 from ..model import HierarchicalPVG
 from ..rasterize import _side_normals
-from .pvgfile import atomic_write
+from .atomic import atomic_write
 
 #: Colour change (max over channels, in [0,1]) that starts a new polyline run.
 COLOR_RUN_TOLERANCE = 1.0 / 64.0

@@ -271,7 +271,7 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
 
 def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
     ycrcb = cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb)
-    y, cr, cb = ycrcb[:, :, 0], ycrcb[:, :, 1], ycrcb[:, :, 2]
+    y = ycrcb[:, :, 0]
     bright = y > MIN_SKIN_LUMA
     # The seed box in one pass (inRange bounds are inclusive, so the strict
     # luma test uses the next float32 above MIN_SKIN_LUMA).

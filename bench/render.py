@@ -59,6 +59,7 @@ WRITES = {
     "mg_residual": {1}, "mg_restrict": {4}, "mg_smooth_pre": {1}, "mg_coarsest": {1},
     "mg_prolong_red": {2}, "mg_sweep": {2}, "mg_sweep_dot": {2}, "mg_cg_direction": {2, 3, 4},
     "mg_cg_update": {2, 3}, "mg_cg_beta": set(), "mg_cg_alpha": set(),
+    "mg_reduce_partials": {3},
 }
 ALSO_READ = {"mg_cg_direction": {4}, "mg_coarsest": {1}}
 

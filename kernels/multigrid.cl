@@ -166,6 +166,32 @@ inline void store_partials(float v[NPART], __global float *part)
         part[k * n + item] = v[k];
 }
 
+/* First stage of the reduction of the partials of n work-items (layout of
+ * store_partials): each of the m launched work-items folds the items
+ * i ≡ its id (mod m) of the first nvalues values into part2 (the same
+ * layout, m items), without barriers; the mg_cg_* kernels then reduce the m
+ * items in one work-group.  The pads (k = NCH, PART_MAX + NCH) are skipped. */
+__kernel void mg_reduce_partials(__global const float *restrict part, int n, int nvalues,
+                                 __global float *restrict part2, __global const int *restrict ctl)
+{
+    if (ctl[CTL_DONE])
+        return;
+    int m = get_global_size(0), gid = get_global_id(0);
+    for (int k = 0; k < nvalues; ++k) {
+        if (k == NCH || k == PART_MAX + NCH)
+            continue;
+        __global const float *pk = part + (size_t)k * n;
+        float a = 0.0f;
+        if (k >= PART_MAX)
+            for (int i = gid; i < n; i += m)
+                a = fmax(a, pk[i]);
+        else
+            for (int i = gid; i < n; i += m)
+                a += pk[i];
+        part2[(size_t)k * m + gid] = a;
+    }
+}
+
 /* Reduce the partials of n work-items (layout of store_partials) by one
  * work-group of RED_WG: v[k] = sum (or max) over items, valid in work-item
  * 0 only (the others' v is left unset; callers return unless lid == 0). */
@@ -178,7 +204,9 @@ inline void reduce_partials(__global const float *part, int n, int nvalues, __lo
     for (int k = 0; k < nvalues; ++k) {
         __global const float *pk = part + (size_t)k * n;
         float a = 0.0f;
-        if (k >= PART_MAX)
+        if (k == NCH || k == PART_MAX + NCH)
+            ;   /* pads */
+        else if (k >= PART_MAX)
             for (int i = lid; i < n; i += RED_WG)
                 a = fmax(a, pk[i]);
         else

@@ -387,21 +387,56 @@ def region_pattern(polygon, holes, laplacian, delta, shape, scale: float = 1.0):
     return RegionPattern(int(y0), int(x0), support, pattern)
 
 
-def _pattern_of(region, shape, scale, origin=False):
+def _pattern_of(region, shape, scale, origin=False, cache=None, used=None):
+    """The region's (or its origin's) :class:`RegionPattern`; with ``cache`` (a
+    dict) looked up by a snapshot of everything the pattern depends on
+    (geometry, P, δ, render shape and scale — not opacity or blend), the key
+    added to the set ``used``."""
     if origin:
         o = region.origin
         delta = o["delta"] if o["delta"] is not None else default_delta(o["polygon"])
-        return region_pattern(o["polygon"], o["holes"], o["laplacian"], delta, shape, scale)
-    return region_pattern(region.polygon, region.holes, region.laplacian, region.delta, shape, scale)
+        args = (o["polygon"], o["holes"], o["laplacian"], delta)
+    else:
+        args = (region.polygon, region.holes, region.laplacian, region.delta)
+    if cache is None:
+        return region_pattern(*args, shape, scale)
+    polygon, holes, laplacian, delta = args
+    key = (_array_key(polygon), tuple(_array_key(h) for h in holes), _array_key(laplacian),
+           float(delta), tuple(shape), float(scale))
+    pat = cache.get(key, False)
+    if pat is False:
+        pat = cache[key] = region_pattern(*args, shape, scale)
+        if pat is not None:   # shared between calls: read-only
+            pat.support.flags.writeable = pat.pattern.flags.writeable = False
+    used.add(key)
+    return pat
 
 
-def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0) -> np.ndarray:
+def _array_key(a):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return a.shape, a.tobytes()
+
+
+def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0, cache=None) -> np.ndarray:
     """Apply the rendered middle-level regions onto a top-level Laplacian.
 
     ``f`` (H×W×3 float32) is modified in place and returned; see the module
-    docstring for the composition rules.
+    docstring for the composition rules.  ``cache``: optional dict of region
+    patterns kept between calls (the :class:`~pvgcl.renderer.Renderer` keeps
+    one per system); after the call it holds only the patterns this call used.
+    The result does not depend on it.
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
+    used = set()
+    try:
+        return _apply_middle(f, pvg, kinds, scale, cache, used)
+    finally:
+        if cache is not None:
+            for key in [k for k in cache if k not in used]:
+                del cache[key]
+
+
+def _apply_middle(f, pvg, kinds, scale, cache, used):
     regions = [r for r in pvg.regions if REGION_KIND_OF[r.kind] in kinds]
     if not regions:
         return f
@@ -411,11 +446,11 @@ def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0) -> np.ndarray:
         for region in regions:
             if region.origin is None:
                 continue
-            pat = _pattern_of(region, shape, scale, origin=True)
+            pat = _pattern_of(region, shape, scale, origin=True, cache=cache, used=used)
             if pat is not None:
                 f[pat.window] -= (weight * region.origin["opacity"]) * pat.pattern
     for region in regions:
-        pat = _pattern_of(region, shape, scale)
+        pat = _pattern_of(region, shape, scale, cache=cache, used=used)
         if pat is None:
             continue
         a = region.opacity

@@ -10,7 +10,9 @@ side on the device and the last solution, so that a render after an edit
   per (base version, scale), the top-level Laplacian and curve-pixel offsets
   per (top version, kinds, scale), the middle-level regions whenever the
   middle or the top version moved (they are applied onto a copy of the cached
-  top Laplacian, which is cheap);
+  top Laplacian, which is cheap, and each region's pattern is cached per
+  (levels, scale) by its geometry and P, so that an edit re-rasterizes only
+  the regions it changed);
 - uploads only what changed (the mask, the Dirichlet values — which include
   the rendered fields' offsets, so they change with the levels — or ``f``);
 - warm-starts the solver from the previous solution of the same levels and
@@ -52,6 +54,7 @@ class _System:
     state: object = None          # padded planar solution (solver.new_state())
     solved_for: tuple = None      # (values key, f_key) the state solves
     image: np.ndarray = field(default=None, repr=False)
+    patterns: dict = field(default_factory=dict)   # region pattern cache (apply_middle)
 
 
 class Renderer:
@@ -154,7 +157,7 @@ class Renderer:
             system = self._systems[key] = _System()
         if system.f_key != (vt, vm):
             t = time.perf_counter()
-            f = apply_middle(top_f.copy(), pvg, kinds, scale)
+            f = apply_middle(top_f.copy(), pvg, kinds, scale, cache=system.patterns)
             times["middle"] = time.perf_counter() - t
             rasterized.append("middle")
             t = time.perf_counter()

@@ -251,3 +251,33 @@ def test_batched_base_matches_the_per_curve_rasterization(scale):
     mask, values = rasterize_base(pvg, scale)
     ref_mask, ref_values = _per_curve_base(pvg, scale)
     assert np.array_equal(mask, ref_mask) and np.array_equal(values, ref_values)
+
+
+def test_apply_middle_pattern_cache_matches_uncached_and_is_pruned():
+    from pvgcl.rasterize import apply_middle
+    from pvgcl.solver.synthetic import add_random_region, synthetic_pvg
+
+    pvg = synthetic_pvg(160, 128, seed=2, n_regions=4)
+    kinds = parse_levels(None)
+    top = top_laplacian(pvg, kinds)
+    cache = {}
+
+    def check():
+        cached = apply_middle(top.copy(), pvg, kinds, cache=cache)
+        assert np.array_equal(cached, apply_middle(top.copy(), pvg, kinds))
+
+    check()
+    n = len(cache)
+    assert n >= len(pvg.regions)
+    check()                                     # all hits
+    assert len(cache) == n
+    region = add_random_region(pvg, np.random.default_rng(1))
+    check()
+    assert len(cache) == n + 1
+    pvg.regions[0].scale_laplacian(1.5)        # P is part of the key
+    pvg.regions[1].translate(3.0, -2.0)        # so is the geometry
+    pvg.regions[2].opacity = 0.5               # opacity is not
+    check()
+    pvg.remove_region(region)
+    check()                                     # the removed region's pattern is dropped
+    assert len(cache) == n

@@ -105,3 +105,16 @@ def test_field_offsets_follow_the_levels(pvg):
     half = r.render()
     assert set(r.last_stats["uploaded"]) == {"values", "f"} and r.last_stats["warm"]
     assert np.abs(half - exact(pvg)).max() <= TARGET
+
+
+def test_region_edits_with_cached_patterns_match_a_fresh_render(pvg):
+    r = Renderer(pvg)
+    r.render()
+    region = add_random_region(pvg, np.random.default_rng(3))
+    r.render()
+    pvg.regions[0].scale_laplacian(2.0)
+    region.translate(4.0, 1.0)
+    warm = r.render()
+    assert r.last_stats["warm"] and r.last_stats["rasterized"] == ["middle"]
+    assert np.abs(warm - exact(pvg)).max() <= TARGET
+    assert np.abs(warm - render(pvg)).max() <= TARGET

@@ -277,3 +277,28 @@ def test_warm_correction_after_an_f_edit(system512, solver512):
     assert corrected.iterations <= plain.iterations
     for res in (plain, corrected):
         assert np.abs(res.u - ref).max() <= TARGET
+
+
+def test_two_stage_reduction_matches_one_stage(system512, solver512):
+    """The first reduction stage (mg_reduce_partials) changes only the summation order."""
+    mask, values, f, ref = system512
+    two = solver512.solve(f)
+    items = solver512.red_items
+    solver512.red_items = 10 ** 9            # skip the first stage
+    try:
+        one = solver512.solve(f)
+    finally:
+        solver512.red_items = items
+    assert two.iterations == one.iterations
+    assert np.abs(two.u - one.u).max() <= 1e-4      # float32 summation order, through CG
+    assert np.abs(two.u - ref).max() <= TARGET
+
+
+def test_warm_correction_runs_its_fixed_iterations(system512, solver512):
+    from pvgcl.solver.multigrid import WARM_CORRECTION_ITERATIONS
+    mask, values, f, ref = system512
+    state = solver512.new_state()
+    solver512.solve(f * 0.5, out=state)
+    res = solver512.solve(f, x0=state, out=state, warm_correction=True)
+    assert res.coarse_iterations == WARM_CORRECTION_ITERATIONS
+    assert res.converged and np.abs(res.u - ref).max() <= TARGET

@@ -26,6 +26,9 @@ Method (see ``kernels/multigrid.cl`` for the layout):
   iterations to 3-4 (more coarse iterations do not help: what is left is
   the fine-scale error at the region's border); after a curve edit it does
   not pay (the renderer then skips it);
+- dot products: every fine-level work-item stores its partial sums and
+  maxima; a first kernel folds them into a few thousand (many work-groups),
+  a single work-group finishes (and decides convergence);
 - stop: when the V-cycle's estimate of the remaining error,
   ``max |M⁻¹ r|`` over pixels and channels, is ≤ ``tol``, or after
   ``max_iter`` iterations.  The estimate is computed on the device with the
@@ -85,6 +88,9 @@ WG_SIZE = 64
 #: Pixels per work-item (explicit SIMD width, -DVW): CPU drivers only
 #: vectorise reliably with explicit vector types; GPUs prefer short vectors.
 CPU_VECTOR_WIDTH, GPU_VECTOR_WIDTH = 16, 4
+#: Work-groups (of the reduction size) of the first stage of the CG dot
+#: product reductions: 4 per compute unit, within these bounds.
+REDUCE_GROUPS_MIN, REDUCE_GROUPS_MAX = 8, 64
 #: Entries of the device blocks (must match kernels/multigrid.cl).
 CG_SIZE, CG_ALPHA, CG_ERR = 16, 3, 9
 CTL_SIZE, CTL_DONE, CTL_ITER, CTL_CONVERGED, CTL_VCYCLES = 4, 0, 1, 2, 3
@@ -93,7 +99,8 @@ NPART = 8
 _KERNELS = ("mg_merge_dirichlet", "mg_init_residual", "mg_unpack", "mg_smooth_pre",
             "mg_residual", "mg_restrict", "mg_prolong_red", "mg_sweep", "mg_sweep_dot",
             "mg_coarsest", "mg_cg_direction", "mg_cg_update", "mg_cg_beta", "mg_cg_alpha",
-            "mg_cg_finish", "mg_pull", "mg_push", "mg_setup_sd", "mg_coarsen", "mg_restrict_f")
+            "mg_cg_finish", "mg_reduce_partials", "mg_pull", "mg_push", "mg_setup_sd",
+            "mg_coarsen", "mg_restrict_f")
 RED, BLACK = 0, 1
 #: Zero rows above and below each plane (PADT in the kernels).
 PAD_ROWS = 1
@@ -294,6 +301,11 @@ class MultigridSolver:
         (gx, gy), _ = fine.launch()
         self.ngroups = gx * gy          # work-items storing CG partials
         self.part = cla.zeros(q, self.ngroups * NPART, np.float32)
+        # first-stage reduction of the partials: red_items work-items, each
+        # folding every red_items-th item (see mg_reduce_partials)
+        cu = int(dev.max_compute_units)
+        self.red_items = self.red_wg * int(min(max(4 * cu, REDUCE_GROUPS_MIN), REDUCE_GROUPS_MAX))
+        self.part2 = cla.zeros(q, self.red_items * NPART, np.float32)
         self.cg = cla.zeros(q, CG_SIZE, np.float32)
         self.ctl = cla.zeros(q, CTL_SIZE, np.int32)
         self._ctl_host = np.zeros(CTL_SIZE, np.int32)
@@ -392,16 +404,27 @@ class MultigridSolver:
         z = fine.e
         self._launch("mg_sweep_dot", *fine.launch(), r_cur.data, fine.e2.data, z.data,
                      fine.sd.data, *fine.dims, self.part.data, ctl)
-        self._launch("mg_cg_beta", (self.red_wg,), (self.red_wg,), self.part.data,
-                     ngroups, self.cg.data, ctl, np.float32(self._tol),
+        part2, n2 = self._reduce(ngroups, NPART)
+        self._launch("mg_cg_beta", (self.red_wg,), (self.red_wg,), part2,
+                     n2, self.cg.data, ctl, np.float32(self._tol),
                      np.int32(self._max_iter))
         self._launch("mg_cg_direction", *fine.launch(), z.data, p_in.data, p_out.data,
                      qv.data, x.data, fine.sd.data, *fine.dims, self.cg.data,
                      self.part.data, ctl)
-        self._launch("mg_cg_alpha", (self.red_wg,), (self.red_wg,), self.part.data,
-                     ngroups, self.cg.data, ctl)
+        part2, n2 = self._reduce(ngroups, NCH)
+        self._launch("mg_cg_alpha", (self.red_wg,), (self.red_wg,), part2,
+                     n2, self.cg.data, ctl)
         self._launch("mg_cg_update", *fine.launch(), r_cur.data, qv.data,
                      r_next.data, z.data, fine.sd.data, *fine.dims, self.cg.data, ctl)
+
+    def _reduce(self, n, nvalues):
+        """Enqueue the first reduction stage of the partials of ``n`` work-items;
+        returns the (buffer, item count) the single-work-group stage reads."""
+        if n <= self.red_items:
+            return self.part.data, n
+        self._launch("mg_reduce_partials", (self.red_items,), (self.red_wg,), self.part.data,
+                     n, np.int32(nvalues), self.part2.data, self.ctl.data)
+        return self.part2.data, np.int32(self.red_items)
 
     def _read_ctl(self):
         cl.enqueue_copy(self.ctx.queue, self._ctl_host, self.ctl.data)
@@ -517,10 +540,13 @@ class MultigridSolver:
         res.coarse_iterations = coarse_iters
         return res
 
-    def _iterate(self, top, x, f_dev, kind, init=True):
+    def _iterate(self, top, x, f_dev, kind, init=True, fixed=False):
         """PCG on level ``top`` from the guess in ``x`` with right-hand side
         ``f_dev`` (interleaved, that level's size) to self._tol / _max_iter;
-        with ``init=False`` the initial residual is already in that level's r."""
+        with ``init=False`` the initial residual is already in that level's r.
+        With ``fixed`` (a fixed number of iterations, ``tol`` 0) exactly
+        ``_max_iter`` iterations are enqueued, without the V-cycle after the
+        last one that would only find ``iter == max_iter``."""
         q = self.ctx.queue
         lv = self.levels[top]
         dims = lv.dims
@@ -534,12 +560,14 @@ class MultigridSolver:
         # Enqueue iterations; the device stops itself, we look every batch.
         it = 0
         batch = min(self._expected.get(kind, 1), self._max_iter + 1)
+        if fixed:
+            batch = max(self._max_iter, 1)
         while True:
             for _ in range(batch):
                 self._vcycle_body(it, top, x)
                 it += 1
             ctl = self._read_ctl()
-            if ctl[CTL_DONE] or it > self._max_iter + 1:
+            if ctl[CTL_DONE] or it > self._max_iter + 1 or fixed:
                 break
             batch = BATCH
         iters = int(ctl[CTL_ITER])
@@ -588,7 +616,8 @@ class MultigridSolver:
         tol, max_iter = self._tol, self._max_iter
         self._tol, self._max_iter = 0.0, WARM_CORRECTION_ITERATIONS
         try:
-            iters = self._iterate(1, self.xc, None, "coarse-correction", init=False)[0]
+            iters = self._iterate(1, self.xc, None, "coarse-correction", init=False,
+                                  fixed=True)[0]
         finally:
             self._tol, self._max_iter = tol, max_iter
         self._launch("mg_push", *a.launch(), self.x.data, a.sd.data, np.int32(1), *a.dims,

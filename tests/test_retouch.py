@@ -146,19 +146,12 @@ def test_reduced_fill_matches_full_resolution():
 def test_mask_helpers_match_reference_implementations():
     import cv2
     from scipy import ndimage
-    from pvgcl.vectorization import retouch
+    from pvgcl.vectorization import parsing, retouch
     rng = np.random.default_rng(3)
     for _ in range(20):
         blobs = rng.random((60, 70)) < rng.uniform(0.2, 0.8)
-        np.testing.assert_array_equal(retouch._fill_holes(blobs),
+        np.testing.assert_array_equal(parsing._fill_holes(blobs),
                                       ndimage.binary_fill_holes(blobs))
-    ycrcb = rng.random((30, 40, 3)).astype(np.float32)
-    samples = ycrcb.reshape(-1, 3).astype(np.float64) * [1 / retouch.LUMA_SPREAD, 1, 1]
-    mean, inv = retouch._fit_gaussian(samples)
-    features = ycrcb * np.array([1 / retouch.LUMA_SPREAD, 1, 1], np.float32)
-    centred = features - mean.astype(np.float32)
-    d2 = np.einsum("hwi,ij,hwj->hw", centred, inv.astype(np.float32), centred)
-    np.testing.assert_allclose(retouch._mahalanobis2(ycrcb, mean, inv), d2, rtol=1e-4, atol=1e-4)
     spots = np.zeros((80, 90), bool)
     spots[10:14, 20:24] = True                        # compact
     spots[40, 5:60] = True                            # a line

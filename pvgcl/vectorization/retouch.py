@@ -55,38 +55,6 @@ SKIN_LABELS = (1, 2, 8, 9, 17)
 #: mouth, lips.
 FEATURE_LABELS = (3, 4, 5, 6, 7, 10, 11, 12)
 
-# -- colour skin model (YCrCb, OpenCV float convention: Cr, Cb centred at 0.5) --
-#: Classic fixed skin box (Chai & Ngan 1999: Cr 133…173, Cb 77…127 of 255),
-#: used only to seed the adaptive model.
-SEED_CR = (133 / 255, 173 / 255)
-SEED_CB = (77 / 255, 127 / 255)
-#: Darkest luma counted as skin (brows, pupils, hair and deep shadow are not).
-MIN_SKIN_LUMA = 0.12
-#: Squared Mahalanobis radius of the adaptive (Y, Cr, Cb) skin model, and the
-#: inlier radius used while fitting it.
-SKIN_D2 = 16.0
-FIT_INLIER_D2 = 6.0
-#: Inside the face, pixels beyond this squared distance from the model
-#: (lips, eye whites, teeth) or darker than mean − FEATURE_DARK·σ (brows,
-#: lashes, pupils) are facial features, not skin.
-FEATURE_D2 = 36.0
-FEATURE_DARK = 2.0
-#: Standard deviations added to the fitted (Y/LUMA_SPREAD, Cr, Cb) model, so
-#: a very uniform face (or a synthetic one) does not give a needle-thin model.
-MODEL_FLOOR = (0.02, 0.004, 0.004)
-#: Luma is divided by this before fitting: shading spreads it more than chroma.
-LUMA_SPREAD = 2.0
-#: Where the face of a roughly centred portrait is expected: an ellipse with
-#: this centre and these radii, as fractions of (width, height).
-CENTRE = (0.5, 0.5)
-CENTRE_RADII = (0.18, 0.22)
-
-#: A feature component at most GLARE_RADIUS face units across whose pixels
-#: are (GLARE_LIT of them) brighter than mean + GLARE_BRIGHT·σ is glare: skin.
-GLARE_RADIUS = 15.0
-GLARE_LIT = 0.9
-GLARE_BRIGHT = 0.5
-
 # -- retouching strengths ----------------------------------------------------
 #: Fraction of the specular component removed inside the skin.
 SHINE_REMOVAL = 0.8
@@ -148,8 +116,6 @@ GUIDED_MIN_RADIUS = 3
 SUPPORT_MARGIN = 4.0 * BLEMISH_RADIUS + 2.0
 
 _LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
-#: Flood-fill value marking the background reached from the image frame.
-_OUTSIDE = 2
 
 
 def _disk(radius: float) -> np.ndarray:
@@ -211,110 +177,6 @@ def _mask_from_parsing(labels: np.ndarray) -> np.ndarray:
     return _soften(skin & ~near_features, unit)
 
 
-def _central_prior(shape) -> np.ndarray:
-    """Ellipse where an (approximately centred) portrait's face is expected."""
-    height, width = shape
-    # Separable: a column and a row broadcast, not two full coordinate grids.
-    yy = ((np.arange(height, dtype=np.float32) - CENTRE[1] * height)
-          / (CENTRE_RADII[1] * height)) ** 2
-    xx = ((np.arange(width, dtype=np.float32) - CENTRE[0] * width)
-          / (CENTRE_RADII[0] * width)) ** 2
-    return yy[:, None] + xx[None, :] <= 1.0
-
-
-def _fit_gaussian(samples: np.ndarray):
-    """Mean and inverse covariance, refitted twice on the inliers (robust to
-    hair and background pixels that slip into the seed)."""
-    columns = np.ascontiguousarray(samples.T)       # 3×N: fast row-wise passes
-    floor = np.diag(MODEL_FLOOR) ** 2
-    for _ in range(3):
-        mean = columns.mean(axis=1)
-        centred = columns - mean[:, None]
-        c0, c1, c2 = centred
-        # Covariance and quadratic form written out with elementwise numpy:
-        # einsum is slow here, and BLAS (np.cov, np.dot, @) starts threads
-        # that stall badly when the two cores are shared.
-        pairs = {(i, j): float((centred[i] * centred[j]).sum())
-                 for i in range(3) for j in range(i, 3)}
-        cov = np.array([[pairs[min(i, j), max(i, j)] for j in range(3)] for i in range(3)])
-        inv = np.linalg.inv(cov / max(1, columns.shape[1] - 1) + floor)
-        d2 = (inv[0, 0] * c0 * c0 + inv[1, 1] * c1 * c1 + inv[2, 2] * c2 * c2
-              + 2.0 * (inv[0, 1] * c0 * c1 + inv[0, 2] * c0 * c2 + inv[1, 2] * c1 * c2))
-        inliers = d2 < FIT_INLIER_D2
-        if inliers.sum() < 64 or inliers.all():
-            break
-        columns = columns[:, inliers]
-    return mean, inv
-
-
-def _mahalanobis2(ycrcb: np.ndarray, mean: np.ndarray, inv: np.ndarray) -> np.ndarray:
-    """Squared Mahalanobis distance of every (Y/LUMA_SPREAD, Cr, Cb) pixel.
-
-    ``inv = L·Lᵀ`` (Cholesky), so ``d² = |Lᵀ(D·x − mean)|²`` with
-    ``D = diag(1/LUMA_SPREAD, 1, 1)``: one affine ``cv2.transform``, a square
-    and a channel sum, instead of a per-pixel 3×3 einsum.
-    """
-    lower = np.linalg.cholesky(inv)
-    linear = lower.T @ np.diag([1.0 / LUMA_SPREAD, 1.0, 1.0])
-    affine = np.hstack([linear, -(lower.T @ mean)[:, None]]).astype(np.float32)
-    whitened = cv2.transform(ycrcb, affine)
-    return cv2.transform(cv2.multiply(whitened, whitened), np.ones((1, 3), np.float32))
-
-
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
-    """``scipy.ndimage.binary_fill_holes`` (4-connected background), by one
-    flood fill of the background from a one-pixel frame -- much faster."""
-    framed = np.pad(mask.astype(np.uint8), 1)
-    cv2.floodFill(framed, None, (0, 0), _OUTSIDE, flags=4)
-    return framed[1:-1, 1:-1] != _OUTSIDE
-
-
-def _mask_from_colour(rgb: np.ndarray) -> np.ndarray:
-    ycrcb = cv2.cvtColor(rgb, cv2.COLOR_RGB2YCrCb)
-    y = ycrcb[:, :, 0]
-    bright = y > MIN_SKIN_LUMA
-    # The seed box in one pass (inRange bounds are inclusive, so the strict
-    # luma test uses the next float32 above MIN_SKIN_LUMA).
-    lowest = np.nextafter(np.float32(MIN_SKIN_LUMA), np.float32(np.inf))
-    seed = cv2.inRange(ycrcb, (float(lowest), SEED_CR[0], SEED_CB[0]),
-                       (np.inf, SEED_CR[1], SEED_CB[1])) > 0
-    centre = _central_prior(rgb.shape[:2])
-    central_seed = seed & centre
-    if np.count_nonzero(central_seed) < 64:
-        central_seed = seed
-    if np.count_nonzero(central_seed) < 64:
-        return np.zeros(rgb.shape[:2], dtype=np.float32)
-    # Adapt a Gaussian in (Y, Cr, Cb) to this person's skin, fitted where the
-    # face is expected: much tighter than the fixed box, so it leaves out hair,
-    # lips and skin-toned background the box lets in.  Luma varies with
-    # shading, so its spread is widened.
-    samples = ycrcb[central_seed].astype(np.float64)
-    samples[:, 0] /= LUMA_SPREAD
-    mean, inv = _fit_gaussian(samples)
-    d2 = _mahalanobis2(ycrcb, mean, inv)
-    skin = bright & (d2 < SKIN_D2)
-    unit = _face_unit(skin & centre)
-    skin = cv2.morphologyEx(skin.astype(np.uint8), cv2.MORPH_OPEN, _disk(2.0 * unit)) > 0
-    # Labels only: OpenCV's per-component statistics cost 3-4× the labelling.
-    count, labels = cv2.connectedComponents(skin.astype(np.uint8), connectivity=8)
-    is_face = np.zeros(count, dtype=bool)
-    is_face[labels[centre & skin]] = True           # components touching the centre
-    is_face[0] = False
-    if not is_face.any():
-        return np.zeros(rgb.shape[:2], dtype=np.float32)
-    # Fill the face's holes (blush, blemishes, eyes, mouth), then take out
-    # again what is clearly not skin: dark (brows, lashes, pupils) or far from
-    # the skin model (lips, eye whites, teeth).
-    face = _fill_holes(is_face[labels])
-    luma_mean, luma_std = mean[0] * LUMA_SPREAD, np.sqrt(1.0 / inv[0, 0]) * LUMA_SPREAD
-    features = face & ((d2 > FEATURE_D2) | (y < luma_mean - FEATURE_DARK * luma_std))
-    features = cv2.morphologyEx(features.astype(np.uint8), cv2.MORPH_OPEN, _disk(unit)) > 0
-    features &= ~_compact_spots(features, unit)      # blemishes are skin to be retouched
-    features &= ~_glare_spots(features, y > luma_mean + GLARE_BRIGHT * luma_std, unit)
-    near_features = cv2.dilate(features.astype(np.uint8), _disk(3.0 * unit)) > 0
-    return _soften(face & ~near_features, unit)
-
-
 def skin_mask(image, parsing=None) -> np.ndarray:
     """Soft mask of the retouchable skin.
 
@@ -325,10 +187,9 @@ def skin_mask(image, parsing=None) -> np.ndarray:
     parsing : array_like or path, optional
         CelebAMask-HQ label map (any size; resized nearest-neighbour).  Skin
         is labels 1 (skin), 2 (nose), 8/9 (ears), 17 (neck), kept a few face
-        units away from eyes, brows, lips, mouth and glasses.  Without it a
-        colour model is used: a fixed YCrCb box seeds a Gaussian chroma model
-        fitted to this image, then small holes are closed, specks opened and
-        only large connected components kept.
+        units away from eyes, brows, lips, mouth and glasses.  Without it the
+        built-in coarse parser (:func:`pvgcl.vectorization.parsing.coarse_parse`)
+        provides the labels — the same skin the vectorizer uses.
 
     Returns
     -------
@@ -337,9 +198,10 @@ def skin_mask(image, parsing=None) -> np.ndarray:
         its boundary.
     """
     rgb = read_image(image)
-    if parsing is not None:
-        return _mask_from_parsing(read_label_map(parsing, rgb.shape))
-    return _mask_from_colour(rgb)
+    if parsing is None:
+        from .parsing import coarse_parse
+        return _mask_from_parsing(coarse_parse(rgb))
+    return _mask_from_parsing(read_label_map(parsing, rgb.shape))
 
 
 _skin_mask = skin_mask  # auto_retouch's parameter shadows the function's name
@@ -374,30 +236,6 @@ def _compact_spots(mask: np.ndarray, unit: float) -> np.ndarray:
     compact = (extent <= side) & (stats[:, cv2.CC_STAT_AREA] >= BLEMISH_FILL * extent ** 2)
     compact[0] = False
     out[window] = compact[labels]
-    return out
-
-
-def _glare_spots(features: np.ndarray, bright: np.ndarray, unit: float) -> np.ndarray:
-    """The components of ``features`` that are glare on the skin, not facial
-    features: nearly all of their pixels brighter than the skin, and no
-    larger than :data:`GLARE_RADIUS` units.  (An eye white is joined to the
-    dark iris and lashes, teeth to the lips, so neither qualifies.)  Left out
-    of the mask, a glare spot would keep its shine while the skin around it
-    is de-shined, and stand out as a white patch."""
-    out = np.zeros(features.shape, dtype=bool)
-    binary = features.astype(np.uint8)
-    x, y, width, height = cv2.boundingRect(binary)
-    if width == 0:
-        return out
-    window = (slice(y, y + height), slice(x, x + width))
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(binary[window], connectivity=8)
-    lit = np.bincount(labels.ravel(), weights=bright[window].ravel(), minlength=count)
-    area = stats[:, cv2.CC_STAT_AREA]
-    side = 2.0 * GLARE_RADIUS * unit + 1.0
-    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
-    glare = (extent <= side) & (lit >= GLARE_LIT * area)
-    glare[0] = False
-    out[window] = glare[labels]
     return out
 
 

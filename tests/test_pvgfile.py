@@ -224,3 +224,16 @@ def test_save_load_render_within_half_a_level(tmp_path):
 
 def rasterize_pair(a, b, levels):
     return pvgcl.rasterize(a, levels), pvgcl.rasterize(b, levels)
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    path = tmp_path / "p.pvg"
+    old = os.umask(0o022)
+    try:
+        save(sample_pvg(), path)
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+    path.chmod(0o640)
+    save(sample_pvg(), path)  # replacing keeps the existing file's mode
+    assert path.stat().st_mode & 0o777 == 0o640

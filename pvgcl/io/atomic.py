@@ -8,6 +8,15 @@ from pathlib import Path
 from ..errors import InputError
 
 
+def _target_mode(path: Path) -> int:
+    try:
+        return path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
 def atomic_write(path, write) -> None:
     """Call ``write(binary_handle)`` on a temporary file beside ``path``, then rename it over ``path``.
 
@@ -33,6 +42,9 @@ def atomic_write(path, write) -> None:
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
+        # mkstemp makes the file private (0600); give it the mode an ordinary
+        # write would: the replaced file's, else 0666 less the umask.
+        os.chmod(tmp, _target_mode(path))
         os.replace(tmp, path)
     except BaseException as exc:
         try:

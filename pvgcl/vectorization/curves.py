@@ -318,7 +318,7 @@ def trace_chains(mask):
     jpad = np.pad(junction, 1)
     # All pieces at once: one (row, col) array sliced per piece; loops are
     # pieces of > 2 pixels whose ends touch; open pieces' ends take an
-    # adjacent junction pixel (4-neighbours first), as _attach_junctions.
+    # adjacent junction pixel (4-neighbours first).
     lengths = np.fromiter((len(piece) for piece in pieces), np.int64, len(pieces))
     flat = np.fromiter(itertools.chain.from_iterable(pieces), np.int64, int(lengths.sum()))
     rc_all = np.stack([ys[flat] - 1, xs[flat] - 1], axis=1)
@@ -351,22 +351,6 @@ def trace_chains(mask):
             rc = rc.copy()
         chains.append((rc, bool(closed[p_i])))
     return chains
-
-
-def _attach_junctions(rc: np.ndarray, jpad: np.ndarray) -> np.ndarray:
-    """Extend a chain's ends to an adjacent junction pixel, if any."""
-    out = [rc]
-    for end, where in ((rc[0], 0), (rc[-1], 1)):
-        y, x = int(end[0]) + 1, int(end[1]) + 1
-        hit = None
-        for k in (0, 2, 4, 6, 1, 3, 5, 7):
-            dy, dx = OFFSETS[k]
-            if jpad[y + dy, x + dx]:
-                hit = np.array([[y + dy - 1, x + dx - 1]])
-                break
-        if hit is not None:
-            out = [hit] + out if where == 0 else out + [hit]
-    return np.vstack(out) if len(out) > 1 else rc
 
 
 def chain_length(points: np.ndarray, closed: bool = False) -> float:
@@ -505,28 +489,10 @@ def trace_curves(thin_mask, min_length=None, tolerance=GEOMETRY_TOLERANCE):
 
 
 # ------------------------------------------------------------ side colours
-def _tangents(points: np.ndarray, closed: bool) -> np.ndarray:
-    """Unit tangents of a dense polyline from points TANGENT_SPAN either side."""
-    n = len(points)
-    k = TANGENT_SPAN
-    i = np.arange(n)
-    if closed:
-        fwd, bwd = points[(i + k) % n], points[(i - k) % n]
-    else:
-        fwd, bwd = points[np.minimum(i + k, n - 1)], points[np.maximum(i - k, 0)]
-    t = fwd - bwd
-    norm = np.hypot(t[:, 0], t[:, 1])
-    bad = norm < 1e-9
-    if bad.any():  # degenerate (two-point) chains: fall back to the chord
-        chord = points[-1] - points[0]
-        t[bad] = chord if np.hypot(*chord) > 0 else (1.0, 0.0)
-        norm = np.hypot(t[:, 0], t[:, 1])
-    return t / norm[:, None]
-
-
 def _batch_normals(cores, closed_flags) -> np.ndarray:
-    """Left normals ``(dy, −dx)`` of :func:`_tangents` for many polylines at
-    once, concatenated in order."""
+    """Left normals ``(dy, −dx)`` for many dense polylines at once,
+    concatenated in order: unit tangents from the points TANGENT_SPAN either
+    side (wrapping round on closed polylines, clamped at open ends)."""
     lengths = np.fromiter((len(c) for c in cores), np.int64, len(cores))
     allp = np.vstack(cores)
     starts = np.cumsum(lengths) - lengths

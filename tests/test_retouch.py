@@ -78,13 +78,18 @@ def test_explicit_mask_and_parsing():
         auto_retouch(image, skin_mask=np.full((SIZE, SIZE), 2.0))
 
 
-def test_shine_reduced():
-    image, clean, face, _ = _face()
+def _shiny_face():
+    """The synthetic face with a white glare on the cheek, and the glare's centre window."""
+    _, clean, _, _ = _face()
     yy, xx = np.mgrid[0:SIZE, 0:SIZE]
     glare = 0.12 * np.exp(-((yy - 110) ** 2 + (xx - 150) ** 2) / (2 * 6.0 ** 2))
     shiny = np.clip(clean + glare[:, :, None].astype(np.float32), 0, 1)
+    return clean, shiny, (slice(104, 117), slice(144, 157))
+
+
+def test_shine_reduced():
+    clean, shiny, centre = _shiny_face()
     retouched = auto_retouch(shiny)
-    centre = (slice(104, 117), slice(144, 157))
     assert (retouched - clean)[centre].mean() < 0.5 * (shiny - clean)[centre].mean()
 
 
@@ -249,12 +254,8 @@ def test_glare_removed_without_greying():
     """A white glare is removed towards the surrounding skin colour: its
     saturation comes back (an achromatic subtraction of a mis-estimated
     specular term leaves it grey)."""
-    image, clean, face, _ = _face()
-    yy, xx = np.mgrid[0:SIZE, 0:SIZE]
-    glare = 0.12 * np.exp(-((yy - 110) ** 2 + (xx - 150) ** 2) / (2 * 6.0 ** 2))
-    shiny = np.clip(clean + glare[:, :, None].astype(np.float32), 0, 1)
+    clean, shiny, centre = _shiny_face()
     retouched = auto_retouch(shiny)
-    centre = (slice(104, 117), slice(144, 157))
     clean_sat, shiny_sat = _saturation(clean)[centre].mean(), _saturation(shiny)[centre].mean()
     sat = _saturation(retouched)[centre].mean()
     assert sat - shiny_sat > 0.4 * (clean_sat - shiny_sat), (clean_sat, shiny_sat, sat)

@@ -36,7 +36,7 @@
  *
  *   CSF_WEIGHTS, FEATURE_WEIGHTS  the filter weights (see below)
  *   HAVE_FP64       the device has doubles: powers rounded like powf
- *   UNALIGNED_VECTORS  load vectors by pointer casts (CPU devices)
+ *   INLINE_VECTOR_OPS  load vectors by pointer casts (set by the host on CPU devices)
  *
  * Exactness: every operation is the reference's, in its order, in float32,
  * contraction off and no relaxed math, so most pixels agree bit for bit
@@ -124,14 +124,14 @@ __constant float feat[3 * (2 * FEATURE_RADIUS + 1)] = { FEATURE_WEIGHTS };
 #endif
 
 /* LOADV(AS, p) / STOREV(AS, v, p): VW floats at any float-aligned address p
-   in address space AS.  With -DUNALIGNED_VECTORS (set for CPU devices,
-   where unaligned vector moves are native, and where PoCL does not inline
-   vloadN) through a vector type of float alignment, which compiles to plain
-   vector moves; otherwise through vloadN/vstoreN. */
+   in address space AS.  With -DINLINE_VECTOR_OPS (set by the host for CPU
+   devices, where unaligned vector moves are native, and where PoCL does not
+   inline vloadN) through a vector type of float alignment, which compiles to
+   plain vector moves; otherwise through vloadN/vstoreN. */
 #if VW == 1
 #define LOADV(AS, p) (*(p))
 #define STOREV(AS, v, p) (*(p) = (v))
-#elif defined(UNALIGNED_VECTORS)
+#elif defined(INLINE_VECTOR_OPS)
 typedef floatV floatV_unaligned __attribute__((aligned(4)));
 #define LOADV(AS, p) (*(AS const floatV_unaligned *)(p))
 #define STOREV(AS, v, p) (*(AS floatV_unaligned *)(p) = (v))

@@ -52,29 +52,66 @@
 #define VI CAT(int, VW)
 #define HF CAT(float, VH)
 #define HI CAT(int, VH)
-#define VLOAD(p, o) CAT(vload, VW)(0, (p) + (o))
-#define VSTORE(v, p, o) CAT(vstore, VW)((v), 0, (p) + (o))
-#define HLOAD(p, o) CAT(vload, VH)(0, (p) + (o))
-#define HSTORE(v, p, o) CAT(vstore, VH)((v), 0, (p) + (o))
-#define TOF(v) CAT(convert_float, VW)(v)
 
 #if VW == 4
 #define VH 2
 #define IOTA ((VI)(0, 1, 2, 3))
 #define IOTA_H ((HI)(0, 1))
-#define INTERLEAVE ((uint4)(0, 2, 1, 3))
+#define INTERLEAVE_INDICES 0, 2, 1, 3
 #elif VW == 8
 #define VH 4
 #define IOTA ((VI)(0, 1, 2, 3, 4, 5, 6, 7))
 #define IOTA_H ((HI)(0, 1, 2, 3))
-#define INTERLEAVE ((uint8)(0, 4, 1, 5, 2, 6, 3, 7))
+#define INTERLEAVE_INDICES 0, 4, 1, 5, 2, 6, 3, 7
 #elif VW == 16
 #define VH 8
 #define IOTA ((VI)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #define IOTA_H ((HI)(0, 1, 2, 3, 4, 5, 6, 7))
-#define INTERLEAVE ((uint16)(0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15))
+#define INTERLEAVE_INDICES 0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15
 #else
 #error "VW must be 4, 8 or 16"
+#endif
+
+/* Vector loads and stores at any float offset (VLOAD / VSTORE of VW floats,
+ * HLOAD / HSTORE of VH; P-prefixed for private memory), lane interleaving
+ * and conversion.  With -DINLINE_VECTOR_OPS (set by the host for PoCL) they
+ * and the built-ins select, fmax, fmin, fabs, min, clamp are written as
+ * clang vector expressions: PoCL 3.0 calls its built-in library out of line,
+ * vectors passing through memory, which made these memory-bound kernels
+ * instruction-bound at several times their memory time.  Otherwise the
+ * standard built-ins are used. */
+#ifdef INLINE_VECTOR_OPS
+typedef VF __attribute__((aligned(4))) VF_ANY;
+typedef HF __attribute__((aligned(4))) HF_ANY;
+#define VLOAD(p, o) (*(__global const VF_ANY *)((p) + (o)))
+#define VSTORE(v, p, o) (*(__global VF_ANY *)((p) + (o)) = (v))
+#define HLOAD(p, o) (*(__global const HF_ANY *)((p) + (o)))
+#define HSTORE(v, p, o) (*(__global HF_ANY *)((p) + (o)) = (v))
+#define PVLOAD(p, o) (*(const VF_ANY *)((p) + (o)))
+#define PVSTORE(v, p, o) (*(VF_ANY *)((p) + (o)) = (v))
+#define INTERLEAVE(a, b) __builtin_shufflevector((a), (b), INTERLEAVE_INDICES)
+#define TOF(v) __builtin_convertvector((v), VF)
+#undef select
+#define select(a, b, c) ((c) ? (b) : (a))
+#undef fmax
+#define fmax(a, b) ((a) > (b) ? (a) : (b))
+#undef fmin
+#define fmin(a, b) ((a) < (b) ? (a) : (b))
+#undef fabs
+#define fabs(a) ((a) < 0.0f ? -(a) : (a))
+#undef min
+#define min(a, b) ((a) < (b) ? (a) : (b))
+#undef clamp
+#define clamp(v, lo, hi) min(fmax((v), (lo)), (hi))
+#else
+#define VLOAD(p, o) CAT(vload, VW)(0, (p) + (o))
+#define VSTORE(v, p, o) CAT(vstore, VW)((v), 0, (p) + (o))
+#define HLOAD(p, o) CAT(vload, VH)(0, (p) + (o))
+#define HSTORE(v, p, o) CAT(vstore, VH)((v), 0, (p) + (o))
+#define PVLOAD VLOAD
+#define PVSTORE VSTORE
+#define INTERLEAVE(a, b) shuffle2((a), (b), (CAT(uint, VW))(INTERLEAVE_INDICES))
+#define TOF(v) CAT(convert_float, VW)(v)
 #endif
 
 /* Layout of the CG scalar block `cg` (floats). */
@@ -238,7 +275,7 @@ inline VF prolongate(__global const float *cc, int X0, int o0, int o1, HI right)
         colm.s0 = col.s0;
     colp = select(colp, col, right);
     HF even = 0.75f * col + 0.25f * colm, odd = 0.75f * col + 0.25f * colp;
-    return shuffle2(even, odd, INTERLEAVE);
+    return INTERLEAVE(even, odd);
 }
 
 /* Work-item position of the vector kernels; false if wholly outside. */
@@ -285,7 +322,7 @@ inline void load_interleaved(__global const float *src, size_t base, int nvalid,
     __global const float *p = src + NCH * base;
     if (nvalid >= VW) {
         for (int i = 0; i < NCH; ++i)
-            VSTORE(VLOAD(p, i * VW), flat, i * VW);
+            PVSTORE(VLOAD(p, i * VW), flat, i * VW);
     } else {
         for (int i = 0; i < NCH * VW; ++i)
             flat[i] = i < NCH * nvalid ? p[i] : 0.0f;
@@ -294,14 +331,14 @@ inline void load_interleaved(__global const float *src, size_t base, int nvalid,
         for (int c = 0; c < NCH; ++c)
             tmp[c][k] = flat[NCH * k + c];
     for (int c = 0; c < NCH; ++c)
-        out[c] = VLOAD(tmp[c], 0);
+        out[c] = PVLOAD(tmp[c], 0);
 }
 
 inline void store_interleaved(__global float *dst, size_t base, int nvalid, VF in[NCH])
 {
     float tmp[NCH][VW];
     for (int c = 0; c < NCH; ++c)
-        VSTORE(in[c], tmp[c], 0);
+        PVSTORE(in[c], tmp[c], 0);
     for (int k = 0; k < min(nvalid, VW); ++k)
         vstore3((float3)(tmp[0][k], tmp[1][k], tmp[2][k]), base + k, dst);
 }
@@ -446,17 +483,17 @@ __kernel void mg_push(__global float *restrict c_a, __global const float *restri
 /* ------------------------------------------------------------------------ */
 /* V-cycle kernels (any level)                                               */
 
+/* Each V-cycle operation is written once, for the VW pixels of a vector
+ * from (x0, y) (or the VH coarse cells from (X0, Y)), and used both by its
+ * NDRange kernel (one vector a work-item) and by mg_tail (a work-group
+ * looping over the vectors of the small levels). */
+
 /* Pre-smoothing from a zero guess in one pass: red e = r / deg, then black
  * e = (r + sum of red e) / deg, the red neighbours recomputed from r. */
-__kernel void mg_smooth_pre(__global const float *restrict r, __global float *restrict e,
-                            __global const float *restrict sd, int W, int H, int P,
-                            __global const int *restrict ctl)
+inline void smooth_pre_at(int x0, int y, __global const float *r, __global float *e,
+                          __global const float *sd, int W, int H, int P)
 {
-    if (ctl[CTL_DONE])
-        return;
-    VECTOR_POSITION(W, H, P)
-    if (!inside)
-        return;
+    int o = IDX(x0, y, P), PL = PLANE(H, P);
     VF s = VLOAD(sd, o);
     VF sl = VLOAD(sd, o - 1), sr = VLOAD(sd, o + 1), su = VLOAD(sd, o - P), sdn = VLOAD(sd, o + P);
     VI black = colour_lanes(y, 1);
@@ -471,15 +508,11 @@ __kernel void mg_smooth_pre(__global const float *restrict r, __global float *re
 
 /* One Gauss-Seidel half-sweep of colour `colour`, out of place:
  * e_out = (r + sum e_in) / deg on that colour, e_in on the other. */
-__kernel void mg_sweep(__global const float *restrict r, __global const float *restrict e_in,
-                       __global float *restrict e_out, __global const float *restrict sd,
-                       int W, int H, int P, int colour, __global const int *restrict ctl)
+inline void sweep_at(int x0, int y, __global const float *r, __global const float *e_in,
+                     __global float *e_out, __global const float *sd, int W, int H, int P,
+                     int colour)
 {
-    if (ctl[CTL_DONE])
-        return;
-    VECTOR_POSITION(W, H, P)
-    if (!inside)
-        return;
+    int o = IDX(x0, y, P), PL = PLANE(H, P);
     VF s = VLOAD(sd, o);
     VI mine = colour_lanes(y, colour);
     for (int c = 0; c < NCH; ++c) {
@@ -487,6 +520,186 @@ __kernel void mg_sweep(__global const float *restrict r, __global const float *r
         VF v = s * (VLOAD(r + c * PL, o) + vsum4(ec, o, P));
         VSTORE(select(VLOAD(ec, o), v, mine), e_out + c * PL, o);
     }
+}
+
+/* Residual left by pre-smoothing: s = r - A e is 0 on black pixels (just
+ * relaxed) and, on red ones where e = r / deg, the sum of the neighbours' e.
+ * Written to its own buffer so that the restriction reads it with plain loads
+ * (recomputing it for the shifted reads of the restriction cost more). */
+inline void residual_at(int x0, int y, __global const float *e, __global float *s,
+                        __global const float *sd, int W, int H, int P)
+{
+    int o = IDX(x0, y, P), PL = PLANE(H, P);
+    VI red_free = colour_lanes(y, 0) & (VLOAD(sd, o) > (VF)(0.0f));
+    for (int c = 0; c < NCH; ++c)
+        VSTORE(select((VF)(0.0f), vsum4(e + c * PL, o, P), red_free), s + c * PL, o);
+}
+
+/* Weights and fine-row offsets of the restriction to coarse row Y: fine rows
+ * 2Y-1 .. 2Y+2 (weights pweight); rows outside the image, only -1 and H,
+ * weigh 0 and are read from row offset row0 + min(j, H) * P (zero padding or
+ * a zeroed row).  row0 is the offset of row 0, column 0 of the plane. */
+inline void restriction_rows(int Y, int H, int Hc, int row0, int P, float wy[4], int orow[4])
+{
+    for (int k = 0; k < 4; ++k) {
+        int j = 2 * Y - 1 + k;
+        wy[k] = (j >= 0 && j < H) ? pweight(j, Y, Hc) : 0.0f;
+        orow[k] = row0 + min(j, H) * P;
+    }
+}
+
+/* P^T s at the VH coarse cells X0 .. X0+VH-1 of one coarse row from the fine
+ * rows orow (restriction_rows) of plane sc.  Along x, coarse k takes
+ * 1/4 s(2k-1) + 3/4 s(2k) + 3/4 s(2k+1) + 1/4 s(2k+2), with the Neumann
+ * mirror (an edge fine pixel gives its 1/4 to its own parent).  The vertical
+ * half first, on whole fine vectors at x0 - 1, x0, x0 + 1, then the
+ * horizontal half once: fewer even/odd shuffles than restricting row by row. */
+inline HF restrict_vector(__global const float *sc, const int orow[4], const float wy[4],
+                          int X0, int Wc)
+{
+    int x0 = 2 * X0;
+    VF tm = (VF)(0.0f), t0 = (VF)(0.0f), tp = (VF)(0.0f);
+    for (int k = 0; k < 4; ++k) {
+        tm += wy[k] * VLOAD(sc, orow[k] + x0 - 1);
+        t0 += wy[k] * VLOAD(sc, orow[k] + x0);
+        tp += wy[k] * VLOAD(sc, orow[k] + x0 + 1);
+    }
+    HF right_edge = select((HF)(0.0f), (HF)(0.25f), (X0 + IOTA_H) == (HI)(Wc - 1));
+    HF row = 0.75f * (t0.even + t0.odd) + 0.25f * (tm.even + tp.odd) + right_edge * t0.odd;
+    if (X0 == 0)
+        row.s0 += 0.25f * t0.s0;
+    return row;
+}
+
+/* rc = P^T s on the free cells of the VH coarse cells from (X0, Y). */
+inline void restrict_at(int X0, int Y, __global const float *s, int W, int H, int P,
+                        __global float *rc, __global const float *sdc, int Wc, int Hc, int Pc)
+{
+    int PL = PLANE(H, P), oc = IDX(X0, Y, Pc), PLc = PLANE(Hc, Pc);
+    float wy[4];
+    int orow[4];
+    restriction_rows(Y, H, Hc, IDX(0, 0, P), P, wy, orow);
+    HF fc = select((HF)(0.0f), (HF)(1.0f), HLOAD(sdc, oc) > (HF)(0.0f));
+    for (int c = 0; c < NCH; ++c)
+        HSTORE(fc * restrict_vector(s + c * PL, orow, wy, X0, Wc), rc + c * PLc, oc);
+}
+
+/* Coarse-grid correction on the red pixels: e = r/deg + P ec (the
+ * pre-smoothed red value plus the correction); black pixels get 0, as the
+ * next (black) half-sweep rewrites them from their red neighbours alone.
+ * (Fusing that black half-sweep in here, with the neighbours' corrections
+ * recomputed, was measured 3x slower on PoCL than the two passes.) */
+inline void prolong_red_at(int x0, int y, __global const float *r, __global const float *ec,
+                           __global float *e, __global const float *sd, int W, int H, int P,
+                           int Wc, int Hc, int Pc)
+{
+    int o = IDX(x0, y, P), PL = PLANE(H, P);
+    int X0 = x0 / 2, Y0 = min(y >> 1, Hc - 1);
+    int Y1 = clamp(Y0 + ((y & 1) ? 1 : -1), 0, Hc - 1);
+    int o0 = IDX(X0, Y0, Pc), o1 = IDX(X0, Y1, Pc), PLc = PLANE(Hc, Pc);
+    VF s = VLOAD(sd, o);
+    VF fr = freemask(s);
+    VI red = colour_lanes(y, 0);
+    HI right = (X0 + IOTA_H) == (HI)(Wc - 1);
+    for (int c = 0; c < NCH; ++c) {
+        VF interp = prolongate(ec + c * PLc, X0, o0, o1, right);
+        VF v = s * VLOAD(r + c * PL, o) + fr * interp;
+        VSTORE(select((VF)(0.0f), v, red), e + c * PL, o);
+    }
+}
+
+/* Coarsest level: a fixed number of symmetric red-black Gauss-Seidel sweeps
+ * from zero, (red, black)^n red, by one work-group of RED_WG (barriers order
+ * the half-sweeps).  A fixed count keeps the preconditioner linear and
+ * symmetric. */
+inline void coarsest_sweeps(__global const float *r, __global float *e, __global const float *sd,
+                            int W, int H, int P, int sweeps)
+{
+    int lid = get_local_id(0);
+    int n = W * H, PL = PLANE(H, P);
+    for (int i = lid; i < n; i += RED_WG) {
+        int o = IDX(i % W, i / W, P);
+        for (int c = 0; c < NCH; ++c)
+            e[c * PL + o] = 0.0f;
+    }
+    barrier(CLK_GLOBAL_MEM_FENCE);
+    for (int step = 0; step < 2 * sweeps + 1; ++step) {
+        int colour = step & 1; /* 0: red, 1: black */
+        for (int i = lid; i < n; i += RED_WG) {
+            int px = i % W, py = i / W;
+            if (((px + py) & 1) != colour)
+                continue;
+            int o = IDX(px, py, P);
+            for (int c = 0; c < NCH; ++c) {
+                __global float *ecc = e + c * PL;
+                ecc[o] = sd[o] * (r[c * PL + o] + ecc[o - 1] + ecc[o + 1] + ecc[o - P] + ecc[o + P]);
+            }
+        }
+        barrier(CLK_GLOBAL_MEM_FENCE);
+    }
+}
+
+/* NDRange kernels of the V-cycle operations: one vector a work-item. */
+#define VCYCLE_KERNEL_POSITION(W, H)                                \
+    if (ctl[CTL_DONE])                                              \
+        return;                                                     \
+    int x0 = get_global_id(0) * VW, y = get_global_id(1);          \
+    if (x0 >= (W) || y >= (H))                                      \
+        return;
+
+__kernel void mg_smooth_pre(__global const float *restrict r, __global float *restrict e,
+                            __global const float *restrict sd, int W, int H, int P,
+                            __global const int *restrict ctl)
+{
+    VCYCLE_KERNEL_POSITION(W, H)
+    smooth_pre_at(x0, y, r, e, sd, W, H, P);
+}
+
+__kernel void mg_sweep(__global const float *restrict r, __global const float *restrict e_in,
+                       __global float *restrict e_out, __global const float *restrict sd,
+                       int W, int H, int P, int colour, __global const int *restrict ctl)
+{
+    VCYCLE_KERNEL_POSITION(W, H)
+    sweep_at(x0, y, r, e_in, e_out, sd, W, H, P, colour);
+}
+
+__kernel void mg_residual(__global const float *restrict e, __global float *restrict s,
+                          __global const float *restrict sd, int W, int H, int P,
+                          __global const int *restrict ctl)
+{
+    VCYCLE_KERNEL_POSITION(W, H)
+    residual_at(x0, y, e, s, sd, W, H, P);
+}
+
+/* A work-item makes VH coarse cells of one coarse row. */
+__kernel void mg_restrict(__global const float *restrict s, int W, int H, int P,
+                          __global float *restrict rc, __global const float *restrict sdc,
+                          int Wc, int Hc, int Pc, __global const int *restrict ctl)
+{
+    if (ctl[CTL_DONE])
+        return;
+    int X0 = get_global_id(0) * VH, Y = get_global_id(1);
+    if (X0 >= Wc || Y >= Hc)
+        return;
+    restrict_at(X0, Y, s, W, H, P, rc, sdc, Wc, Hc, Pc);
+}
+
+__kernel void mg_prolong_red(__global const float *restrict r, __global const float *restrict ec,
+                             __global float *restrict e, __global const float *restrict sd,
+                             int W, int H, int P, int Wc, int Hc, int Pc,
+                             __global const int *restrict ctl)
+{
+    VCYCLE_KERNEL_POSITION(W, H)
+    prolong_red_at(x0, y, r, ec, e, sd, W, H, P, Wc, Hc, Pc);
+}
+
+__kernel void mg_coarsest(__global const float *restrict r, __global float *restrict e,
+                          __global const float *restrict sd, int W, int H, int P, int sweeps,
+                          __global const int *restrict ctl)
+{
+    if (ctl[CTL_DONE])
+        return;
+    coarsest_sweeps(r, e, sd, W, H, P, sweeps);
 }
 
 /* The last (red) half-sweep at the finest level, with the CG partial sums
@@ -515,128 +728,60 @@ __kernel void mg_sweep_dot(__global const float *restrict r, __global const floa
     store_partials(v, part);
 }
 
-/* Residual left by pre-smoothing: s = r - A e is 0 on black pixels (just
- * relaxed) and, on red ones where e = r / deg, the sum of the neighbours' e.
- * Written to its own buffer so that mg_restrict reads it with plain loads
- * (recomputing it for the shifted reads of the restriction cost more). */
-__kernel void mg_residual(__global const float *restrict e, __global float *restrict s,
-                          __global const float *restrict sd, int W, int H, int P,
-                          __global const int *restrict ctl)
-{
-    if (ctl[CTL_DONE])
-        return;
-    VECTOR_POSITION(W, H, P)
-    if (!inside)
-        return;
-    VI red_free = colour_lanes(y, 0) & (VLOAD(sd, o) > (VF)(0.0f));
-    for (int c = 0; c < NCH; ++c)
-        VSTORE(select((VF)(0.0f), vsum4(e + c * PL, o, P), red_free), s + c * PL, o);
-}
+/* The whole V-cycle of the last `nlev` (≤ TAIL_LEVELS) levels, from the
+ * residual restricted into the first one's r to its correction e, by one
+ * work-group of RED_WG: the operations of the kernels above, level after
+ * level, barriers between them.  Small levels are mostly launch overhead as
+ * separate kernels (CPU drivers), or too few work-items to fill a GPU.
+ * Level k's buffers are r, e, t (half-sweep / residual scratch) and sd of
+ * slot k, its size (w[k], h[k], p[k]). */
+#define TAIL_LEVELS 4
+#define FOR_VECTORS(W, H)                                                           \
+    for (int i = get_local_id(0), nvx = ((W) + VW - 1) / VW; i < nvx * (H); i += RED_WG)
+#define FOR_HALF_VECTORS(W, H)                                                      \
+    for (int i = get_local_id(0), nvx = ((W) + VH - 1) / VH; i < nvx * (H); i += RED_WG)
 
-/* rc = P^T s on free coarse cells.  A work-item makes VH coarse cells of one
- * coarse row from fine rows 2Y-1 .. 2Y+2 (weights pweight); along x, coarse
- * k takes 1/4 s(2k-1) + 3/4 s(2k) + 3/4 s(2k+1) + 1/4 s(2k+2), with the
- * Neumann mirror (an edge fine pixel gives its 1/4 to its own parent). */
-__kernel void mg_restrict(__global const float *restrict s, int W, int H, int P,
-                          __global float *restrict rc, __global const float *restrict sdc,
-                          int Wc, int Hc, int Pc, __global const int *restrict ctl)
+__kernel void mg_tail(__global float *r0, __global float *e0, __global float *t0,
+                      __global const float *sd0, __global float *r1, __global float *e1,
+                      __global float *t1, __global const float *sd1, __global float *r2,
+                      __global float *e2, __global float *t2, __global const float *sd2,
+                      __global float *r3, __global float *e3, __global float *t3,
+                      __global const float *sd3, int4 w, int4 h, int4 p, int nlev, int sweeps,
+                      __global const int *restrict ctl)
 {
     if (ctl[CTL_DONE])
         return;
-    int X0 = get_global_id(0) * VH, Y = get_global_id(1);
-    if (X0 >= Wc || Y >= Hc)
-        return;
-    int x0 = 2 * X0, PL = PLANE(H, P), oc = IDX(X0, Y, Pc), PLc = PLANE(Hc, Pc);
-    HF right_edge = select((HF)(0.0f), (HF)(0.25f), (X0 + IOTA_H) == (HI)(Wc - 1));
-    float left_edge = X0 == 0 ? 0.25f : 0.0f;
-    /* vertical half first, on whole fine vectors at x0 - 1, x0, x0 + 1 (the
-     * four fine rows 2Y-1 .. 2Y+2; rows outside the image, only -1 and H,
-     * are read from the zero padding and weigh 0), then the horizontal half
-     * once: fewer even/odd shuffles than restricting row by row */
-    float wy[4];
-    int orow[4];
-    for (int k = 0; k < 4; ++k) {
-        int j = 2 * Y - 1 + k;
-        wy[k] = (j >= 0 && j < H) ? pweight(j, Y, Hc) : 0.0f;
-        orow[k] = IDX(x0, min(j, H), P);
+    __global float *R[TAIL_LEVELS] = {r0, r1, r2, r3}, *E[TAIL_LEVELS] = {e0, e1, e2, e3};
+    __global float *T[TAIL_LEVELS] = {t0, t1, t2, t3};
+    __global const float *SD[TAIL_LEVELS] = {sd0, sd1, sd2, sd3};
+    int Ws[TAIL_LEVELS] = {w.s0, w.s1, w.s2, w.s3}, Hs[TAIL_LEVELS] = {h.s0, h.s1, h.s2, h.s3};
+    int Ps[TAIL_LEVELS] = {p.s0, p.s1, p.s2, p.s3};
+    for (int l = 0; l < nlev - 1; ++l) {
+        int W = Ws[l], H = Hs[l], P = Ps[l];
+        FOR_VECTORS(W, H)
+            smooth_pre_at(i % nvx * VW, i / nvx, R[l], E[l], SD[l], W, H, P);
+        barrier(CLK_GLOBAL_MEM_FENCE);
+        FOR_VECTORS(W, H)
+            residual_at(i % nvx * VW, i / nvx, E[l], T[l], SD[l], W, H, P);
+        barrier(CLK_GLOBAL_MEM_FENCE);
+        FOR_HALF_VECTORS(Ws[l + 1], Hs[l + 1])
+            restrict_at(i % nvx * VH, i / nvx, T[l], W, H, P, R[l + 1], SD[l + 1], Ws[l + 1],
+                        Hs[l + 1], Ps[l + 1]);
+        barrier(CLK_GLOBAL_MEM_FENCE);
     }
-    HF acc[NCH];
-    for (int c = 0; c < NCH; ++c) {
-        __global const float *sc = s + c * PL;
-        VF tm = (VF)(0.0f), t0 = (VF)(0.0f), tp = (VF)(0.0f);
-        for (int k = 0; k < 4; ++k) {
-            tm += wy[k] * VLOAD(sc, orow[k] - 1);
-            t0 += wy[k] * VLOAD(sc, orow[k]);
-            tp += wy[k] * VLOAD(sc, orow[k] + 1);
-        }
-        HF row = 0.75f * (t0.even + t0.odd) + 0.25f * (tm.even + tp.odd) + right_edge * t0.odd;
-        row.s0 += left_edge * t0.s0;
-        acc[c] = row;
-    }
-    HF fc = select((HF)(0.0f), (HF)(1.0f), HLOAD(sdc, oc) > (HF)(0.0f));
-    for (int c = 0; c < NCH; ++c)
-        HSTORE(fc * acc[c], rc + c * PLc, oc);
-}
-
-/* Coarse-grid correction on the red pixels: e = r/deg + P ec (the
- * pre-smoothed red value plus the correction); black pixels get 0, as the
- * next (black) half-sweep rewrites them from their red neighbours alone.
- * (Fusing that black half-sweep in here, with the neighbours' corrections
- * recomputed, was measured 3x slower on PoCL than the two passes.) */
-__kernel void mg_prolong_red(__global const float *restrict r, __global const float *restrict ec,
-                             __global float *restrict e, __global const float *restrict sd,
-                             int W, int H, int P, int Wc, int Hc, int Pc,
-                             __global const int *restrict ctl)
-{
-    if (ctl[CTL_DONE])
-        return;
-    VECTOR_POSITION(W, H, P)
-    if (!inside)
-        return;
-    int X0 = x0 / 2, Y0 = min(y >> 1, Hc - 1);
-    int Y1 = clamp(Y0 + ((y & 1) ? 1 : -1), 0, Hc - 1);
-    int o0 = IDX(X0, Y0, Pc), o1 = IDX(X0, Y1, Pc), PLc = PLANE(Hc, Pc);
-    VF s = VLOAD(sd, o);
-    VF fr = freemask(s);
-    VI red = colour_lanes(y, 0);
-    HI right = (X0 + IOTA_H) == (HI)(Wc - 1);
-    for (int c = 0; c < NCH; ++c) {
-        VF interp = prolongate(ec + c * PLc, X0, o0, o1, right);
-        VF v = s * VLOAD(r + c * PL, o) + fr * interp;
-        VSTORE(select((VF)(0.0f), v, red), e + c * PL, o);
-    }
-}
-
-/* Coarsest level: a fixed number of symmetric red-black Gauss-Seidel sweeps
- * from zero, (red, black)^n red, by one work-group (barriers order the
- * half-sweeps).  A fixed count keeps the preconditioner linear and
- * symmetric. */
-__kernel void mg_coarsest(__global const float *restrict r, __global float *restrict e,
-                          __global const float *restrict sd, int W, int H, int P, int sweeps,
-                          __global const int *restrict ctl)
-{
-    if (ctl[CTL_DONE])
-        return;
-    int lid = get_local_id(0);
-    int n = W * H, PL = PLANE(H, P);
-    for (int i = lid; i < n; i += RED_WG) {
-        int o = IDX(i % W, i / W, P);
-        for (int c = 0; c < NCH; ++c)
-            e[c * PL + o] = 0.0f;
-    }
-    barrier(CLK_GLOBAL_MEM_FENCE);
-    for (int step = 0; step < 2 * sweeps + 1; ++step) {
-        int colour = step & 1; /* 0: red, 1: black */
-        for (int i = lid; i < n; i += RED_WG) {
-            int px = i % W, py = i / W;
-            if (((px + py) & 1) != colour)
-                continue;
-            int o = IDX(px, py, P);
-            for (int c = 0; c < NCH; ++c) {
-                __global float *ecc = e + c * PL;
-                ecc[o] = sd[o] * (r[c * PL + o] + ecc[o - 1] + ecc[o + 1] + ecc[o - P] + ecc[o + P]);
-            }
-        }
+    int c = nlev - 1;
+    coarsest_sweeps(R[c], E[c], SD[c], Ws[c], Hs[c], Ps[c], sweeps);
+    for (int l = nlev - 2; l >= 0; --l) {
+        int W = Ws[l], H = Hs[l], P = Ps[l];
+        FOR_VECTORS(W, H)
+            prolong_red_at(i % nvx * VW, i / nvx, R[l], E[l + 1], E[l], SD[l], W, H, P,
+                           Ws[l + 1], Hs[l + 1], Ps[l + 1]);
+        barrier(CLK_GLOBAL_MEM_FENCE);
+        FOR_VECTORS(W, H)
+            sweep_at(i % nvx * VW, i / nvx, R[l], E[l], T[l], SD[l], W, H, P, 1);
+        barrier(CLK_GLOBAL_MEM_FENCE);
+        FOR_VECTORS(W, H)
+            sweep_at(i % nvx * VW, i / nvx, R[l], T[l], E[l], SD[l], W, H, P, 0);
         barrier(CLK_GLOBAL_MEM_FENCE);
     }
 }

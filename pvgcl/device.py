@@ -153,12 +153,21 @@ class DeviceContext:
     def is_gpu(self) -> bool:
         return bool(self.device.type & cl.device_type.GPU)
 
-    def program(self, name: str, options: tuple = ()):
+    def program(self, name: str, options: tuple = (), inline_vector_ops: bool | None = None):
         """The built program for ``kernels/<name>.cl``, compiled once per options.
 
         ``options`` are OpenCL build options such as ``("-DRADIUS=10",)``.
+        ``inline_vector_ops`` (default: on CPU devices) adds
+        ``-DINLINE_VECTOR_OPS``, with which the kernels write vector loads,
+        stores, select, min/max and shuffles as clang vector expressions:
+        PoCL calls its built-ins (vloadN, select, fmax, ...) out of line, which
+        made memory-bound kernels instruction-bound; GPU compilers inline
+        them, and there the kernels use the standard built-ins.
         """
-        key = (name, tuple(options))
+        if inline_vector_ops is None:
+            inline_vector_ops = not self.is_gpu
+        options = tuple(options) + (("-DINLINE_VECTOR_OPS",) if inline_vector_ops else ())
+        key = (name, options)
         with self._lock:
             prog = self._programs.get(key)
             if prog is None:

@@ -118,10 +118,10 @@ def test_flip_matches_oracle_on_extremes():
     assert mean == 0.0 and not same.any()
 
 
-@pytest.mark.parametrize("tuning", [dict(vector_width=1, rows=1, unaligned_vectors=False, local_size=64),
-                                    dict(vector_width=4, rows=3, unaligned_vectors=False, local_size=8),
-                                    dict(vector_width=8, rows=2, unaligned_vectors=True, local_size=4),
-                                    dict(vector_width=16, rows=4, unaligned_vectors=True, local_size=16)])
+@pytest.mark.parametrize("tuning", [dict(vector_width=1, rows=1, inline_vector_ops=False, local_size=64),
+                                    dict(vector_width=4, rows=3, inline_vector_ops=False, local_size=8),
+                                    dict(vector_width=8, rows=2, inline_vector_ops=True, local_size=4),
+                                    dict(vector_width=16, rows=4, inline_vector_ops=True, local_size=16)])
 def test_tuning_parameters_do_not_change_the_result(tuning):
     """GPU-style (one pixel per item, vloadN) and CPU-style kernels agree."""
     rng = np.random.default_rng(3)

@@ -253,11 +253,12 @@ def test_device_level_setup_matches_host_rules():
         d = coarsen_dirichlet(d)
 
 
-@pytest.mark.parametrize("vw", [4, 8])
-def test_other_vector_widths(vw):
-    """The GPU default (4) and 8 give the same answers as the CPU default."""
+@pytest.mark.parametrize("vw, inline", [(4, True), (8, True), (4, False), (16, False)])
+def test_other_vector_widths(vw, inline):
+    """The GPU default (4, built-in vector operations) and other widths give
+    the same answers as the CPU default (16, inlined vector operations)."""
     mask, values, f = curve_system((70, 101), seed=6)
-    s = MultigridSolver(None, mask.shape, vector_width=vw)
+    s = MultigridSolver(None, mask.shape, vector_width=vw, inline_vector_ops=inline)
     s.set_mask(mask, values)
     res = s.solve(f)
     assert np.abs(res.u - reference_solve(mask, values, f)).max() <= TARGET

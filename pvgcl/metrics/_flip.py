@@ -282,9 +282,10 @@ class FlipScorer:
     rows : int, optional
         Rows per work-item of the vertical pass (register blocking); default
         4 on CPUs, 2 on GPUs.
-    unaligned_vectors : bool, optional
-        Load vectors through a float-aligned vector type rather than
-        ``vloadN`` (faster on PoCL); default: on for CPUs.
+    inline_vector_ops : bool, optional
+        Build with ``-DINLINE_VECTOR_OPS`` (vectors loaded through a
+        float-aligned vector type rather than ``vloadN``; see
+        :meth:`pvgcl.device.DeviceContext.program`); default: on for CPUs.
 
     The tuning parameters change speed only, never the result.
 
@@ -296,7 +297,7 @@ class FlipScorer:
 
     def __init__(self, shape, ppd: float = DEFAULT_PPD, device=None, *,
                  local_size: int | None = None, vector_width: int | None = None,
-                 rows: int | None = None, unaligned_vectors: bool | None = None):
+                 rows: int | None = None, inline_vector_ops: bool | None = None):
         from ..device import get_context
         import pyopencl as cl
 
@@ -323,8 +324,6 @@ class FlipScorer:
             local_size = 64 if gpu else 32
         local_size = _pow2_at_most(min(int(local_size), dev.max_work_group_size))
         reduce_size = _pow2_at_most(min(256, dev.max_work_group_size))
-        if unaligned_vectors is None:
-            unaligned_vectors = not gpu
         self.local_size = local_size
         self.vector_width = vector_width
         self.rows = rows
@@ -337,12 +336,10 @@ class FlipScorer:
                    f"-DFEATURE_WEIGHTS={_literals(self.features)}",
                    f"-DLOCAL_X={local_size}", f"-DVW={vector_width}", f"-DROWS={rows}",
                    f"-DREDUCE_X={reduce_size}")
-        if unaligned_vectors:
-            options += ("-DUNALIGNED_VECTORS",)
         if dev.double_fp_config:
             options += ("-DHAVE_FP64",)
         self.exact_power = bool(dev.double_fp_config)
-        program = self.ctx.program("flip", options)
+        program = self.ctx.program("flip", options, inline_vector_ops=inline_vector_ops)
         # Own kernel objects: their arguments are per-scorer state.
         self._horizontal = cl.Kernel(program, "flip_horizontal")
         self._vertical = cl.Kernel(program, "flip_vertical")

@@ -54,14 +54,21 @@ from .reference import ISLAND_PIN_VALUE, check_inputs, pin_islands
 try:
     import pyopencl as cl
     import pyopencl.array as cla
+    import pyopencl.cltypes as cltypes
 except Exception:  # pragma: no cover - device.get_context reports it
-    cl = cla = None
+    cl = cla = cltypes = None
 
 NCH = 3
 #: Coarsening stops once both sides are at most this many cells.
 COARSEST_SIDE = 16
 #: Symmetric red-black sweeps on the coarsest level (fixed: keeps M linear).
 COARSEST_SWEEPS = 24
+#: Levels whose sides are all at most this many cells run their part of the
+#: V-cycle in one work-group kernel (``mg_tail``): as separate kernels they
+#: cost mostly launch overhead.  At most TAIL_LEVELS (4, kernels/multigrid.cl)
+#: levels qualify (128 → 64 → 32 → 16).
+TAIL_SIDE = 128
+TAIL_LEVELS = 4
 #: Default stop tolerance on the multigrid error estimate (colour units 0..1):
 #: the 0.5/255 target over the measured worst ratio (4) of true error to
 #: estimate, rounded down.
@@ -100,7 +107,7 @@ _KERNELS = ("mg_merge_dirichlet", "mg_init_residual", "mg_unpack", "mg_smooth_pr
             "mg_residual", "mg_restrict", "mg_prolong_red", "mg_sweep", "mg_sweep_dot",
             "mg_coarsest", "mg_cg_direction", "mg_cg_update", "mg_cg_beta", "mg_cg_alpha",
             "mg_cg_finish", "mg_reduce_partials", "mg_pull", "mg_push", "mg_setup_sd",
-            "mg_coarsen", "mg_restrict_f")
+            "mg_coarsen", "mg_restrict_f", "mg_tail")
 RED, BLACK = 0, 1
 #: Zero rows above and below each plane (PADT in the kernels).
 PAD_ROWS = 1
@@ -239,6 +246,9 @@ class MultigridSolver:
         Image size in pixels.
     vector_width : {4, 8, 16}, optional
         Pixels per work-item (default 16 on CPUs, 4 on GPUs).
+    inline_vector_ops : bool, optional
+        See :meth:`pvgcl.device.DeviceContext.program` (default: on CPUs);
+        off, the kernels use the standard built-ins as on GPUs.
 
     Examples
     --------
@@ -247,7 +257,7 @@ class MultigridSolver:
     >>> res = s.solve(f)                                 # doctest: +SKIP
     """
 
-    def __init__(self, ctx, shape, vector_width=None):
+    def __init__(self, ctx, shape, vector_width=None, inline_vector_ops=None):
         self.ctx = get_context(ctx)
         try:
             H, W = (int(s) for s in shape)
@@ -266,7 +276,7 @@ class MultigridSolver:
             raise InputError(f"vector_width must be 4, 8 or 16, got {vector_width!r}")
         self.vw = int(vector_width)
         opts = (f"-DVW={self.vw}", f"-DRED_WG={self.red_wg}")
-        prog = self.ctx.program("multigrid", opts)
+        prog = self.ctx.program("multigrid", opts, inline_vector_ops=inline_vector_ops)
         self.k = {name: cl.Kernel(prog, name) for name in _KERNELS}
 
         self.levels = []
@@ -378,29 +388,17 @@ class MultigridSolver:
         r2, p, qv = self._cg_vectors[top]
         r_cur, r_next = (fine.r, r2) if it % 2 == 0 else (r2, fine.r)
         p_in, p_out = p[it % 2], p[(it + 1) % 2]
-        # Down: restrict the residual left by pre-smoothing; pre-smooth below.
-        for l in range(len(L) - 1):
-            a, b = L[l], L[l + 1]
-            self._launch("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
-            self._launch("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
-                         b.r.data, b.sd.data, *b.dims, ctl)
-            if l + 1 < len(L) - 1:
-                self._launch("mg_smooth_pre", *b.launch(), b.r.data, b.e.data, b.sd.data,
-                             *b.dims, ctl)
-        c = L[-1]
-        self._launch("mg_coarsest", (self.red_wg,), (self.red_wg,), c.r.data, c.e.data,
-                     c.sd.data, *c.dims, np.int32(COARSEST_SWEEPS), ctl)
+        # Down: restrict the residual left by pre-smoothing.
+        a, b = L[0], L[1]
+        self._launch("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
+        self._launch("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
+                     b.r.data, b.sd.data, *b.dims, ctl)
+        self._coarse_cycle(L)
         # Up: correct the red pixels, then half-sweeps black and red.
-        for l in range(len(L) - 2, -1, -1):
-            a, b = L[l], L[l + 1]
-            r_l = r_cur if l == 0 else a.r
-            self._launch("mg_prolong_red", *a.launch(), r_l.data, b.e.data, a.e.data,
-                         a.sd.data, *a.dims, *b.dims, ctl)
-            self._launch("mg_sweep", *a.launch(), r_l.data, a.e.data, a.e2.data, a.sd.data,
-                         *a.dims, np.int32(BLACK), ctl)
-            if l > 0:
-                self._launch("mg_sweep", *a.launch(), r_l.data, a.e2.data, a.e.data, a.sd.data,
-                             *a.dims, np.int32(RED), ctl)
+        self._launch("mg_prolong_red", *a.launch(), r_cur.data, b.e.data, a.e.data,
+                     a.sd.data, *a.dims, *b.dims, ctl)
+        self._launch("mg_sweep", *a.launch(), r_cur.data, a.e.data, a.e2.data, a.sd.data,
+                     *a.dims, np.int32(BLACK), ctl)
         z = fine.e
         self._launch("mg_sweep_dot", *fine.launch(), r_cur.data, fine.e2.data, z.data,
                      fine.sd.data, *fine.dims, self.part.data, ctl)
@@ -416,6 +414,40 @@ class MultigridSolver:
                      n2, self.cg.data, ctl)
         self._launch("mg_cg_update", *fine.launch(), r_cur.data, qv.data,
                      r_next.data, z.data, fine.sd.data, *fine.dims, self.cg.data, ctl)
+
+    def _coarse_cycle(self, L):
+        """Enqueue the V-cycle below ``L[0]``: from the residual restricted
+        into ``L[1].r`` to the correction in ``L[1].e`` (pre-smoothing and
+        restriction down, the coarsest level, correction and post-smoothing
+        up); the levels from the first of at most ``TAIL_SIDE`` cells on run
+        in one ``mg_tail`` launch."""
+        ctl = self.ctl.data
+        k = next(l for l in range(1, len(L)) if max(L[l].H, L[l].W) <= TAIL_SIDE)
+        for l in range(1, k):
+            a, b = L[l], L[l + 1]
+            self._launch("mg_smooth_pre", *a.launch(), a.r.data, a.e.data, a.sd.data,
+                         *a.dims, ctl)
+            self._launch("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
+            self._launch("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
+                         b.r.data, b.sd.data, *b.dims, ctl)
+        self._tail(L[k:])
+        for l in range(k - 1, 0, -1):
+            a, b = L[l], L[l + 1]
+            self._launch("mg_prolong_red", *a.launch(), a.r.data, b.e.data, a.e.data,
+                         a.sd.data, *a.dims, *b.dims, ctl)
+            self._launch("mg_sweep", *a.launch(), a.r.data, a.e.data, a.e2.data, a.sd.data,
+                         *a.dims, np.int32(BLACK), ctl)
+            self._launch("mg_sweep", *a.launch(), a.r.data, a.e2.data, a.e.data, a.sd.data,
+                         *a.dims, np.int32(RED), ctl)
+
+    def _tail(self, levels):
+        """Enqueue ``mg_tail`` on ``levels`` (at most TAIL_LEVELS, the last
+        the coarsest); unused slots repeat the last level's buffers."""
+        slots = [levels[min(i, len(levels) - 1)] for i in range(TAIL_LEVELS)]
+        buffers = [buf.data for lv in slots for buf in (lv.r, lv.e, lv.e2, lv.sd)]
+        sizes = [cltypes.make_int4(*(getattr(lv, a) for lv in slots)) for a in ("W", "H", "P")]
+        self._launch("mg_tail", (self.red_wg,), (self.red_wg,), *buffers, *sizes,
+                     np.int32(len(levels)), np.int32(COARSEST_SWEEPS), self.ctl.data)
 
     def _reduce(self, n, nvalues):
         """Enqueue the first reduction stage of the partials of ``n`` work-items;

@@ -44,6 +44,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pyopencl as cl  # noqa: E402
+import pyopencl.array as cla  # noqa: E402
 
 from pvgcl.device import DeviceContext, get_context  # noqa: E402
 from pvgcl.rasterize import rasterize  # noqa: E402
@@ -60,6 +61,10 @@ WRITES = {
     "mg_prolong_red": {2}, "mg_sweep": {2}, "mg_sweep_dot": {2}, "mg_cg_direction": {2, 3, 4},
     "mg_cg_update": {2, 3}, "mg_cg_beta": set(), "mg_cg_alpha": set(),
     "mg_reduce_partials": {3},
+    # the small levels' V-cycle (4 slots of r, e, t, sd; unused slots repeat
+    # the last level, counted once): a lower bound, as it passes over each
+    # level several times
+    "mg_tail": {0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14},
 }
 ALSO_READ = {"mg_cg_direction": {4}, "mg_coarsest": {1}}
 
@@ -81,20 +86,31 @@ def median_time(fn, repeats, key=None):
     return statistics.median(times), out
 
 
-def copy_bandwidth(ctx):
-    """Device buffer-to-buffer copy bandwidth in GB/s (bytes read + written)."""
+def copy_bandwidth(ctx, nbytes=COPY_BYTES):
+    """Device buffer-to-buffer copy bandwidth in GB/s (bytes read + written)
+    of an ``nbytes`` buffer."""
+    nbytes = int(nbytes) // 4 * 4
     q = cl.CommandQueue(ctx.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
-    a = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, COPY_BYTES)
-    b = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, COPY_BYTES)
-    cl.enqueue_fill_buffer(q, a, np.float32(1), 0, COPY_BYTES)
-    cl.enqueue_fill_buffer(q, b, np.float32(0), 0, COPY_BYTES)
+    a = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, nbytes)
+    b = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, nbytes)
+    cl.enqueue_fill_buffer(q, a, np.float32(1), 0, nbytes)
+    cl.enqueue_fill_buffer(q, b, np.float32(0), 0, nbytes)
     q.finish()
     times = []
     for _ in range(5):
         ev = cl.enqueue_copy(q, b, a)
         ev.wait()
         times.append((ev.profile.end - ev.profile.start) * 1e-9)
-    return 2 * COPY_BYTES / statistics.median(times) / 1e9
+    return 2 * nbytes / statistics.median(times) / 1e9
+
+
+def device_footprint(solver):
+    """Bytes of the solver's device arrays (each counted once)."""
+    arrays = {id(a): a for a in vars(solver).values() if isinstance(a, cla.Array)}
+    arrays.update((id(a), a) for lv in solver.levels for a in vars(lv).values()
+                  if isinstance(a, cla.Array))
+    arrays.update((id(a), a) for r2, ps, qv in solver._cg_vectors.values() for a in (r2, *ps, qv))
+    return sum(a.nbytes for a in arrays.values())
 
 
 def profile_solve(ctx, mask, values, f, repeats, initial="coarse"):
@@ -110,12 +126,10 @@ def profile_solve(ctx, mask, values, f, repeats, initial="coarse"):
     solver.set_mask(mask, values)
     log = []
 
-    def launch(name, grid, local, *args):
-        kern = solver.k[name]
-        kern.set_args(*args)
+    def enqueue(name, kern, grid, local, args):
         log.append((name, args, cl.enqueue_nd_range_kernel(q, kern, grid, local)))
 
-    solver._launch = launch
+    solver._enqueue = enqueue
     best = None
     for _ in range(repeats):
         log.clear()
@@ -128,8 +142,10 @@ def profile_solve(ctx, mask, values, f, repeats, initial="coarse"):
             per[name] += dt
             if name in WRITES:
                 nbytes = 0
+                seen = set()
                 for i, a in enumerate(args):
-                    if isinstance(a, cl.Buffer):
+                    if isinstance(a, cl.Buffer) and a.int_ptr not in seen:
+                        seen.add(a.int_ptr)
                         nbytes += a.size * ((i in WRITES[name]) + (i not in WRITES[name]
                                                                     or i in ALSO_READ.get(name, ())))
                 loop_time += dt
@@ -237,6 +253,7 @@ def bench_size(n, args, ctx):
     MINIMA["warm_colour"] = min(col_t)
     row["warm_colour_iterations"] = statistics.median(col_it)
 
+    row["footprint_bytes"] = device_footprint(solver)
     row["profile"] = profile_solve(ctx, mask, values, f, args.repeats)
     row["profile_pullpush"] = profile_solve(ctx, mask, values, f, args.repeats, "pullpush")
     row["minima_s"] = dict(MINIMA)
@@ -287,7 +304,9 @@ def report(row, bw):
     bound = bpi / (bw * 1e9)
     print(f"per PCG iteration (finest level, V-cycle + CG updates): {bpi / 1e6:.0f} MB modelled "
           f"traffic in {tpi * 1e3:.1f} ms of kernels = {bpi / tpi / 1e9:.1f} GB/s; copy bandwidth "
-          f"{bw:.1f} GB/s → bound {bound * 1e3:.1f} ms; {tpi / bound:.2f}× the bound")
+          f"{bw:.1f} GB/s → streaming bound {bound * 1e3:.1f} ms; {tpi / bound:.2f}× the bound "
+          f"(below 1: kernels re-read what the previous one left in the last-level cache; "
+          f"device buffers {row['footprint_bytes'] / 1e6:.0f} MB)")
 
 
 def main(argv=None):

@@ -315,11 +315,44 @@ __kernel void mg_coarsen(__global const uchar *restrict dm, int W, int H,
 }
 
 /* The NCH channels of the VW pixels from interleaved H x W x NCH float data
- * at pixel index `base`; lanes from `nvalid` on (past the row) read 0. */
+ * at pixel index `base`; lanes from `nvalid` on (past the row) read 0.
+ * Whole vectors of 16 with inlined vector operations (the CPU default) go
+ * through two shuffles a channel; otherwise through private memory. */
+#if defined(INLINE_VECTOR_OPS) && VW == 16 && NCH == 3
+#define SHUFFLE_IN_REGISTERS
+#define DEINTERLEAVE0_AB 0, 3, 6, 9, 12, 15, 18, 21, 24, 27, 30, -1, -1, -1, -1, -1
+#define DEINTERLEAVE0_C 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 17, 20, 23, 26, 29
+#define DEINTERLEAVE1_AB 1, 4, 7, 10, 13, 16, 19, 22, 25, 28, 31, -1, -1, -1, -1, -1
+#define DEINTERLEAVE1_C 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 18, 21, 24, 27, 30
+#define DEINTERLEAVE2_AB 2, 5, 8, 11, 14, 17, 20, 23, 26, 29, -1, -1, -1, -1, -1, -1
+#define DEINTERLEAVE2_C 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 19, 22, 25, 28, 31
+#define INTERLEAVE0_01 0, 16, -1, 1, 17, -1, 2, 18, -1, 3, 19, -1, 4, 20, -1, 5
+#define INTERLEAVE0_2 0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15
+#define INTERLEAVE1_01 21, -1, 6, 22, -1, 7, 23, -1, 8, 24, -1, 9, 25, -1, 10, 26
+#define INTERLEAVE1_2 0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15
+#define INTERLEAVE2_01 -1, 11, 27, -1, 12, 28, -1, 13, 29, -1, 14, 30, -1, 15, 31, -1
+#define INTERLEAVE2_2 26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31
+#define PICK(a, b, c, K)                                                              \
+    __builtin_shufflevector(__builtin_shufflevector((a), (b), CAT(CAT(DEINTERLEAVE, K), _AB)), \
+                            (c), CAT(CAT(DEINTERLEAVE, K), _C))
+#define PLACE(c0, c1, c2, M)                                                          \
+    __builtin_shufflevector(__builtin_shufflevector((c0), (c1), CAT(CAT(INTERLEAVE, M), _01)), \
+                            (c2), CAT(CAT(INTERLEAVE, M), _2))
+#endif
+
 inline void load_interleaved(__global const float *src, size_t base, int nvalid, VF out[NCH])
 {
-    float flat[NCH * VW], tmp[NCH][VW];
     __global const float *p = src + NCH * base;
+#ifdef SHUFFLE_IN_REGISTERS
+    if (nvalid >= VW) {
+        VF a = VLOAD(p, 0), b = VLOAD(p, VW), c = VLOAD(p, 2 * VW);
+        out[0] = PICK(a, b, c, 0);
+        out[1] = PICK(a, b, c, 1);
+        out[2] = PICK(a, b, c, 2);
+        return;
+    }
+#endif
+    float flat[NCH * VW], tmp[NCH][VW];
     if (nvalid >= VW) {
         for (int i = 0; i < NCH; ++i)
             PVSTORE(VLOAD(p, i * VW), flat, i * VW);
@@ -336,6 +369,15 @@ inline void load_interleaved(__global const float *src, size_t base, int nvalid,
 
 inline void store_interleaved(__global float *dst, size_t base, int nvalid, VF in[NCH])
 {
+#ifdef SHUFFLE_IN_REGISTERS
+    if (nvalid >= VW) {
+        __global float *p = dst + NCH * base;
+        VSTORE(PLACE(in[0], in[1], in[2], 0), p, 0);
+        VSTORE(PLACE(in[0], in[1], in[2], 1), p, VW);
+        VSTORE(PLACE(in[0], in[1], in[2], 2), p, 2 * VW);
+        return;
+    }
+#endif
     float tmp[NCH][VW];
     for (int c = 0; c < NCH; ++c)
         PVSTORE(in[c], tmp[c], 0);
@@ -406,34 +448,36 @@ __kernel void mg_unpack(__global const float *restrict x, __global float *restri
 /* Pull-push initial guess for cold starts.  Pull: a coarse cell's colour is
  * the mean of its children's known colours, its weight min(1, number of
  * known children's weights).  At the finest level the known pixels are the
- * Dirichlet ones (inside the image with sd == 0); `w_a` is then sd.  Scalar
- * kernels: they run once per cold solve and mostly on coarse levels. */
+ * Dirichlet ones (inside the image with sd == 0); `w_a` is then sd.  A
+ * work-item makes VH coarse cells from two fine rows of VW pixels; children
+ * outside the image weigh 0. */
 __kernel void mg_pull(__global const float *restrict c_a, __global const float *restrict w_a,
                       int finest, int Wa, int Ha, int Pa,
                       __global float *restrict c_b, __global float *restrict w_b,
                       int Wb, int Hb, int Pb)
 {
-    int X = get_global_id(0), Y = get_global_id(1);
-    if (X >= Wb || Y >= Hb)
+    int X0 = get_global_id(0) * VH, Y = get_global_id(1);
+    if (X0 >= Wb || Y >= Hb)
         return;
-    int PLa = PLANE(Ha, Pa), PLb = PLANE(Hb, Pb), ob = IDX(X, Y, Pb);
-    /* the (up to) 2 x 2 children, a missing one clamped and weighing 0 */
-    int i0 = 2 * X, i1 = min(2 * X + 1, Wa - 1), j0 = 2 * Y, j1 = min(2 * Y + 1, Ha - 1);
-    int oa[4] = {IDX(i0, j0, Pa), IDX(i1, j0, Pa), IDX(i0, j1, Pa), IDX(i1, j1, Pa)};
-    float exists[4] = {1.0f, i1 != i0, j1 != j0, (i1 != i0) && (j1 != j0)};
-    float wk[4], ws = 0.0f;
-    for (int k = 0; k < 4; ++k) {
-        float w = finest ? (w_a[oa[k]] > 0.0f ? 0.0f : 1.0f) : w_a[oa[k]];
-        wk[k] = exists[k] * w;
-        ws += wk[k];
+    int x0 = 2 * X0, PLa = PLANE(Ha, Pa), PLb = PLANE(Hb, Pb), ob = IDX(X0, Y, Pb);
+    VI inside_x = (x0 + IOTA) < (VI)(Wa);
+    VF w[2];
+    int oa[2];
+    for (int k = 0; k < 2; ++k) {
+        int j = 2 * Y + k;   /* at most Ha: the zero padding row */
+        oa[k] = IDX(x0, j, Pa);
+        VF wk = VLOAD(w_a, oa[k]);
+        if (finest)
+            wk = select((VF)(0.0f), (VF)(1.0f), inside_x & (wk <= (VF)(0.0f)));
+        w[k] = j < Ha ? wk : (VF)(0.0f);
     }
+    HF ws = (w[0].even + w[0].odd) + (w[1].even + w[1].odd);
     for (int c = 0; c < NCH; ++c) {
-        float cs = 0.0f;
-        for (int k = 0; k < 4; ++k)
-            cs += wk[k] * c_a[c * PLa + oa[k]];
-        c_b[c * PLb + ob] = ws > 0.0f ? cs / ws : 0.0f;
+        VF t = w[0] * VLOAD(c_a + c * PLa, oa[0]) + w[1] * VLOAD(c_a + c * PLa, oa[1]);
+        HF cs = t.even + t.odd;
+        HSTORE(select((HF)(0.0f), cs / ws, ws > (HF)(0.0f)), c_b + c * PLb, ob);
     }
-    w_b[ob] = fmin(ws, 1.0f);
+    HSTORE(fmin(ws, (HF)(1.0f)), w_b, ob);
 }
 
 /* Right-hand side of the half-resolution problem (interleaved): 4 x the mean

@@ -75,11 +75,12 @@ TAIL_LEVELS = 4
 DEFAULT_TOL = 0.1 / 255
 DEFAULT_MAX_ITER = 50
 #: Iterations enqueued before the first look at the device's done flag, for
-#: a first cold and a first warm solve; later solves of the same kind use the
-#: previous one's count.  Over-enqueued iterations are not free (each no-op
-#: launch still schedules its work-groups: ~5 ms per iteration at 1024² on
-#: PoCL), so the guess errs low and the tail goes one iteration per look.
-FIRST_GUESS = {"cold": 6, "warm": 3, "coarse": 4, "coarse-level": 4, "coarse-correction": 4}
+#: a first solve of each kind; later solves of the same kind enqueue as many
+#: as the previous one ran V-cycles (its iterations + the one that found it
+#: converged), so that a repeat solve needs one look.  An iteration enqueued
+#: past convergence costs ~0.4 ms at 1024² on PoCL (its launches return at
+#: once), less than a look that finds the solve unfinished.
+FIRST_GUESS = {"cold": 7, "warm": 5, "coarse": 6, "coarse-level": 6, "coarse-correction": 3}
 #: The nested-iteration cold start solves the half-resolution problem to
 #: this error estimate (its own discretisation error near the curves is
 #: larger), in at most this many iterations.
@@ -102,6 +103,9 @@ REDUCE_GROUPS_MIN, REDUCE_GROUPS_MAX = 8, 64
 CG_SIZE, CG_ALPHA, CG_ERR = 16, 3, 9
 CTL_SIZE, CTL_DONE, CTL_ITER, CTL_CONVERGED, CTL_VCYCLES = 4, 0, 1, 2, 3
 NPART = 8
+#: Argument positions re-set per solve in the planned iterations: the
+#: solution buffer of mg_cg_direction, tol (then max_iter) of mg_cg_beta.
+X_ARG, TOL_ARG = 4, 4
 
 _KERNELS = ("mg_merge_dirichlet", "mg_init_residual", "mg_unpack", "mg_smooth_pre",
             "mg_residual", "mg_restrict", "mg_prolong_red", "mg_sweep", "mg_sweep_dot",
@@ -278,6 +282,8 @@ class MultigridSolver:
         opts = (f"-DVW={self.vw}", f"-DRED_WG={self.red_wg}")
         prog = self.ctx.program("multigrid", opts, inline_vector_ops=inline_vector_ops)
         self.k = {name: cl.Kernel(prog, name) for name in _KERNELS}
+        self._program = prog
+        self._plans = {}
 
         self.levels = []
         for h, w in level_shapes(self.shape):
@@ -374,13 +380,39 @@ class MultigridSolver:
 
     # ----------------------------------------------------------------- solve
     def _launch(self, name, grid, local, *args):
+        """Set the arguments of the shared kernel ``name`` and enqueue it."""
         kern = self.k[name]
         kern.set_args(*args)
+        self._enqueue(name, kern, grid, local, args)
+
+    def _enqueue(self, name, kern, grid, local, args):
+        """Every launch goes through here (``args`` as set, for profilers)."""
         cl.enqueue_nd_range_kernel(self.ctx.queue, kern, grid, local)
 
-    def _vcycle_body(self, it, top, x):
-        """Enqueue one PCG iteration on level ``top`` (solution buffer ``x``):
-        V-cycle on z, convergence test, update."""
+    def _iteration_plan(self, top, parity):
+        """The launches of a PCG iteration of this parity on level ``top``,
+        each a kernel object of its own with its arguments set once: setting
+        arguments from Python cost more than the launches of the small
+        levels.  Per solve only the solution buffer (``mg_cg_direction``)
+        and the stop criteria (``mg_cg_beta``) are re-set (:meth:`_iterate`)."""
+        plan = self._plans.get((top, parity))
+        if plan is None:
+            plan = []
+
+            def record(name, grid, local, *args):
+                kern = cl.Kernel(self._program, name)
+                kern.set_args(*args)
+                plan.append((name, kern, grid, local, list(args)))
+
+            x = self.xc if top == 1 else self._own_x
+            self._vcycle_body(parity, top, x, record)
+            self._plans[(top, parity)] = plan
+        return plan
+
+    def _vcycle_body(self, it, top, x, emit):
+        """Emit (``emit(name, grid, local, *args)``) the kernels of PCG
+        iteration ``it`` on level ``top`` (solution buffer ``x``): V-cycle on
+        z, convergence test, update."""
         L = self.levels[top:]
         fine = L[0]
         ngroups = np.int32(np.prod(fine.launch()[0]))
@@ -390,33 +422,33 @@ class MultigridSolver:
         p_in, p_out = p[it % 2], p[(it + 1) % 2]
         # Down: restrict the residual left by pre-smoothing.
         a, b = L[0], L[1]
-        self._launch("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
-        self._launch("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
-                     b.r.data, b.sd.data, *b.dims, ctl)
-        self._coarse_cycle(L)
+        emit("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
+        emit("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
+             b.r.data, b.sd.data, *b.dims, ctl)
+        self._coarse_cycle(L, emit)
         # Up: correct the red pixels, then half-sweeps black and red.
-        self._launch("mg_prolong_red", *a.launch(), r_cur.data, b.e.data, a.e.data,
-                     a.sd.data, *a.dims, *b.dims, ctl)
-        self._launch("mg_sweep", *a.launch(), r_cur.data, a.e.data, a.e2.data, a.sd.data,
-                     *a.dims, np.int32(BLACK), ctl)
+        emit("mg_prolong_red", *a.launch(), r_cur.data, b.e.data, a.e.data,
+             a.sd.data, *a.dims, *b.dims, ctl)
+        emit("mg_sweep", *a.launch(), r_cur.data, a.e.data, a.e2.data, a.sd.data,
+             *a.dims, np.int32(BLACK), ctl)
         z = fine.e
-        self._launch("mg_sweep_dot", *fine.launch(), r_cur.data, fine.e2.data, z.data,
-                     fine.sd.data, *fine.dims, self.part.data, ctl)
-        part2, n2 = self._reduce(ngroups, NPART)
-        self._launch("mg_cg_beta", (self.red_wg,), (self.red_wg,), part2,
-                     n2, self.cg.data, ctl, np.float32(self._tol),
-                     np.int32(self._max_iter))
-        self._launch("mg_cg_direction", *fine.launch(), z.data, p_in.data, p_out.data,
-                     qv.data, x.data, fine.sd.data, *fine.dims, self.cg.data,
-                     self.part.data, ctl)
-        part2, n2 = self._reduce(ngroups, NCH)
-        self._launch("mg_cg_alpha", (self.red_wg,), (self.red_wg,), part2,
-                     n2, self.cg.data, ctl)
-        self._launch("mg_cg_update", *fine.launch(), r_cur.data, qv.data,
-                     r_next.data, z.data, fine.sd.data, *fine.dims, self.cg.data, ctl)
+        emit("mg_sweep_dot", *fine.launch(), r_cur.data, fine.e2.data, z.data,
+             fine.sd.data, *fine.dims, self.part.data, ctl)
+        part2, n2 = self._reduce(ngroups, NPART, emit)
+        emit("mg_cg_beta", (self.red_wg,), (self.red_wg,), part2,
+             n2, self.cg.data, ctl, np.float32(self._tol),
+             np.int32(self._max_iter))
+        emit("mg_cg_direction", *fine.launch(), z.data, p_in.data, p_out.data,
+             qv.data, x.data, fine.sd.data, *fine.dims, self.cg.data,
+             self.part.data, ctl)
+        part2, n2 = self._reduce(ngroups, NCH, emit)
+        emit("mg_cg_alpha", (self.red_wg,), (self.red_wg,), part2,
+             n2, self.cg.data, ctl)
+        emit("mg_cg_update", *fine.launch(), r_cur.data, qv.data,
+             r_next.data, z.data, fine.sd.data, *fine.dims, self.cg.data, ctl)
 
-    def _coarse_cycle(self, L):
-        """Enqueue the V-cycle below ``L[0]``: from the residual restricted
+    def _coarse_cycle(self, L, emit):
+        """Emit the V-cycle below ``L[0]``: from the residual restricted
         into ``L[1].r`` to the correction in ``L[1].e`` (pre-smoothing and
         restriction down, the coarsest level, correction and post-smoothing
         up); the levels from the first of at most ``TAIL_SIDE`` cells on run
@@ -425,37 +457,37 @@ class MultigridSolver:
         k = next(l for l in range(1, len(L)) if max(L[l].H, L[l].W) <= TAIL_SIDE)
         for l in range(1, k):
             a, b = L[l], L[l + 1]
-            self._launch("mg_smooth_pre", *a.launch(), a.r.data, a.e.data, a.sd.data,
-                         *a.dims, ctl)
-            self._launch("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
-            self._launch("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
-                         b.r.data, b.sd.data, *b.dims, ctl)
-        self._tail(L[k:])
+            emit("mg_smooth_pre", *a.launch(), a.r.data, a.e.data, a.sd.data,
+                 *a.dims, ctl)
+            emit("mg_residual", *a.launch(), a.e.data, a.e2.data, a.sd.data, *a.dims, ctl)
+            emit("mg_restrict", *b.launch(self.vw // 2), a.e2.data, *a.dims,
+                 b.r.data, b.sd.data, *b.dims, ctl)
+        self._tail(L[k:], emit)
         for l in range(k - 1, 0, -1):
             a, b = L[l], L[l + 1]
-            self._launch("mg_prolong_red", *a.launch(), a.r.data, b.e.data, a.e.data,
-                         a.sd.data, *a.dims, *b.dims, ctl)
-            self._launch("mg_sweep", *a.launch(), a.r.data, a.e.data, a.e2.data, a.sd.data,
-                         *a.dims, np.int32(BLACK), ctl)
-            self._launch("mg_sweep", *a.launch(), a.r.data, a.e2.data, a.e.data, a.sd.data,
-                         *a.dims, np.int32(RED), ctl)
+            emit("mg_prolong_red", *a.launch(), a.r.data, b.e.data, a.e.data,
+                 a.sd.data, *a.dims, *b.dims, ctl)
+            emit("mg_sweep", *a.launch(), a.r.data, a.e.data, a.e2.data, a.sd.data,
+                 *a.dims, np.int32(BLACK), ctl)
+            emit("mg_sweep", *a.launch(), a.r.data, a.e2.data, a.e.data, a.sd.data,
+                 *a.dims, np.int32(RED), ctl)
 
-    def _tail(self, levels):
-        """Enqueue ``mg_tail`` on ``levels`` (at most TAIL_LEVELS, the last
+    def _tail(self, levels, emit):
+        """Emit ``mg_tail`` on ``levels`` (at most TAIL_LEVELS, the last
         the coarsest); unused slots repeat the last level's buffers."""
         slots = [levels[min(i, len(levels) - 1)] for i in range(TAIL_LEVELS)]
         buffers = [buf.data for lv in slots for buf in (lv.r, lv.e, lv.e2, lv.sd)]
         sizes = [cltypes.make_int4(*(getattr(lv, a) for lv in slots)) for a in ("W", "H", "P")]
-        self._launch("mg_tail", (self.red_wg,), (self.red_wg,), *buffers, *sizes,
-                     np.int32(len(levels)), np.int32(COARSEST_SWEEPS), self.ctl.data)
+        emit("mg_tail", (self.red_wg,), (self.red_wg,), *buffers, *sizes,
+             np.int32(len(levels)), np.int32(COARSEST_SWEEPS), self.ctl.data)
 
-    def _reduce(self, n, nvalues):
-        """Enqueue the first reduction stage of the partials of ``n`` work-items;
+    def _reduce(self, n, nvalues, emit):
+        """Emit the first reduction stage of the partials of ``n`` work-items;
         returns the (buffer, item count) the single-work-group stage reads."""
         if n <= self.red_items:
             return self.part.data, n
-        self._launch("mg_reduce_partials", (self.red_items,), (self.red_wg,), self.part.data,
-                     n, np.int32(nvalues), self.part2.data, self.ctl.data)
+        emit("mg_reduce_partials", (self.red_items,), (self.red_wg,), self.part.data,
+             n, np.int32(nvalues), self.part2.data, self.ctl.data)
         return self.part2.data, np.int32(self.red_items)
 
     def _read_ctl(self):
@@ -470,7 +502,7 @@ class MultigridSolver:
         for l in range(len(L) - 1):
             a, b = L[l], L[l + 1]
             c_a, w_a = (self.x, a.sd) if l == 0 else (a.e, a.w)
-            self._launch("mg_pull", *b.launch(1), c_a.data, w_a.data, np.int32(l == 0),
+            self._launch("mg_pull", *b.launch(self.vw // 2), c_a.data, w_a.data, np.int32(l == 0),
                          *a.dims, b.e.data, b.w.data, *b.dims)
         for l in range(len(L) - 2, down_to - 1, -1):
             a, b = L[l], L[l + 1]
@@ -594,9 +626,21 @@ class MultigridSolver:
         batch = min(self._expected.get(kind, 1), self._max_iter + 1)
         if fixed:
             batch = max(self._max_iter, 1)
+        plans = [self._iteration_plan(top, parity) for parity in (0, 1)]
+        for plan in plans:
+            for name, kern, _, _, args in plan:
+                if name == "mg_cg_direction":
+                    kern.set_arg(X_ARG, x.data)
+                    args[X_ARG] = x.data
+                elif name == "mg_cg_beta":
+                    stop = np.float32(self._tol), np.int32(self._max_iter)
+                    kern.set_arg(TOL_ARG, stop[0])
+                    kern.set_arg(TOL_ARG + 1, stop[1])
+                    args[TOL_ARG:TOL_ARG + 2] = stop
         while True:
             for _ in range(batch):
-                self._vcycle_body(it, top, x)
+                for name, kern, grid, local, args in plans[it % 2]:
+                    self._enqueue(name, kern, grid, local, args)
                 it += 1
             ctl = self._read_ctl()
             if ctl[CTL_DONE] or it > self._max_iter + 1 or fixed:
@@ -606,7 +650,7 @@ class MultigridSolver:
         # The last x update is deferred into mg_cg_direction; apply it.
         self._launch("mg_cg_finish", *lv.launch(), x.data, self._cg_vectors[top][1][iters % 2].data,
                      *dims, self.cg.data)
-        self._expected[kind] = max(iters, 1)
+        self._expected[kind] = max(int(ctl[CTL_VCYCLES]), 1)
         err = np.empty(CG_SIZE, np.float32)
         cl.enqueue_copy(q, err, self.cg.data)
         return iters, ctl.copy(), float(err[CG_ERR:CG_ERR + NCH].max())

@@ -169,81 +169,106 @@ def _side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
 
 def _mitre(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """Mitred normal at a vertex from the unit normals of the segments before and after it."""
+    return _mitre_planar(before.T, after.T).T
+
+
+def _mitre_planar(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """:func:`_mitre` of (2, N) normals ``(x row, y row)``, returning (2, N).
+
+    Planar, as the rest of the base rasterization: numpy's inner loops then run
+    along the N vertices rather than over pairs, for the same bits (the sum of
+    two products is the two-element row sum the (N, 2) form took)."""
     bisector = before + after
-    length = np.hypot(bisector[:, 0], bisector[:, 1])
+    length = np.hypot(bisector[0], bisector[1])
     # Opposite segments (a 180° turn) have no bisector: fall back to one side.
     flat = length < 1e-9
-    bisector[flat] = before[flat]
+    bisector[:, flat] = before[:, flat]
     length[flat] = 1.0
-    bisector /= length[:, None]
-    cos_half = np.abs(np.sum(bisector * after, axis=1))
-    return bisector / np.maximum(cos_half, 1.0 / MAX_MITER)[:, None]
+    bisector /= length
+    cos_half = np.abs(bisector[0] * after[0] + bisector[1] * after[1])
+    return bisector / np.maximum(cos_half, 1.0 / MAX_MITER)
 
 
-def _all_side_samples(curves, scale: float):
-    """Both sides' samples of all curves at once, concatenated in the
-    same order (curve by curve, left side then right), with the same values:
-    every step is elementwise or a per-curve gather, so batching changes no
-    bit.  None when no curve has two distinct vertices."""
+def _all_side_polylines(curves, scale: float):
+    """Both sides of all curves as polylines, concatenated curve by curve, left
+    side then right: every step is elementwise or a per-curve gather, so
+    batching changes no bit against a loop over curves.
+
+    Returns
+    -------
+    points : (2, N) float64
+        Vertex ``x`` and ``y`` rows (planar: see :func:`_lerp`).
+    colors : (3, N) float64
+        Vertex colour rows.
+    lengths : (P,) int64
+        Vertices of each polyline, in order.
+    None when no curve has two distinct vertices.
+    """
     curves = list(curves)
     if not curves:
         return None
     counts = np.fromiter((len(c.points) for c in curves), np.int64, len(curves))
-    pts = to_render_coords(np.vstack([c.points for c in curves]), scale)
-    left = np.vstack([c.left for c in curves])
-    right = np.vstack([c.right for c in curves])
+    model_pts = np.vstack([c.points for c in curves])
+    # Curve.closed of every curve at once (the property costs µs per curve)
+    ends = np.cumsum(counts)
+    model_closed = (counts > 2) & np.all(model_pts[ends - counts] == model_pts[ends - 1], axis=1)
+    pts = np.ascontiguousarray(to_render_coords(model_pts, scale).T)
+    left = np.vstack([c.left for c in curves]).T      # views of fresh stacks
+    right = np.vstack([c.right for c in curves]).T
     cid = np.repeat(np.arange(len(curves)), counts)
-    first = np.zeros(len(pts), bool)
+    first = np.zeros(len(cid), bool)
     first[np.cumsum(counts) - counts] = True
     # drop repeated consecutive vertices (the first of each curve stays)
     keep = first.copy()
-    keep[1:] |= np.any(np.diff(pts, axis=0) != 0, axis=1)
-    pts, left, right, cid = pts[keep], left[keep], right[keep], cid[keep]
+    moved = np.diff(pts, axis=1) != 0
+    keep[1:] |= moved[0] | moved[1]
+    if not keep.all():              # (boolean indexing costs even when it keeps all)
+        pts, left, right, cid = pts[:, keep], left[:, keep], right[:, keep], cid[keep]
     n = np.bincount(cid, minlength=len(curves))
     good = n >= 2
-    sel = good[cid]
-    pts, left, right, cid = pts[sel], left[sel], right[sel], cid[sel]
-    n = n[good]
+    if not good.all():
+        sel = good[cid]
+        pts, left, right, cid = pts[:, sel], left[:, sel], right[:, sel], cid[sel]
+        n = n[good]
     if len(n) == 0:
         return None
     cid = np.repeat(np.arange(len(n)), n)          # renumbered: curves with ≥ 2 vertices
     end = np.cumsum(n)
     start = end - n
-    a, b = pts[start], pts[end - 1]
-    near = np.all(np.abs(a - b) <= 1e-8 + 1e-5 * np.abs(b), axis=1)   # np.allclose
-    model_closed = np.array([c.closed for c, g in zip(curves, good) if g], bool)
-    closed = model_closed & (n > 2) & near
+    a, b = pts[:, start], pts[:, end - 1]
+    near = np.all(np.abs(a - b) <= 1e-8 + 1e-5 * np.abs(b), axis=0)   # np.allclose
+    closed = model_closed[good] & (n > 2) & near
     # a closed curve's last vertex (and colours) become copies of its first
     last = end[closed] - 1
-    pts[last], left[last], right[last] = pts[start[closed]], left[start[closed]], right[start[closed]]
+    for rows in (pts, left, right):
+        rows[:, last] = rows[:, start[closed]]
     # mitred normals per vertex (as _side_normals): closed curves use their
     # vertices without the repeated last one and repeat normal 0 there
-    idx = np.arange(len(pts))
+    idx = np.arange(len(cid))
     local = idx - start[cid]
     m = n - closed                                 # vertices entering the normals
     is_last = local == m[cid] - 1                  # last vertex entering the normals
-    seg = pts[np.minimum(idx + 1, len(pts) - 1)] - pts
-    seg /= np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
-    seg_n = np.stack([seg[:, 1], -seg[:, 0]], axis=1)  # valid where local < m − 1
+    seg = pts[:, np.minimum(idx + 1, len(idx) - 1)] - pts
+    seg /= np.maximum(np.hypot(seg[0], seg[1]), 1e-12)
+    seg_n = np.stack([seg[1], -seg[0]])            # valid where local < m − 1
     c_closed = closed[cid]
     first_seg = start[cid]
     last_seg = start[cid] + m[cid] - 2
-    before = seg_n[np.where(local >= 1, idx - 1, np.where(c_closed, last_seg, first_seg))]
-    after = seg_n[np.where(is_last | (local >= m[cid]), np.where(c_closed, first_seg, last_seg),
-                           idx)]
-    normals = _mitre(before, after)
-    normals[last] = normals[start[closed]]
-    # both sides of every curve as polylines, interleaved curve by curve
-    side_pts = np.stack([pts + SIDE_OFFSET * normals, pts + -1.0 * SIDE_OFFSET * normals])
-    side_rgb = np.stack([left, right])
+    before = seg_n[:, np.where(local >= 1, idx - 1, np.where(c_closed, last_seg, first_seg))]
+    after = seg_n[:, np.where(is_last | (local >= m[cid]), np.where(c_closed, first_seg, last_seg),
+                              idx)]
+    normals = _mitre_planar(before, after)
+    normals[:, last] = normals[:, start[closed]]
+    # both sides of every curve as polylines, interleaved curve by curve;
+    # vertex v of side k is column k·N + v of the side arrays
+    side_pts = np.hstack([pts + SIDE_OFFSET * normals, pts + -1.0 * SIDE_OFFSET * normals])
+    side_rgb = np.hstack([left, right])
     poly_start = np.repeat(start, 2)              # per polyline (curve j: 2j left, 2j+1 right)
     poly_n = np.repeat(n, 2)
     poly_side = np.tile([0, 1], len(n))
-    order = (poly_side.repeat(poly_n) * len(pts)
+    order = (poly_side.repeat(poly_n) * len(idx)
              + np.repeat(poly_start, poly_n) + _ranges(poly_n))
-    vp = side_pts.reshape(-1, 2)[order]
-    vc = side_rgb.reshape(-1, 3)[order]
-    return _sample_polylines(vp, vc, poly_n)
+    return side_pts[:, order], side_rgb[:, order], poly_n
 
 
 def _ranges(lengths: np.ndarray) -> np.ndarray:
@@ -252,22 +277,50 @@ def _ranges(lengths: np.ndarray) -> np.ndarray:
     return np.arange(total) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
-def _sample_polylines(pts: np.ndarray, colors: np.ndarray, lengths: np.ndarray):
+def _sample_polylines(pts: np.ndarray, lengths: np.ndarray):
     """Samples every ≤ SAMPLE_STEP px along consecutive polylines (``lengths`` vertices
-    each) concatenated.  Each polyline's last vertex is a segment of length 0
-    to itself: one sample at t = 0, which is the vertex exactly."""
-    nxt = np.arange(1, len(pts) + 1)
+    each, ``pts`` (2, N) planar) concatenated.  Each polyline's last vertex is a
+    segment of length 0 to itself: one sample at t = 0, which is the vertex exactly.
+
+    Returns
+    -------
+    a, b : (S,) int64
+        The vertices each sample lies between ...
+    t : (S,) float64
+        ... and where: the sample is ``v[a]·(1 − t) + v[b]·t`` of any per-vertex
+        quantity ``v`` (see :func:`_lerp`).
+    """
+    nxt = np.arange(1, pts.shape[1] + 1)
     nxt[np.cumsum(lengths) - 1] -= 1
-    a, b = pts, pts[nxt]
-    seg_len = np.hypot(*(b - a).T)
+    seg_len = np.hypot(*(pts[:, nxt] - pts))
     n = np.maximum(np.ceil(seg_len / SAMPLE_STEP).astype(np.int64), 1)
-    seg = np.repeat(np.arange(len(a)), n)
+    a = np.repeat(np.arange(len(nxt)), n)
     start = np.cumsum(n) - n
     t = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
-    t = t[:, None]
-    xy = a[seg] * (1 - t) + b[seg] * t
-    rgb = colors[seg] * (1 - t) + colors[nxt][seg] * t
-    return xy, rgb
+    return a, nxt[a], t
+
+
+def _lerp(v: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray, s: np.ndarray):
+    """``v[a]·s + v[b]·t`` of a 1-D per-vertex ``v`` (``s`` is ``1 − t``).
+
+    One coordinate or channel at a time: over (S, 2) or (S, 3) arrays numpy's
+    inner loops run two or three elements long, several times slower, for the
+    same bits."""
+    return v[a] * s + v[b] * t
+
+
+def _pixel_slots(index: np.ndarray, size: int):
+    """Which of ``size`` pixels the flat indices ``index`` hit, those pixels
+    (ascending), and the slot of each entry among them: what
+    ``np.unique(index, return_inverse=True)`` gives, numbered through a dense
+    mask and label grid instead of a sort (about twice as fast for the ~10⁵
+    samples of a 1024² render)."""
+    hit = np.zeros(size, dtype=bool)
+    hit[index] = True
+    pixels = np.flatnonzero(hit)
+    label = np.empty(size, dtype=np.int32)      # size ≤ MAX_PIXELS + 1 < 2³¹
+    label[pixels] = np.arange(len(pixels), dtype=np.int32)
+    return hit, pixels, label[index].astype(np.intp)   # what bincount takes
 
 
 def rasterize_base(pvg, scale: float = 1.0):
@@ -279,29 +332,45 @@ def rasterize_base(pvg, scale: float = 1.0):
     values : (H, W, 3) float32
     """
     h, w = scaled_shape(pvg, scale)
-    samples = _all_side_samples(pvg.curves, scale)
+    polylines = _all_side_polylines(pvg.curves, scale)
     values = np.zeros((h, w, 3), dtype=np.float32)
-    if samples is None:
+    if polylines is None:
         return np.zeros((h, w), dtype=bool), values
-    xy, rgb = samples
-    col = np.rint(xy[:, 0]).astype(np.int64)
-    row = np.rint(xy[:, 1]).astype(np.int64)
-    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    index = row[inside] * w + col[inside]
-    rgb = rgb[inside]
+    pts, colors, lengths = polylines
+    a, b, t = _sample_polylines(pts, lengths)
+    s = 1 - t
+    col = np.rint(_lerp(pts[0], a, b, t, s)).astype(np.int64)
+    row = np.rint(_lerp(pts[1], a, b, t, s)).astype(np.int64)
+    n_pix = h * w
+    index = row * w + col
+    off = (col < 0) | (col >= w) | (row < 0) | (row >= h)
+    if off.any():
+        # Samples off the render claim one extra pixel past the last, dropped
+        # below: cheaper than removing them from every per-sample array, and
+        # the other pixels' sums see the same samples in the same order.
+        index[off] = n_pix
     # A pixel hit by several samples of the same side just repeats that
     # side's colour; the mean also resolves (rare) claims by different sides.
-    # Sums over the hit pixels only (numbered by np.unique; bincount adds
-    # each pixel's samples in input order, as over the whole grid).
-    pixels, slot = np.unique(index, return_inverse=True)
+    # Sums over the hit pixels only; bincount adds each pixel's samples in
+    # input order, as over the whole grid.
+    hit, pixels, slot = _pixel_slots(index, n_pix + 1)
     count = np.bincount(slot, minlength=len(pixels))
-    mask = np.zeros(h * w, dtype=bool)
-    mask[pixels] = True
-    mean = np.empty((len(pixels), 3))
+    mean = np.empty((len(pixels), 3), dtype=np.float32)
     for ch in range(3):
-        mean[:, ch] = np.bincount(slot, weights=rgb[:, ch], minlength=len(pixels)) / count
-    values.reshape(h * w, 3)[pixels] = mean
-    return mask.reshape(h, w), values
+        rgb = _lerp(colors[ch], a, b, t, s)
+        # the float64 mean, rounded to float32 on output
+        np.divide(np.bincount(slot, weights=rgb, minlength=len(pixels)), count,
+                  out=mean[:, ch], casting="same_kind")
+    on = len(pixels) - int(hit[n_pix])             # the extra pixel sorts last
+    _as_pixels(values)[pixels[:on]] = _as_pixels(mean[:on])
+    return hit[:n_pix].reshape(h, w), values
+
+
+def _as_pixels(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous (..., 3) float32 array as a 1-D array of 12-byte pixels:
+    numpy's fancy indexing then moves each pixel as one item rather than as
+    three floats, 1.5× faster for the same bytes."""
+    return a.reshape(-1).view("V12")
 
 
 # ------------------------------------------------------------------- middle
@@ -365,26 +434,41 @@ def region_pattern(polygon, holes, laplacian, delta, shape, scale: float = 1.0):
     # Distance of each pixel of Ω to the nearest pixel outside Ω (border
     # pixels of Ω are at distance 1).  Regions touching the image border are
     # not shrunk from the border itself, so pad the window with Ω there.
-    dist_canvas = canvas.copy()
-    if x0 == 0:
-        dist_canvas[:, 0] = dist_canvas[:, 1]
-    if y0 == 0:
-        dist_canvas[0, :] = dist_canvas[1, :]
-    if x1 == w:
-        dist_canvas[:, -1] = dist_canvas[:, -2]
-    if y1 == h:
-        dist_canvas[-1, :] = dist_canvas[-2, :]
+    dist_canvas = canvas            # distanceTransform does not write its input
+    if x0 == 0 or y0 == 0 or x1 == w or y1 == h:
+        dist_canvas = canvas.copy()
+        if x0 == 0:
+            dist_canvas[:, 0] = dist_canvas[:, 1]
+        if y0 == 0:
+            dist_canvas[0, :] = dist_canvas[1, :]
+        if x1 == w:
+            dist_canvas[:, -1] = dist_canvas[:, -2]
+        if y1 == h:
+            dist_canvas[-1, :] = dist_canvas[-2, :]
     dist = cv2.distanceTransform(dist_canvas, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
     inner = support & (dist > delta * scale)
     if not inner.any():
         inner = support & (dist >= dist[support].max())
-    ring = support & ~inner
+    return RegionPattern(int(y0), int(x0), support, _ring_pattern(support, inner, laplacian))
+
+
+def _ring_pattern(support, inner, laplacian):
+    """``−P/|Ω′|`` on Ω′ (``inner`` ⊆ ``support``), ``+P/|Ω∖Ω′|`` on the ring,
+    zero elsewhere: (h, w, 3) float32, all zero when the ring is empty."""
+    shape = support.shape + (3,)
+    n_inner = np.count_nonzero(inner)
+    n_ring = np.count_nonzero(support) - n_inner
+    if n_ring == 0:
+        return np.zeros(shape, dtype=np.float32)
     p = np.asarray(laplacian, dtype=np.float64)
-    pattern = np.zeros(support.shape + (3,), dtype=np.float32)
-    if ring.any():
-        pattern[inner] = (-p / inner.sum()).astype(np.float32)
-        pattern[ring] = (p / ring.sum()).astype(np.float32)
-    return RegionPattern(int(y0), int(x0), support, pattern)
+    # Each pixel's label (0 outside Ω, 1 on Ω′, 2 on the ring) looked up in a
+    # table per channel: 10× faster than numpy's boolean assignment of a
+    # 3-vector, and 1.7× faster than one three-channel look-up.
+    table = np.zeros((3, 256), dtype=np.float32)
+    table[:, 1] = (-p / n_inner).astype(np.float32)
+    table[:, 2] = (p / n_ring).astype(np.float32)
+    labels = support.view(np.uint8) * 2 - inner.view(np.uint8)
+    return cv2.merge([cv2.LUT(labels, table[ch]) for ch in range(3)]).reshape(shape)
 
 
 def _pattern_of(region, shape, scale, origin=False, cache=None, used=None):
@@ -428,16 +512,26 @@ def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0, cache=None) -> n
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     used = set()
+    if cache is None:
+        # Still share patterns within the call: an unedited region's origin
+        # is its current state, so compensation and region use one pattern.
+        return _apply_middle(f, pvg, kinds, scale, {}, used)
     try:
         return _apply_middle(f, pvg, kinds, scale, cache, used)
     finally:
-        if cache is not None:
-            for key in [k for k in cache if k not in used]:
-                del cache[key]
+        for key in [k for k in cache if k not in used]:
+            del cache[key]
+
+
+def rendered_regions(pvg, kinds) -> list:
+    """The regions of ``pvg`` that ``kinds`` (a frozenset from
+    :func:`parse_levels`) renders, in list order; none means
+    :func:`apply_middle` leaves ``f`` as it is."""
+    return [r for r in pvg.regions if REGION_KIND_OF[r.kind] in kinds]
 
 
 def _apply_middle(f, pvg, kinds, scale, cache, used):
-    regions = [r for r in pvg.regions if REGION_KIND_OF[r.kind] in kinds]
+    regions = rendered_regions(pvg, kinds)
     if not regions:
         return f
     shape = f.shape[:2]
@@ -448,7 +542,8 @@ def _apply_middle(f, pvg, kinds, scale, cache, used):
                 continue
             pat = _pattern_of(region, shape, scale, origin=True, cache=cache, used=used)
             if pat is not None:
-                f[pat.window] -= (weight * region.origin["opacity"]) * pat.pattern
+                _add_into(f[pat.window], (weight * region.origin["opacity"]) * pat.pattern,
+                          subtract=True)
     for region in regions:
         pat = _pattern_of(region, shape, scale, cache=cache, used=used)
         if pat is None:
@@ -459,8 +554,24 @@ def _apply_middle(f, pvg, kinds, scale, cache, used):
             s = pat.support
             window[s] = (1.0 - a) * window[s] + a * pat.pattern[s]
         else:
-            window += a * pat.pattern
+            _add_into(window, a * pat.pattern)
     return f
+
+
+def _add_into(window: np.ndarray, term: np.ndarray, subtract: bool = False):
+    """``window += term`` (``-=`` with ``subtract``) in place.
+
+    For float32 through OpenCV, which adds into the strided window of ``f``
+    several times faster than numpy, with the same IEEE float32 sums."""
+    if window.dtype != np.float32 or term.dtype != np.float32:
+        if subtract:
+            window -= term
+        else:
+            window += term
+        return
+    out = (cv2.subtract if subtract else cv2.add)(window, term, dst=window)
+    if out is not window:                   # OpenCV could not write in place
+        window[...] = out
 
 
 def _compensation_weight(pvg, kinds) -> float:
@@ -484,14 +595,49 @@ def top_laplacian(pvg, kinds, scale: float = 1.0) -> np.ndarray:
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     h, w = scaled_shape(pvg, scale)
-    f = np.zeros((h, w, 3), dtype=np.float32)
+    terms = []
     for field in _rendered_fields(pvg, kinds):
         lap = field.laplacian
         if (h, w) != lap.shape[:2]:
             lap = cv2.resize(lap, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(
                 (pvg.width / w) * (pvg.height / h))
-        f += np.float32(field.coefficient) * lap
-    return f
+        terms.append((np.float32(field.coefficient), lap))
+    return _sum_of_products(terms, (h, w, 3), from_zero=True)
+
+
+#: float32 elements per step of :func:`_sum_of_products` (256 KiB, well inside L2).
+_CHUNK = 1 << 16
+
+
+def _sum_of_products(terms, shape, from_zero: bool):
+    """``Σ c·a`` over ``terms`` (pairs of a float32 scalar and a float32 array
+    of ``shape``), added left to right: ``0 + c₁a₁ + c₂a₂ + …`` with
+    ``from_zero``, else ``c₁a₁ + c₂a₂ + …``.
+
+    The same float32 operations in the same order as whole-array numpy
+    (``f = zeros; f += c·a`` per term), but evaluated a cache-sized chunk at a
+    time, so that each product and partial sum stays in cache instead of
+    taking one pass over memory each (2× faster for one 1024² field).
+    Without terms, zeros.
+    """
+    if not terms:
+        return np.zeros(shape, dtype=np.float32)
+    out = np.empty(shape, dtype=np.float32)
+    flat = out.reshape(-1)
+    parts = [(c, np.ascontiguousarray(a).reshape(-1)) for c, a in terms]
+    scratch = np.empty(min(_CHUNK, flat.size), dtype=np.float32)
+    for i in range(0, flat.size, _CHUNK):
+        chunk = flat[i:i + _CHUNK]
+        tmp = scratch[:len(chunk)]
+        if from_zero:
+            chunk.fill(0.0)
+        for k, (c, a) in enumerate(parts):
+            if k == 0 and not from_zero:
+                np.multiply(c, a[i:i + _CHUNK], out=chunk)
+            else:
+                np.multiply(c, a[i:i + _CHUNK], out=tmp)
+                chunk += tmp
+    return out
 
 
 def _rendered_fields(pvg, kinds):
@@ -512,16 +658,15 @@ def top_boundary(pvg, kinds, scale: float = 1.0):
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     h, w = scaled_shape(pvg, scale)
-    total = None
+    terms = []
     for field in _rendered_fields(pvg, kinds):
         if field.boundary is None:
             continue
         b = field.boundary
         if (h, w) != b.shape[:2]:
             b = cv2.resize(b, (w, h), interpolation=cv2.INTER_LINEAR)
-        term = np.float32(field.coefficient) * b
-        total = term if total is None else total + term
-    return total
+        terms.append((np.float32(field.coefficient), b))
+    return _sum_of_products(terms, (h, w, 3), from_zero=False) if terms else None
 
 
 def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
@@ -544,7 +689,42 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
     mask, values = rasterize_base(pvg, scale)
     offsets = top_boundary(pvg, kinds, scale)
     if offsets is not None:
-        values[mask] += offsets[mask]
+        add_on_mask(values, offsets, mask)
     f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale)
-    f[mask] = 0.0
+    zero_on_mask(f, mask)
     return DiscreteSystem(mask, values, f)
+
+
+# The two masked updates below go through OpenCV's per-pixel masks: numpy's
+# boolean indexing of (H, W, 3) arrays by an (H, W) mask gathers and scatters
+# 3-vectors, 4-15× slower (15 ms for the offsets of a 1024² render).
+def add_on_mask(values: np.ndarray, offsets: np.ndarray, mask: np.ndarray):
+    """``values[mask] += offsets[mask]`` in place (the same float32 sums).
+
+    Parameters
+    ----------
+    values, offsets : (H, W, 3) float32
+    mask : (H, W) bool
+    """
+    if not (values.dtype == offsets.dtype == np.float32 and values.flags.c_contiguous):
+        values[mask] += offsets[mask]
+        return
+    out = cv2.add(values, offsets, dst=values, mask=_cv_mask(mask))
+    if out is not values:                   # OpenCV could not write in place
+        values[...] = out
+
+
+def zero_on_mask(f: np.ndarray, mask: np.ndarray):
+    """``f[mask] = 0`` in place for an (H, W, 3) float32 ``f`` and (H, W) bool ``mask``."""
+    if not (f.dtype == np.float32 and f.flags.c_contiguous):
+        f[mask] = 0.0
+        return
+    # AND with all-zero bits writes +0.0 whatever the value (x − x would not, for inf)
+    out = cv2.bitwise_and(f, (0.0, 0.0, 0.0, 0.0), dst=f, mask=_cv_mask(mask))
+    if out is not f:
+        f[...] = out
+
+
+def _cv_mask(mask: np.ndarray) -> np.ndarray:
+    """A bool mask as the 8-bit mask OpenCV takes (a view when contiguous)."""
+    return np.ascontiguousarray(mask).view(np.uint8)

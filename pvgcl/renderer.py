@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .device import get_context
-from .rasterize import (apply_middle, parse_levels, rasterize_base, scaled_shape, top_boundary,
-                        top_laplacian)
+from .rasterize import (add_on_mask, apply_middle, parse_levels, rasterize_base, rendered_regions,
+                        scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
 
 #: Output range of a render.
@@ -140,8 +140,8 @@ class Renderer:
         if mask_changed or grid.values_key != values_key:
             values = grid.values
             if offsets is not None:
-                values = values.copy()
-                values[grid.mask] += offsets[grid.mask]
+                values = values.copy()          # grid.values stays the curves' own
+                add_on_mask(values, offsets, grid.mask)
             t = time.perf_counter()
             if mask_changed:
                 solver.set_mask(grid.mask, values)
@@ -157,10 +157,16 @@ class Renderer:
             system = self._systems[key] = _System()
         if system.f_key != (vt, vm):
             t = time.perf_counter()
-            f = apply_middle(top_f.copy(), pvg, kinds, scale, cache=system.patterns)
+            if rendered_regions(pvg, kinds):
+                # apply_middle writes into f: the cached top level stays intact
+                f = apply_middle(top_f.copy(), pvg, kinds, scale, cache=system.patterns)
+            else:
+                f = top_f                       # nothing to apply: upload it as it is
+                system.patterns.clear()         # (as apply_middle prunes unused patterns)
             times["middle"] = time.perf_counter() - t
             rasterized.append("middle")
             t = time.perf_counter()
+            # f is float32 and contiguous: a view, no copy
             flat = np.ascontiguousarray(f, dtype=np.float32).ravel()
             if system.f_dev is None:
                 system.f_dev = self.ctx.to_device(flat)

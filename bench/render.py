@@ -12,8 +12,11 @@ highlight/shadow regions and a smooth residual field
 (:func:`pvgcl.solver.synthetic.synthetic_pvg`).  Measured, as medians of
 ``--repeats`` runs:
 
-- pvgcl cold render (fresh :class:`~pvgcl.renderer.Renderer`: rasterize,
-  upload, pull-push + multigrid-PCG, download) and the solver alone;
+- pvgcl cold render (fresh :class:`~pvgcl.renderer.Renderer`, no previous
+  solution: rasterize, upload, nested-iteration multigrid-PCG, download; its
+  solver's device buffers come from the solver pool, as when rendering PVG
+  after PVG), the first render (empty pool: buffers allocated too) and the
+  solver alone;
 - warm re-render after adding one region (middle edit: f re-upload) and
   after changing one curve's colours (base edit: mask/values re-upload);
 - on the identical system from :func:`pvgcl.solver.build_system`: scipy
@@ -50,6 +53,7 @@ from pvgcl.device import DeviceContext, get_context  # noqa: E402
 from pvgcl.rasterize import rasterize  # noqa: E402
 from pvgcl.renderer import Renderer  # noqa: E402
 from pvgcl.solver import MultigridSolver, build_system, scatter_solution  # noqa: E402
+from pvgcl.solver.pool import default_pool  # noqa: E402
 from pvgcl.solver.synthetic import add_random_region, synthetic_pvg  # noqa: E402
 
 #: Size of the buffer copied to measure the device's bandwidth.
@@ -210,7 +214,13 @@ def bench_size(n, args, ctx):
     def cold():
         r = Renderer(pvg, device=ctx)
         img = r.render()
+        r.close()
         return img, r.last_stats
+
+    def first():
+        default_pool.clear()
+        return cold()
+    row["first_render_s"] = median_time(first, args.repeats, "first_render")[0]
     t_cold, (img, st) = median_time(cold, args.repeats, "cold_render")
     row["cold_render_s"] = t_cold
     row["cold_iterations"] = st["iterations"]
@@ -279,6 +289,8 @@ def report(row, bw):
           f"({row['cold_iterations']} PCG iterations + {row['cold_coarse_iterations']} at half "
           f"resolution; phases "
           + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in row["cold_phases_s"].items()) + " ms)")
+    print(f"pvgcl first render     {row['first_render_s'] * 1e3:8.1f} ms  "
+          f"(as cold, plus allocating the solver's device buffers: an empty solver pool)")
     print(f"pvgcl cold solve only  {row['cold_solve_s'] * 1e3:8.1f} ms  "
           f"({row['solve_iterations']} iterations, upload f + solve + download)")
     print(f"warm, region added     {row['warm_region_s'] * 1e3:8.1f} ms  "

@@ -203,8 +203,18 @@ class DeviceContext:
         return cla.empty(self.queue, shape, dtype)
 
     def zeros(self, shape, dtype=np.float32):
-        import pyopencl.array as cla
-        return cla.zeros(self.queue, shape, dtype)
+        """A device array of zeros (filled by :meth:`fill`)."""
+        return self.fill(self.empty(shape, dtype), 0)
+
+    def fill(self, array, value):
+        """Set every element of a device array to ``value``; returns the array.
+
+        Through ``clEnqueueFillBuffer``: pyopencl's ``Array.fill`` kernel took
+        12 ms for 12 MB on PoCL, the fill command ~1 ms."""
+        if array.nbytes:
+            cl.enqueue_fill_buffer(self.queue, array.base_data, array.dtype.type(value),
+                                   array.offset, array.nbytes)
+        return array
 
 
 _CONTEXTS: dict = {}

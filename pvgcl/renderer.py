@@ -2,8 +2,10 @@
 
 :func:`render` is the one-off call.  :class:`Renderer` is the interactive
 pipeline: it keeps, per render scale, a :class:`~pvgcl.solver.MultigridSolver`
-with the Dirichlet mask on the device, and per (levels, scale) the right-hand
-side on the device and the last solution, so that a render after an edit
+with the Dirichlet mask on the device (taken from, and given back to, the
+solver pool :data:`pvgcl.solver.pool.default_pool`, so that renderers of
+one size reuse device buffers), and per (levels, scale) the right-hand side
+on the device and the last solution, so that a render after an edit
 
 - re-rasterizes only the level whose change counter moved
   (``pvg.version("base" | "middle" | "top")``): the base (mask and values)
@@ -24,6 +26,7 @@ side on the device and the last solution, so that a render after an edit
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +35,7 @@ from .device import get_context
 from .rasterize import (add_on_mask, apply_middle, parse_levels, rasterize_base, rendered_regions,
                         scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
+from .solver.pool import default_pool
 
 #: Output range of a render.
 CLAMP = (0.0, 1.0)
@@ -89,6 +93,16 @@ class Renderer:
         self._tops: dict = {}
         self._systems: dict = {}
         self.last_stats = None
+        # the solvers go back to the pool when the renderer is collected
+        weakref.finalize(self, _give_back, self._grids)
+
+    def close(self):
+        """Give the solvers (the device buffers of the mask and the multigrid
+        levels) back to :data:`pvgcl.solver.pool.default_pool` now rather
+        than when the renderer is collected.  A later :meth:`render` takes
+        them again (re-uploading the mask); cached images and warm-start
+        states are kept."""
+        _give_back(self._grids)
 
     def render(self, levels=None, scale=1.0):
         """Render the chosen levels.
@@ -114,7 +128,7 @@ class Renderer:
 
         grid = self._grids.get(scale)
         if grid is None:
-            grid = self._grids[scale] = _Grid(MultigridSolver(self.ctx, shape))
+            grid = self._grids[scale] = _Grid(default_pool.take(self.ctx, shape))
         solver = grid.solver
         key = (kinds, scale)
         vb, vt, vm = pvg.version("base"), pvg.version("top"), pvg.version("middle")
@@ -205,6 +219,12 @@ class Renderer:
         return system.image.copy()
 
 
+def _give_back(grids):
+    for grid in grids.values():
+        default_pool.give(grid.solver)
+    grids.clear()
+
+
 def render(pvg, levels=None, scale=1.0, device=None):
     """Render a PVG once.
 
@@ -223,4 +243,8 @@ def render(pvg, levels=None, scale=1.0, device=None):
     (H, W, 3) float32 ndarray in [0, 1]
         The solution of :func:`pvgcl.rasterize.rasterize`'s system, clamped.
     """
-    return Renderer(pvg, device=device).render(levels=levels, scale=scale)
+    renderer = Renderer(pvg, device=device)
+    try:
+        return renderer.render(levels=levels, scale=scale)
+    finally:
+        renderer.close()

@@ -288,12 +288,12 @@ class MultigridSolver:
         self.levels = []
         for h, w in level_shapes(self.shape):
             lv = _Level(h, w, self.vw)
-            lv.sd = cla.zeros(q, lv.plane, np.float32)
-            lv.r = cla.zeros(q, NCH * lv.plane, np.float32)
-            lv.e = cla.zeros(q, NCH * lv.plane, np.float32)
-            lv.e2 = cla.zeros(q, NCH * lv.plane, np.float32)
-            lv.w = cla.zeros(q, lv.plane, np.float32)
-            lv.dm = cla.zeros(q, h * w, np.uint8)
+            lv.sd = self.ctx.zeros(lv.plane, np.float32)
+            lv.r = self.ctx.zeros(NCH * lv.plane, np.float32)
+            lv.e = self.ctx.zeros(NCH * lv.plane, np.float32)
+            lv.e2 = self.ctx.zeros(NCH * lv.plane, np.float32)
+            lv.w = self.ctx.zeros(lv.plane, np.float32)
+            lv.dm = self.ctx.zeros(h * w, np.uint8)
             self.levels.append(lv)
         fine = self.levels[0]
         n = NCH * fine.plane
@@ -301,29 +301,29 @@ class MultigridSolver:
         # the nested-iteration cold start): r ping-pongs with r2 and p with
         # itself (their kernels read neighbours).  Separate per level, as the
         # zero padding differs between layouts.
-        self._own_x = self.x = cla.zeros(q, n, np.float32)
+        self._own_x = self.x = self.ctx.zeros(n, np.float32)
         self._cg_vectors = {}
         for top in (0, 1):
             m = NCH * self.levels[top].plane
-            self._cg_vectors[top] = (cla.zeros(q, m, np.float32),
-                                     [cla.zeros(q, m, np.float32), cla.zeros(q, m, np.float32)],
-                                     cla.zeros(q, m, np.float32))
+            self._cg_vectors[top] = (self.ctx.zeros(m, np.float32),
+                                     [self.ctx.zeros(m, np.float32), self.ctx.zeros(m, np.float32)],
+                                     self.ctx.zeros(m, np.float32))
         self.interleaved = cla.empty(q, H * W * NCH, np.float32)  # f / x0 upload
         # half-resolution problem of the nested-iteration cold start
         c1 = self.levels[1]
-        self.xc = cla.zeros(q, NCH * c1.plane, np.float32)
-        self.fc = cla.zeros(q, c1.H * c1.W * NCH, np.float32)
-        self.values = cla.zeros(q, H * W * NCH, np.float32)
+        self.xc = self.ctx.zeros(NCH * c1.plane, np.float32)
+        self.fc = self.ctx.zeros(c1.H * c1.W * NCH, np.float32)
+        self.values = self.ctx.zeros(H * W * NCH, np.float32)
         (gx, gy), _ = fine.launch()
         self.ngroups = gx * gy          # work-items storing CG partials
-        self.part = cla.zeros(q, self.ngroups * NPART, np.float32)
+        self.part = self.ctx.zeros(self.ngroups * NPART, np.float32)
         # first-stage reduction of the partials: red_items work-items, each
         # folding every red_items-th item (see mg_reduce_partials)
         cu = int(dev.max_compute_units)
         self.red_items = self.red_wg * int(min(max(4 * cu, REDUCE_GROUPS_MIN), REDUCE_GROUPS_MAX))
-        self.part2 = cla.zeros(q, self.red_items * NPART, np.float32)
-        self.cg = cla.zeros(q, CG_SIZE, np.float32)
-        self.ctl = cla.zeros(q, CTL_SIZE, np.int32)
+        self.part2 = self.ctx.zeros(self.red_items * NPART, np.float32)
+        self.cg = self.ctx.zeros(CG_SIZE, np.float32)
+        self.ctl = self.ctx.zeros(CTL_SIZE, np.int32)
         self._ctl_host = np.zeros(CTL_SIZE, np.int32)
         self.n_free = None
         self.pinned = False
@@ -561,7 +561,7 @@ class MultigridSolver:
         # Dirichlet values and initial guess into x.
         dims = fine.dims
         if x0 is None:
-            self.x.fill(0.0, queue=q)
+            self.ctx.fill(self.x, 0.0)
             guess, planar = self.x, 1
         elif isinstance(x0, np.ndarray):
             _, _, x0 = check_inputs(np.zeros(self.shape, bool), np.zeros(self.shape + (3,)), x0)
@@ -614,8 +614,8 @@ class MultigridSolver:
         q = self.ctx.queue
         lv = self.levels[top]
         dims = lv.dims
-        self.cg.fill(0.0, queue=q)
-        self.ctl.fill(0, queue=q)
+        self.ctx.fill(self.cg, 0.0)
+        self.ctx.fill(self.ctl, 0)
         if init:
             self._launch("mg_init_residual", *lv.launch(), x.data, f_dev.data, lv.sd.data,
                          lv.r.data, *dims)
@@ -683,12 +683,12 @@ class MultigridSolver:
         the error an edit leaves is mostly smooth)."""
         L = self.levels
         a, b = L[0], L[1]
-        self.ctl.fill(0, queue=self.ctx.queue)
+        self.ctx.fill(self.ctl, 0)
         self._launch("mg_init_residual", *a.launch(), self.x.data, f_dev.data, a.sd.data,
                      a.r.data, *a.dims)
         self._launch("mg_restrict", *b.launch(self.vw // 2), a.r.data, *a.dims, b.r.data,
                      b.sd.data, *b.dims, self.ctl.data)
-        self.xc.fill(0.0, queue=self.ctx.queue)
+        self.ctx.fill(self.xc, 0.0)
         tol, max_iter = self._tol, self._max_iter
         self._tol, self._max_iter = 0.0, WARM_CORRECTION_ITERATIONS
         try:
@@ -713,7 +713,7 @@ class MultigridSolver:
 
     def new_state(self):
         """A fresh padded planar buffer usable as ``out`` / ``x0``."""
-        return cla.zeros(self.ctx.queue, self.x.size, np.float32)
+        return self.ctx.zeros(self.x.size, np.float32)
 
 
 def solve(mask, values, f, x0=None, device=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):

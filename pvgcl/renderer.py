@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import time
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,6 +133,12 @@ class Renderer:
         solver = grid.solver
         key = (kinds, scale)
         vb, vt, vm = pvg.version("base"), pvg.version("top"), pvg.version("middle")
+        # The curves are rasterized in a worker thread while this one does the
+        # top and middle levels: they are independent, numpy and OpenCV
+        # release the GIL, and the device is idle until both are uploaded.
+        mask_changed = grid.base_version != vb
+        base_job = _BASE_WORKER.submit(_timed, rasterize_base, pvg, scale) if mask_changed else None
+
         top = self._tops.get(key)
         if top is None or top[0] != vt:
             t = time.perf_counter()
@@ -140,31 +147,6 @@ class Renderer:
             times["top"] = time.perf_counter() - t
             rasterized.append("top")
         _, top_f, offsets = top
-
-        # Dirichlet values: the curves' colours plus the rendered top-level
-        # fields' offsets on the curve pixels (see pvgcl.rasterize).
-        mask_changed = grid.base_version != vb
-        if mask_changed:
-            t = time.perf_counter()
-            grid.mask, grid.values = rasterize_base(pvg, scale)
-            grid.base_version = vb
-            times["base"] = time.perf_counter() - t
-            rasterized.append("base")
-        values_key = (vb, None if offsets is None else (vt, kinds))
-        if mask_changed or grid.values_key != values_key:
-            values = grid.values
-            if offsets is not None:
-                values = values.copy()          # grid.values stays the curves' own
-                add_on_mask(values, offsets, grid.mask)
-            t = time.perf_counter()
-            if mask_changed:
-                solver.set_mask(grid.mask, values)
-                uploaded += ["mask", "values"]
-            else:
-                solver.set_values(values)
-                uploaded.append("values")
-            times["upload"] += time.perf_counter() - t
-            grid.values_key = values_key
 
         system = self._systems.get(key)
         if system is None:
@@ -189,6 +171,29 @@ class Renderer:
             times["upload"] += time.perf_counter() - t
             system.f_key = (vt, vm)
             uploaded.append("f")
+
+        # Dirichlet values: the curves' colours plus the rendered top-level
+        # fields' offsets on the curve pixels (see pvgcl.rasterize).
+        if base_job is not None:
+            (grid.mask, grid.values), times["base"] = base_job.result()
+            grid.base_version = vb
+            rasterized.append("base")
+        values_key = (vb, None if offsets is None else (vt, kinds))
+        if mask_changed or grid.values_key != values_key:
+            values = grid.values
+            if offsets is not None:
+                values = values.copy()          # grid.values stays the curves' own
+                add_on_mask(values, offsets, grid.mask)
+            t = time.perf_counter()
+            if mask_changed:
+                solver.set_mask(grid.mask, values)
+                uploaded += ["mask", "values"]
+            else:
+                solver.set_values(values)
+                uploaded.append("values")
+            times["upload"] += time.perf_counter() - t
+            grid.values_key = values_key
+
         stats = {"uploaded": uploaded, "rasterized": rasterized, "times": times,
                  "shape": shape, "kinds": sorted(kinds)}
         solved_for = (values_key, system.f_key)
@@ -217,6 +222,16 @@ class Renderer:
         times["total"] = time.perf_counter() - t_start
         self.last_stats = stats
         return system.image.copy()
+
+
+#: One worker: rasterizes the base level while the caller does the others.
+_BASE_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pvgcl-base")
+
+
+def _timed(fn, *args):
+    """``(fn(*args), seconds it took)``."""
+    t = time.perf_counter()
+    return fn(*args), time.perf_counter() - t
 
 
 def _give_back(grids):

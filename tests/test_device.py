@@ -1,3 +1,4 @@
+import numpy as np
 import pyopencl as cl
 import pytest
 
@@ -50,3 +51,15 @@ def test_programs_are_built_once_per_options(ctx):
 def test_missing_kernel_source():
     with pytest.raises(DeviceError, match="kernel source nope.cl not found"):
         device.kernel_source("nope")
+
+
+def test_zeros_and_fill_cover_offsets(ctx):
+    a = ctx.zeros(1001, np.float32)
+    assert not a.get().any()
+    ctx.fill(a, 2.5)
+    assert (a.get() == 2.5).all()
+    ctx.fill(a[10:20], -1)                     # a view with an offset
+    host = a.get()
+    assert (host[10:20] == -1).all() and (host[:10] == 2.5).all() and (host[20:] == 2.5).all()
+    flags = ctx.zeros(7, np.uint8)
+    assert ctx.fill(flags, 3).get().tolist() == [3] * 7

@@ -96,7 +96,7 @@ def test_field_offsets_follow_the_levels(pvg):
     full = r.render()
     assert np.abs(full - exact(pvg)).max() <= TARGET
     base = r.render(levels="base")  # no offsets: only the values are re-uploaded
-    assert r.last_stats["uploaded"] == ["values", "f"]
+    assert sorted(r.last_stats["uploaded"]) == ["f", "values"]
     assert np.abs(base - exact(pvg, "base")).max() <= TARGET
     again = r.render()  # the solver gets the offset values back; the image is the cached one
     assert r.last_stats["uploaded"] == ["values"] and r.last_stats["cached"]
@@ -118,3 +118,37 @@ def test_region_edits_with_cached_patterns_match_a_fresh_render(pvg):
     assert r.last_stats["warm"] and r.last_stats["rasterized"] == ["middle"]
     assert np.abs(warm - exact(pvg)).max() <= TARGET
     assert np.abs(warm - render(pvg)).max() <= TARGET
+
+
+def test_pooled_solver_keeps_nothing_of_its_last_user():
+    """A renderer of a size seen before takes the previous one's solver from
+    the pool; its render of another PVG is still the exact solve of that PVG."""
+    from pvgcl.solver.pool import default_pool
+    default_pool.clear()
+    first, second = synthetic_pvg(160, 128, seed=5), synthetic_pvg(160, 128, seed=6)
+    r = Renderer(first)
+    r.render()
+    solver = r._grids[1.0].solver
+    r.close()
+    assert len(default_pool) == 1 and not r._grids
+    r2 = Renderer(second)
+    img = r2.render()
+    assert r2._grids[1.0].solver is solver and len(default_pool) == 0
+    assert np.abs(img - exact(second)).max() <= TARGET
+    # a closed renderer renders again, taking a solver back
+    del r2
+    again = r.render(levels="base")
+    assert np.abs(again - exact(first, "base")).max() <= TARGET
+
+
+def test_solver_pool_is_bounded_and_keyed_by_shape(ctx):
+    from pvgcl.solver import MultigridSolver
+    from pvgcl.solver.pool import SolverPool
+    pool = SolverPool(max_idle=2)
+    a, b, c = (MultigridSolver(ctx, (20, 30)) for _ in range(3))
+    for s in (a, b, c):
+        pool.give(s)
+    assert len(pool) == 2                      # the oldest (a) was dropped
+    assert pool.take(ctx, (20, 30)) is c       # the most recently returned first
+    assert pool.take(ctx, (30, 20)) is not b   # another shape: a new solver
+    assert pool.take(ctx, (20, 30)) is b and len(pool) == 0

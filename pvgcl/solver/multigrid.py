@@ -14,7 +14,9 @@ Method (see ``kernels/multigrid.cl`` for the layout):
   transpose of cell-centred bilinear prolongation ``P``), 5-point operator
   re-discretised on each level with the Neumann border, a coarse cell
   Dirichlet if any child is, coarsest level (≤ ``COARSEST_SIDE``) relaxed
-  by a fixed number of symmetric sweeps in one work-group;
+  by a fixed number of symmetric sweeps; the levels of at most
+  ``TAIL_SIDE`` cells a side run their whole part of the cycle in one
+  work-group (``mg_tail``), the larger ones as one kernel per operation;
 - cold start (``x0=None``): nested iteration: the half-resolution problem
   (level 1 of the hierarchy, Dirichlet cells carrying their Dirichlet
   children's mean) is solved loosely by the same PCG from its pull-push
@@ -33,8 +35,11 @@ Method (see ``kernels/multigrid.cl`` for the layout):
   ``max |M⁻¹ r|`` over pixels and channels, is ≤ ``tol``, or after
   ``max_iter`` iterations.  The estimate is computed on the device with the
   CG dot products.  The host enqueues as many iterations as the previous
-  solve of the same kind needed, reads the control block, then goes on one
-  iteration per read; iterations enqueued past convergence return at once.
+  solve of the same kind ran V-cycles, reads the control block, then goes
+  on one iteration per read; iterations enqueued past convergence return at
+  once.  An iteration's launches come from kernel objects built once per
+  level and parity with their arguments set (:meth:`MultigridSolver._iteration_plan`):
+  setting arguments from Python per launch cost more than the launches.
   Measured on curve systems (256²–1024², cold and warm), the true max
   error is 1–4× the estimate in the range that matters (smooth error modes
   are underestimated by the V-cycle), so the default ``tol = 0.1/255``

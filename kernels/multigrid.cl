@@ -901,13 +901,17 @@ __kernel void mg_cg_update(__global const float *restrict r_in, __global const f
 }
 
 /* x += alpha p: the last iteration's update, which mg_cg_direction would
- * have applied had the loop gone on. */
-__kernel void mg_cg_finish(__global float *restrict x, __global const float *restrict p,
-                           int W, int H, int P, __global const float *restrict cg)
+ * have applied had the loop gone on; p is the direction that iteration
+ * wrote, p1 after an odd number of iterations, else p0 (read from ctl, so
+ * that the host need not wait for the count). */
+__kernel void mg_cg_finish(__global float *x, __global const float *p0,
+                           __global const float *p1, int W, int H, int P,
+                           __global const float *restrict cg, __global const int *restrict ctl)
 {
     VECTOR_POSITION(W, H, P)
     if (!inside)
         return;
+    __global const float *p = (ctl[CTL_ITER] & 1) ? p1 : p0;
     for (int c = 0; c < NCH; ++c)
         VSTORE(VLOAD(x + c * PL, o) + cg[CG_ALPHA + c] * VLOAD(p + c * PL, o), x + c * PL, o);
 }

@@ -205,13 +205,18 @@ class Renderer:
             if not warm:
                 system.state = solver.new_state()
             t = time.perf_counter()
+            # The state holds the current Dirichlet values when it was solved
+            # with them: an edit of f alone needs no merge.
+            same_values = warm and system.solved_for is not None \
+                and system.solved_for[0] == values_key
             # The half-resolution correction of a warm start pays after edits
             # of f (a region's or field's change is mostly smooth), not after
             # a curve edit, whose error sits at the curve (measured: 5-6 → 3-4
             # iterations after adding a region, 5 → 5 after a colour change).
             res = solver.solve(system.f_dev, x0=system.state if warm else None,
                                out=system.state, tol=self.tol, max_iter=self.max_iter,
-                               clamp=CLAMP, warm_correction="base" not in rasterized)
+                               clamp=CLAMP, warm_correction="base" not in rasterized,
+                               merge=not same_values)
             times["solve"] = time.perf_counter() - t
             system.image = res.u
             system.solved_for = solved_for

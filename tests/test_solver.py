@@ -101,6 +101,20 @@ def test_warm_start_in_place_on_device(system512, solver512):
     assert cold.state is state
 
 
+def test_warm_start_without_merge_after_an_f_edit(system512, solver512):
+    """A state solved with the current Dirichlet values needs no merge: after
+    an edit of f the in-place warm start with merge=False still converges to
+    the exact solve of the new f."""
+    mask, values, f, _ = system512
+    state = solver512.new_state()
+    solver512.solve(f, out=state)
+    f2 = f.copy()
+    f2[200:260, 100:180] += 5e-3
+    f2[mask] = 0
+    res = solver512.solve(f2, x0=state, out=state, merge=False)
+    assert np.abs(res.u - reference_solve(mask, values, f2)).max() <= TARGET
+
+
 @pytest.mark.parametrize("initial", ["zero", "pullpush"])
 def test_other_cold_guesses_also_converge(system512, solver512, initial):
     mask, values, f, ref = system512

@@ -516,7 +516,7 @@ class MultigridSolver:
                          *a.dims, b.e.data, *b.dims, np.int32(0))
 
     def solve(self, f, x0=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER, out=None,
-              download=True, clamp=None, initial="coarse", warm_correction=True):
+              download=True, clamp=None, initial="coarse", warm_correction=True, merge=True):
         """Solve for the current mask.
 
         Parameters
@@ -544,6 +544,10 @@ class MultigridSolver:
         warm_correction : bool
             With ``x0``: first correct it by a few half-resolution PCG
             iterations on its residual (a two-grid correction).
+        merge : bool
+            Write the Dirichlet values into the guess.  False only for a
+            device state ``x0`` that already holds the current ones (the
+            state of a solve since which they have not changed).
 
         Returns
         -------
@@ -578,8 +582,9 @@ class MultigridSolver:
             if x0 is not self.x:
                 cl.enqueue_copy(q, self.x.data, x0.data)
             guess, planar = self.x, 1
-        self._launch("mg_merge_dirichlet", *fine.launch(), self.x.data,
-                     self.values.data, guess.data, np.int32(planar), fine.sd.data, *dims)
+        if merge or not planar or x0 is None:
+            self._launch("mg_merge_dirichlet", *fine.launch(), self.x.data,
+                         self.values.data, guess.data, np.int32(planar), fine.sd.data, *dims)
         if initial not in ("coarse", "pullpush", "zero"):
             raise InputError(f"initial must be 'coarse', 'pullpush' or 'zero', got {initial!r}")
         nested = x0 is None and initial == "coarse" and len(self.levels) > 2
@@ -615,7 +620,8 @@ class MultigridSolver:
         with ``init=False`` the initial residual is already in that level's r.
         With ``fixed`` (a fixed number of iterations, ``tol`` 0) exactly
         ``_max_iter`` iterations are enqueued, without the V-cycle after the
-        last one that would only find ``iter == max_iter``."""
+        last one that would only find ``iter == max_iter``, and the host does
+        not wait for them: it returns ``(_max_iter, None, None)``."""
         q = self.ctx.queue
         lv = self.levels[top]
         dims = lv.dims
@@ -647,14 +653,20 @@ class MultigridSolver:
                 for name, kern, grid, local, args in plans[it % 2]:
                     self._enqueue(name, kern, grid, local, args)
                 it += 1
+            if fixed:
+                break
             ctl = self._read_ctl()
-            if ctl[CTL_DONE] or it > self._max_iter + 1 or fixed:
+            if ctl[CTL_DONE] or it > self._max_iter + 1:
                 break
             batch = BATCH
+        # The last x update is deferred into mg_cg_direction; apply it (the
+        # kernel picks the direction buffer by the iteration count).
+        p = self._cg_vectors[top][1]
+        self._launch("mg_cg_finish", *lv.launch(), x.data, p[0].data, p[1].data, *dims,
+                     self.cg.data, self.ctl.data)
+        if fixed:
+            return self._max_iter, None, None
         iters = int(ctl[CTL_ITER])
-        # The last x update is deferred into mg_cg_direction; apply it.
-        self._launch("mg_cg_finish", *lv.launch(), x.data, self._cg_vectors[top][1][iters % 2].data,
-                     *dims, self.cg.data)
         self._expected[kind] = max(int(ctl[CTL_VCYCLES]), 1)
         err = np.empty(CG_SIZE, np.float32)
         cl.enqueue_copy(q, err, self.cg.data)

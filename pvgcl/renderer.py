@@ -58,7 +58,7 @@ class _System:
     f_dev: object = None          # H*W*3 float32 device array
     state: object = None          # padded planar solution (solver.new_state())
     solved_for: tuple = None      # (values key, f_key) the state solves
-    image: np.ndarray = field(default=None, repr=False)
+    image: object = field(default=None, repr=False)   # the last render, on the device
     patterns: dict = field(default_factory=dict)   # region pattern cache (apply_middle)
 
 
@@ -198,6 +198,7 @@ class Renderer:
                  "shape": shape, "kinds": sorted(kinds)}
         solved_for = (values_key, system.f_key)
         if system.solved_for == solved_for and system.image is not None:
+            image = system.image.get(queue=self.ctx.queue)
             stats.update(iterations=0, coarse_iterations=0, vcycles=0, converged=True,
                          residual=0.0, warm=True, cached=True)
         else:
@@ -213,12 +214,13 @@ class Renderer:
             # of f (a region's or field's change is mostly smooth), not after
             # a curve edit, whose error sits at the curve (measured: 5-6 → 3-4
             # iterations after adding a region, 5 → 5 after a colour change).
-            res = solver.solve(system.f_dev, x0=system.state if warm else None,
+            res = solver.solve(system.f_dev, x0=system.state if warm else None, download=False,
                                out=system.state, tol=self.tol, max_iter=self.max_iter,
                                clamp=CLAMP, warm_correction="base" not in rasterized,
                                merge=not same_values)
-            times["solve"] = time.perf_counter() - t
             system.image = res.u
+            image = res.u.get(queue=self.ctx.queue)
+            times["solve"] = time.perf_counter() - t
             system.solved_for = solved_for
             stats.update(iterations=res.iterations, coarse_iterations=res.coarse_iterations,
                          vcycles=res.vcycles,
@@ -226,7 +228,7 @@ class Renderer:
                          cached=False)
         times["total"] = time.perf_counter() - t_start
         self.last_stats = stats
-        return system.image.copy()
+        return image
 
 
 #: One worker: rasterizes the base level while the caller does the others.

@@ -389,27 +389,34 @@ inline void store_interleaved(__global float *dst, size_t base, int nvalid, VF i
     size_t base = (size_t)y * (W) + x0;                              \
     int nvalid = (W) - x0;
 
-/* x = free ? guess : values (interleaved H x W x 3 values; the guess is
- * interleaved too, or with `guess_planar` the planar x itself: a warm start
- * in place).  No `restrict`: guess may be x. */
-__kernel void mg_merge_dirichlet(__global float *x, __global const float *values,
-                                 __global const float *guess, int guess_planar,
-                                 __global const float *sd, int W, int H, int P)
+/* x = an interleaved H x W x 3 guess, every pixel (the Dirichlet ones are
+ * then set by mg_scatter_dirichlet). */
+__kernel void mg_load_guess(__global float *restrict x, __global const float *restrict guess,
+                            int W, int H, int P)
 {
     VECTOR_POSITION(W, H, P)
     if (!inside)
         return;
     INTERLEAVED_POSITION(W)
-    VI fr = VLOAD(sd, o) > (VF)(0.0f);
-    VF val[NCH], g[NCH];
-    load_interleaved(values, base, nvalid, val);
-    if (guess_planar)
-        for (int c = 0; c < NCH; ++c)
-            g[c] = VLOAD(guess + c * PL, o);
-    else
-        load_interleaved(guess, base, nvalid, g);
+    VF g[NCH];
+    load_interleaved(guess, base, nvalid, g);
     for (int c = 0; c < NCH; ++c)
-        VSTORE(select(val[c], g[c], fr), x + c * PL, o);
+        VSTORE(g[c], x + c * PL, o);
+}
+
+/* The Dirichlet values into x: pixel index[i] (row-major) takes
+ * values[3 i .. 3 i + 2], i < n.  The values of the Dirichlet pixels alone
+ * are kept on the device (~4 % of an image's). */
+__kernel void mg_scatter_dirichlet(__global float *restrict x, __global const int *restrict index,
+                                   __global const float *restrict values, int n,
+                                   int W, int H, int P)
+{
+    int i = get_global_id(0);
+    if (i >= n)
+        return;
+    int p = index[i], o = IDX(p % W, p / W, P), PL = PLANE(H, P);
+    for (int c = 0; c < NCH; ++c)
+        x[c * PL + o] = values[NCH * i + c];
 }
 
 /* r = -f - A x on free pixels (f interleaved H x W x 3), 0 elsewhere. */

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .device import get_context
-from .rasterize import (add_on_mask, apply_middle, parse_levels, rasterize_base, rendered_regions,
+from .rasterize import (apply_middle, parse_levels, rasterize_base, rendered_regions,
                         scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
 from .solver.pool import default_pool
@@ -137,7 +137,7 @@ class Renderer:
         # top and middle levels: they are independent, numpy and OpenCV
         # release the GIL, and the device is idle until both are uploaded.
         mask_changed = grid.base_version != vb
-        base_job = _BASE_WORKER.submit(_timed, rasterize_base, pvg, scale) if mask_changed else None
+        base_job = _BASE_WORKER.submit(_timed, _base_level, pvg, scale) if mask_changed else None
 
         top = self._tops.get(key)
         if top is None or top[0] != vt:
@@ -175,15 +175,15 @@ class Renderer:
         # Dirichlet values: the curves' colours plus the rendered top-level
         # fields' offsets on the curve pixels (see pvgcl.rasterize).
         if base_job is not None:
-            (grid.mask, grid.values), times["base"] = base_job.result()
+            (grid.mask, grid.values, grid.index), times["base"] = base_job.result()
             grid.base_version = vb
             rasterized.append("base")
         values_key = (vb, None if offsets is None else (vt, kinds))
         if mask_changed or grid.values_key != values_key:
-            values = grid.values
+            # the values of the mask pixels alone (what the solver keeps)
+            values = grid.values.reshape(-1, 3)[grid.index]
             if offsets is not None:
-                values = values.copy()          # grid.values stays the curves' own
-                add_on_mask(values, offsets, grid.mask)
+                values += offsets.reshape(-1, 3)[grid.index]
             t = time.perf_counter()
             if mask_changed:
                 solver.set_mask(grid.mask, values)
@@ -233,6 +233,12 @@ class Renderer:
 
 #: One worker: rasterizes the base level while the caller does the others.
 _BASE_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pvgcl-base")
+
+
+def _base_level(pvg, scale):
+    """The base level's mask and values, and the mask's row-major pixel indices."""
+    mask, values = rasterize_base(pvg, scale)
+    return mask, values, np.flatnonzero(mask)
 
 
 def _timed(fn, *args):

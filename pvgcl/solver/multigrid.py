@@ -112,7 +112,7 @@ NPART = 8
 #: solution buffer of mg_cg_direction, tol (then max_iter) of mg_cg_beta.
 X_ARG, TOL_ARG = 4, 4
 
-_KERNELS = ("mg_merge_dirichlet", "mg_init_residual", "mg_unpack", "mg_smooth_pre",
+_KERNELS = ("mg_load_guess", "mg_scatter_dirichlet", "mg_init_residual", "mg_unpack", "mg_smooth_pre",
             "mg_residual", "mg_restrict", "mg_prolong_red", "mg_sweep", "mg_sweep_dot",
             "mg_coarsest", "mg_cg_direction", "mg_cg_update", "mg_cg_beta", "mg_cg_alpha",
             "mg_cg_finish", "mg_reduce_partials", "mg_pull", "mg_push", "mg_setup_sd",
@@ -318,7 +318,7 @@ class MultigridSolver:
         c1 = self.levels[1]
         self.xc = self.ctx.zeros(NCH * c1.plane, np.float32)
         self.fc = self.ctx.zeros(c1.H * c1.W * NCH, np.float32)
-        self.values = self.ctx.zeros(H * W * NCH, np.float32)
+        self.values = self.dirichlet_index = None       # set_mask: per mask pixel
         (gx, gy), _ = fine.launch()
         self.ngroups = gx * gy          # work-items storing CG partials
         self.part = self.ctx.zeros(self.ngroups * NPART, np.float32)
@@ -343,13 +343,20 @@ class MultigridSolver:
         mask : (H, W) bool
             True on Dirichlet pixels.  An empty mask is pinned as documented
             in :mod:`pvgcl.solver.reference`.
-        values : (H, W, 3) float32
-            Dirichlet values (read on the mask).
+        values : (H, W, 3) float32, or (n, 3) float32
+            Dirichlet values: an image (read on the mask), or those of the n
+            mask pixels in row-major order (``values_image[mask]``).
         """
-        mask, values, _ = check_inputs(mask, values)
+        mask = np.asarray(mask)
+        compact = np.ndim(values) == 2
+        mask, full, _ = check_inputs(mask, None if compact else values)
         if mask.shape != self.shape:
             raise InputError(f"mask has shape {mask.shape}, solver was built for {self.shape}")
-        mask, values, self.pinned = pin_islands(mask, values)
+        index = np.flatnonzero(mask).astype(np.int32)
+        self.pinned = len(index) == 0
+        if self.pinned:
+            mask, _, _ = pin_islands(mask, np.zeros(mask.shape + (NCH,), np.float32))
+            index = np.zeros(1, np.int32)
         q = self.ctx.queue
         # Coarse masks and the sd planes are built on the device from the
         # 1-byte mask (host numpy took ~50 ms at 1024²).
@@ -360,28 +367,37 @@ class MultigridSolver:
                 self._launch("mg_coarsen", *lv.launch(1), a.dm.data, np.int32(a.W), np.int32(a.H),
                              lv.dm.data, np.int32(lv.W), np.int32(lv.H))
             self._launch("mg_setup_sd", *lv.launch(1), lv.dm.data, lv.sd.data, *lv.dims)
-        self.values.set(np.ascontiguousarray(values).ravel(), queue=q)
-        self.n_free = int((~mask).sum())
+        self._index_host = index
+        if self.dirichlet_index is None or self.dirichlet_index.size < len(index):
+            self.dirichlet_index = self.ctx.empty(len(index), np.int32)
+            self.values = self.ctx.empty(len(index) * NCH, np.float32)
+        self.dirichlet_index[:len(index)].set(index, queue=q)
+        self.n_free = mask.size - len(index)
+        self.set_values(values if compact else full.reshape(-1, NCH)[index] if not self.pinned
+                        else np.zeros((1, NCH), np.float32))
 
     def set_values(self, values):
         """Upload new Dirichlet values for the mask already set (no mask rebuild).
 
         Parameters
         ----------
-        values : (H, W, 3) float32
-            Dirichlet values (read on the mask).
+        values : (H, W, 3) float32, or (n, 3) float32
+            As for :meth:`set_mask`.
         """
         if self.n_free is None:
             raise InputError("set_mask must be called before set_values")
+        n = len(self._index_host)
         values = np.asarray(values, dtype=np.float32)
-        if values.shape != self.shape + (NCH,):
-            raise InputError(f"values must have shape {self.shape + (NCH,)}, got {values.shape}")
+        if values.shape == self.shape + (NCH,):
+            values = values.reshape(-1, NCH)[self._index_host]
+        elif values.shape != (n, NCH) and not (self.pinned and values.shape == (0, NCH)):
+            raise InputError(f"values must have shape {self.shape + (NCH,)} or ({n}, 3) "
+                             f"(one per mask pixel), got {values.shape}")
         if not np.all(np.isfinite(values)):
             raise InputError("values contains NaN or infinite values")
         if self.pinned:
-            values = values.copy()
-            values[0, 0] = ISLAND_PIN_VALUE
-        self.values.set(np.ascontiguousarray(values).ravel(), queue=self.ctx.queue)
+            values = np.full((1, NCH), ISLAND_PIN_VALUE, np.float32)
+        self.values[:n * NCH].set(np.ascontiguousarray(values).ravel(), queue=self.ctx.queue)
 
     # ----------------------------------------------------------------- solve
     def _launch(self, name, grid, local, *args):
@@ -571,20 +587,21 @@ class MultigridSolver:
         dims = fine.dims
         if x0 is None:
             self.ctx.fill(self.x, 0.0)
-            guess, planar = self.x, 1
+            merge = True
         elif isinstance(x0, np.ndarray):
-            _, _, x0 = check_inputs(np.zeros(self.shape, bool), np.zeros(self.shape + (3,)), x0)
+            _, _, x0 = check_inputs(np.zeros(self.shape, bool), None, x0)
             self.interleaved.set(x0.ravel(), queue=q)
-            guess, planar = self.interleaved, 0
+            self._launch("mg_load_guess", *fine.launch(), self.x.data, self.interleaved.data, *dims)
+            merge = True
         else:
             if x0.size != self.x.size:
                 raise InputError("x0 device array must be a state from this solver")
             if x0 is not self.x:
                 cl.enqueue_copy(q, self.x.data, x0.data)
-            guess, planar = self.x, 1
-        if merge or not planar or x0 is None:
-            self._launch("mg_merge_dirichlet", *fine.launch(), self.x.data,
-                         self.values.data, guess.data, np.int32(planar), fine.sd.data, *dims)
+        if merge:
+            n = np.int32(len(self._index_host))
+            self._launch("mg_scatter_dirichlet", (_roundup(int(n), 256),), (256,), self.x.data,
+                         self.dirichlet_index.data, self.values.data, n, *dims)
         if initial not in ("coarse", "pullpush", "zero"):
             raise InputError(f"initial must be 'coarse', 'pullpush' or 'zero', got {initial!r}")
         nested = x0 is None and initial == "coarse" and len(self.levels) > 2
@@ -594,7 +611,7 @@ class MultigridSolver:
             return self._result(0, 0, 0.0, True, download, clamp)
         # Right-hand side.
         if isinstance(f, np.ndarray):
-            _, _, f = check_inputs(np.zeros(self.shape, bool), np.zeros(self.shape + (3,)), f)
+            _, _, f = check_inputs(np.zeros(self.shape, bool), None, f)
             self.interleaved.set(f.ravel(), queue=q)
             f_dev = self.interleaved
         else:

@@ -253,6 +253,26 @@ def test_input_errors():
         s.solve(np.full((8, 8, 3), np.nan, np.float32))
     with pytest.raises(InputError):
         MultigridSolver(None, (0, 4))
+    with pytest.raises(InputError, match=r"values must have shape \(8, 8, 3\) or \(8, 3\)"):
+        s.set_values(np.zeros((7, 3), np.float32))
+    with pytest.raises(InputError, match="values contains NaN"):
+        s.set_values(np.full((8, 3), np.inf, np.float32))
+
+
+def test_values_of_the_mask_pixels_alone_are_the_same_problem():
+    """set_mask / set_values take an image of values or those of the mask
+    pixels in row-major order; both give the same solution."""
+    mask, values, f = curve_system((90, 70), seed=8)
+    a = MultigridSolver(None, mask.shape)
+    a.set_mask(mask, values)
+    b = MultigridSolver(None, mask.shape)
+    b.set_mask(mask, values[mask])
+    np.testing.assert_array_equal(a.solve(f).u, b.solve(f).u)
+    brighter = np.clip(values + 0.1, 0, 1)
+    b.set_values(brighter[mask])
+    a.set_values(brighter)
+    np.testing.assert_array_equal(a.solve(f).u, b.solve(f).u)
+    assert np.abs(b.solve(f).u - reference_solve(mask, brighter, f)).max() <= TARGET
 
 
 def test_device_level_setup_matches_host_rules():

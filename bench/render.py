@@ -5,6 +5,7 @@ Usage::
     python bench/render.py                      # 512² and 1024², all peers
     python bench/render.py --sizes 1024 --repeats 7 --peer-repeats 3
     python bench/render.py --no-peers --json out.json
+    python bench/render.py --pvg portrait.pvg --peers pyamg   # a real PVG instead
 
 For each size a :class:`~pvgcl.model.HierarchicalPVG` is generated with
 random two-sided curves (~3 % of the pixels on the mask), overlapping
@@ -17,8 +18,9 @@ highlight/shadow regions and a smooth residual field
   solver's device buffers come from the solver pool, as when rendering PVG
   after PVG), the first render (empty pool: buffers allocated too) and the
   solver alone;
-- warm re-render after adding one region (middle edit: f re-upload) and
-  after changing one curve's colours (base edit: mask/values re-upload);
+- warm re-render after adding one region (middle edit: f re-upload),
+  after changing one curve's colours (base edit: values re-upload) and
+  after a light edit (one region's P × 1.5);
 - on the identical system from :func:`pvgcl.solver.build_system`: scipy
   ``spsolve``, ``splu`` (factor + 3 solves) and pyamg smoothed aggregation
   (tol 1e-6, ``accel='cg'``, one solve per channel);
@@ -50,6 +52,7 @@ import pyopencl as cl  # noqa: E402
 import pyopencl.array as cla  # noqa: E402
 
 from pvgcl.device import DeviceContext, get_context  # noqa: E402
+from pvgcl.io.pvgfile import load as pvgcl_load  # noqa: E402
 from pvgcl.rasterize import rasterize  # noqa: E402
 from pvgcl.renderer import Renderer  # noqa: E402
 from pvgcl.solver import MultigridSolver, build_system, scatter_solution  # noqa: E402
@@ -201,12 +204,14 @@ def peers(A, b, mask, values, free_index, repeats, which):
     return out, u_direct
 
 
-def bench_size(n, args, ctx):
+def bench_pvg(pvg, label, args, ctx):
+    """All measurements on one PVG (a synthetic system or a ``--pvg`` file)."""
+    MINIMA.clear()
     rng = np.random.default_rng(args.seed)
-    pvg = synthetic_pvg(n, n, seed=args.seed, n_regions=8)
     system = rasterize(pvg)
     mask, values, f = system.mask, system.values, system.laplacian
-    row = {"size": n, "dirichlet_ratio": float(mask.mean()), "regions": len(pvg.regions)}
+    row = {"label": label, "shape": list(mask.shape), "dirichlet_ratio": float(mask.mean()),
+           "regions": len(pvg.regions), "curves": len(pvg.curves), "fields": sorted(pvg.fields)}
 
     # warm-up: builds the OpenCL program once
     Renderer(pvg, device=ctx).render()
@@ -262,6 +267,21 @@ def bench_size(n, args, ctx):
     row["warm_colour_s"] = statistics.median(col_t)
     MINIMA["warm_colour"] = min(col_t)
     row["warm_colour_iterations"] = statistics.median(col_it)
+    # warm re-render after a light edit: one region's P × 1.5 (and back)
+    if pvg.regions:
+        light_t, light_it = [], []
+        for i in range(args.repeats):
+            region = pvg.regions[i % len(pvg.regions)]
+            region.scale_laplacian(1.5)
+            t = time.perf_counter()
+            r.render()
+            light_t.append(time.perf_counter() - t)
+            light_it.append(r.last_stats["iterations"])
+            region.scale_laplacian(1 / 1.5)
+            r.render()
+        row["warm_light_s"] = statistics.median(light_t)
+        MINIMA["warm_light"] = min(light_t)
+        row["warm_light_iterations"] = statistics.median(light_it)
 
     row["footprint_bytes"] = device_footprint(solver)
     row["profile"] = profile_solve(ctx, mask, values, f, args.repeats)
@@ -279,9 +299,9 @@ def bench_size(n, args, ctx):
 
 
 def report(row, bw):
-    n = row["size"]
-    print(f"\n== {n}×{n}×3, {row['dirichlet_ratio'] * 100:.1f}% Dirichlet, "
-          f"{row['regions']} regions + residual field ==")
+    h, w = row["shape"]
+    print(f"\n== {row['label']}: {h}×{w}×3, {row['dirichlet_ratio'] * 100:.1f}% Dirichlet, "
+          f"{row['curves']} curves, {row['regions']} regions, fields {row['fields']} ==")
     mins = row["minima_s"]
     print("(times are medians; minima: "
           + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in mins.items()) + " ms)")
@@ -298,6 +318,10 @@ def report(row, bw):
           f"{row['warm_region_s'] / row['cold_render_s']:.2f}× cold)")
     print(f"warm, colours changed  {row['warm_colour_s'] * 1e3:8.1f} ms  "
           f"({row['warm_colour_iterations']:.0f} iterations)")
+    if "warm_light_s" in row:
+        print(f"warm, a region's P×1.5 {row['warm_light_s'] * 1e3:8.1f} ms  "
+              f"({row['warm_light_iterations']:.0f} iterations; "
+              f"{row['warm_light_s'] / row['cold_render_s']:.2f}× cold)")
     if "peers" in row:
         print(f"max error vs direct    render (clamped) {row['max_err_render'] * 255:.3f}/255, "
               f"solver {row['max_err_solve'] * 255:.3f}/255")
@@ -324,6 +348,9 @@ def report(row, bw):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
+    ap.add_argument("--pvg", nargs="*", default=[],
+                    help=".pvg files to measure instead of the synthetic systems (e.g. from "
+                         "pvgcl vectorize)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--peer-repeats", type=int, default=3)
     ap.add_argument("--peers", nargs="*", default=["spsolve", "splu", "pyamg"])
@@ -338,8 +365,11 @@ def main(argv=None):
     bw = copy_bandwidth(ctx)
     print(f"device copy bandwidth ({COPY_BYTES >> 20} MB buffer copy): {bw:.1f} GB/s")
     rows = []
-    for n in args.sizes:
-        row = bench_size(n, args, ctx)
+    cases = [(f"synthetic {n}²", lambda n=n: synthetic_pvg(n, n, seed=args.seed, n_regions=8))
+             for n in (args.sizes if not args.pvg else [])]
+    cases += [(Path(p).name, lambda p=p: pvgcl_load(p)) for p in args.pvg]
+    for label, make in cases:
+        row = bench_pvg(make(), label, args, ctx)
         report(row, bw)
         rows.append(row)
     load1 = os.getloadavg()

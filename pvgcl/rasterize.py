@@ -501,26 +501,57 @@ def _array_key(a):
     return a.shape, a.tobytes()
 
 
-def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0, cache=None) -> np.ndarray:
+def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0, cache=None,
+                 log=None) -> np.ndarray:
     """Apply the rendered middle-level regions onto a top-level Laplacian.
 
     ``f`` (H×W×3 float32) is modified in place and returned; see the module
     docstring for the composition rules.  ``cache``: optional dict of region
     patterns kept between calls (the :class:`~pvgcl.renderer.Renderer` keeps
     one per system); after the call it holds only the patterns this call used.
-    The result does not depend on it.
+    The result does not depend on it.  ``log``: optional list that receives,
+    per step, ``((y0, y1, x0, x1), key)``: the box the step changes and what
+    decides its effect there (the same key and the same steps before it, the
+    same result; see :func:`changed_box_between`).
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     used = set()
     if cache is None:
         # Still share patterns within the call: an unedited region's origin
         # is its current state, so compensation and region use one pattern.
-        return _apply_middle(f, pvg, kinds, scale, {}, used)
+        return _apply_middle(f, pvg, kinds, scale, {}, used, log)
     try:
-        return _apply_middle(f, pvg, kinds, scale, cache, used)
+        return _apply_middle(f, pvg, kinds, scale, cache, used, log)
     finally:
         for key in [k for k in cache if k not in used]:
             del cache[key]
+
+
+def changed_box_between(old_log, new_log):
+    """The box ``(y0, y1, x0, x1)`` outside which two :func:`apply_middle`
+    runs (their ``log``) onto the same top level give the same ``f``, or
+    None where they give the same ``f``.
+
+    Every step changes ``f`` only inside its box, and the steps up to the
+    first that differs give the same ``f``.  From there on, additive steps
+    commute, so the steps that differ (as multisets) bound the difference;
+    if an alpha blend follows, every later step's box counts."""
+    old = [entry[:2] for entry in old_log]
+    new = [entry[:2] for entry in new_log]
+    first = next((i for i, (a, b) in enumerate(zip(old, new)) if a != b), min(len(old), len(new)))
+    old, new = old[first:], new[first:]
+    if not old and not new:
+        return None
+    if any(key[2] == "alpha" for _, key in old + new):
+        boxes = [box for box, _ in old + new]
+    else:
+        from collections import Counter
+        boxes = [box for box, _ in (Counter(old) - Counter(new)) + (Counter(new) - Counter(old))]
+        if not boxes:
+            return None
+    y0, x0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
+    y1, x1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
+    return y0, y1, x0, x1
 
 
 def rendered_regions(pvg, kinds) -> list:
@@ -530,7 +561,7 @@ def rendered_regions(pvg, kinds) -> list:
     return [r for r in pvg.regions if REGION_KIND_OF[r.kind] in kinds]
 
 
-def _apply_middle(f, pvg, kinds, scale, cache, used):
+def _apply_middle(f, pvg, kinds, scale, cache, used, log=None):
     regions = rendered_regions(pvg, kinds)
     if not regions:
         return f
@@ -542,8 +573,9 @@ def _apply_middle(f, pvg, kinds, scale, cache, used):
                 continue
             pat = _pattern_of(region, shape, scale, origin=True, cache=cache, used=used)
             if pat is not None:
-                _add_into(f[pat.window], (weight * region.origin["opacity"]) * pat.pattern,
-                          subtract=True)
+                a = weight * region.origin["opacity"]
+                _add_into(f[pat.window], a * pat.pattern, subtract=True)
+                _log_step(log, pat, a, "subtract")
     for region in regions:
         pat = _pattern_of(region, shape, scale, cache=cache, used=used)
         if pat is None:
@@ -555,7 +587,19 @@ def _apply_middle(f, pvg, kinds, scale, cache, used):
             window[s] = (1.0 - a) * window[s] + a * pat.pattern[s]
         else:
             _add_into(window, a * pat.pattern)
+        _log_step(log, pat, a, "alpha" if region.blend == "alpha" else "add")
     return f
+
+
+def _log_step(log, pat, weight, mode):
+    """One step of :func:`apply_middle`'s ``log``: its box, its key (the
+    pattern by identity: cached patterns are shared, a changed region gets a
+    new one), and the pattern itself, which keeps that identity unique while
+    the log lives."""
+    if log is not None:
+        rows, cols = pat.window
+        log.append(((rows.start, rows.stop, cols.start, cols.stop),
+                    (id(pat), float(weight), mode), pat))
 
 
 def _add_into(window: np.ndarray, term: np.ndarray, subtract: bool = False):

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .device import get_context
-from .rasterize import (apply_middle, parse_levels, rasterize_base, rendered_regions,
+from .rasterize import (apply_middle, changed_box_between, parse_levels, rasterize_base, rendered_regions,
                         scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
 from .solver.pool import default_pool
@@ -56,6 +56,7 @@ class _System:
 
     f_key: tuple = None           # (top version, middle version) of f_dev
     f_dev: object = None          # H*W*3 float32 device array
+    f_log: tuple = None           # (top version, apply_middle log) of what f_dev holds
     state: object = None          # padded planar solution (solver.new_state())
     solved_for: tuple = None      # (values key, f_key) the state solves
     image: object = field(default=None, repr=False)   # the last render, on the device
@@ -77,7 +78,10 @@ class Renderer:
     ----------
     last_stats : dict or None
         After each :meth:`render`: ``iterations``, ``coarse_iterations`` (of a
-        nested-iteration cold start), ``vcycles``, ``converged``,
+        nested-iteration cold start or a warm start's correction),
+        ``window_iterations`` and ``window`` (of the window solved first
+        after a local edit of f, see :meth:`MultigridSolver.solve`),
+        ``vcycles``, ``converged``,
         ``residual`` (error estimate), ``warm`` (warm-started), ``cached``
         (nothing changed: the previous image was returned), ``uploaded``
         (list among ``"mask"``, ``"values"``, ``"f"``), ``rasterized`` (list
@@ -151,14 +155,22 @@ class Renderer:
         system = self._systems.get(key)
         if system is None:
             system = self._systems[key] = _System()
+        changed = None                  # box where f differs from what the state solves
         if system.f_key != (vt, vm):
             t = time.perf_counter()
+            log = []
             if rendered_regions(pvg, kinds):
                 # apply_middle writes into f: the cached top level stays intact
-                f = apply_middle(top_f.copy(), pvg, kinds, scale, cache=system.patterns)
+                f = apply_middle(top_f.copy(), pvg, kinds, scale, cache=system.patterns, log=log)
             else:
                 f = top_f                       # nothing to apply: upload it as it is
                 system.patterns.clear()         # (as apply_middle prunes unused patterns)
+            # With the same top level, the regions that changed bound where f
+            # did (the state must solve the f before this edit).
+            if system.f_log is not None and system.f_log[0] == vt and system.solved_for \
+                    is not None and system.solved_for[1] == system.f_key:
+                changed = changed_box_between(system.f_log[1], log)
+            system.f_log = (vt, log)
             times["middle"] = time.perf_counter() - t
             rasterized.append("middle")
             t = time.perf_counter()
@@ -199,15 +211,16 @@ class Renderer:
         solved_for = (values_key, system.f_key)
         if system.solved_for == solved_for and system.image is not None:
             image = system.image.get(queue=self.ctx.queue)
-            stats.update(iterations=0, coarse_iterations=0, vcycles=0, converged=True,
-                         residual=0.0, warm=True, cached=True)
+            stats.update(iterations=0, coarse_iterations=0, window_iterations=0, window=None,
+                         vcycles=0, converged=True, residual=0.0, warm=True, cached=True)
         else:
             warm = system.state is not None
             if not warm:
                 system.state = solver.new_state()
             t = time.perf_counter()
             # The state holds the current Dirichlet values when it was solved
-            # with them: an edit of f alone needs no merge.
+            # with them: an edit of f alone needs no merge, and the box where
+            # f changed lets the solver do a window around it first.
             same_values = warm and system.solved_for is not None \
                 and system.solved_for[0] == values_key
             # The half-resolution correction of a warm start pays after edits
@@ -217,12 +230,13 @@ class Renderer:
             res = solver.solve(system.f_dev, x0=system.state if warm else None, download=False,
                                out=system.state, tol=self.tol, max_iter=self.max_iter,
                                clamp=CLAMP, warm_correction="base" not in rasterized,
-                               merge=not same_values)
+                               merge=not same_values, changed=changed if same_values else None)
             system.image = res.u
             image = res.u.get(queue=self.ctx.queue)
             times["solve"] = time.perf_counter() - t
             system.solved_for = solved_for
             stats.update(iterations=res.iterations, coarse_iterations=res.coarse_iterations,
+                         window_iterations=res.window_iterations, window=res.window,
                          vcycles=res.vcycles,
                          converged=res.converged, residual=res.residual, warm=warm,
                          cached=False)

@@ -281,3 +281,46 @@ def test_apply_middle_pattern_cache_matches_uncached_and_is_pruned():
     pvg.remove_region(region)
     check()                                     # the removed region's pattern is dropped
     assert len(cache) == n
+
+
+def test_changed_box_between_middle_runs():
+    """The box from two apply_middle logs bounds where their f differ; with
+    nothing changed there is none."""
+    from pvgcl.rasterize import apply_middle, changed_box_between
+    from pvgcl.solver.synthetic import synthetic_pvg
+    pvg = synthetic_pvg(200, 160, seed=3, n_regions=4)
+    kinds = parse_levels(None)
+    cache = {}
+    top = np.zeros((160, 200, 3), np.float32)
+
+    def run():
+        log = []
+        return apply_middle(top.copy(), pvg, kinds, cache=cache, log=log), log
+
+    def assert_bounds(box, a, b):
+        y0, y1, x0, x1 = box
+        diff = np.argwhere(np.any(a != b, axis=2))
+        assert len(diff)
+        assert diff[:, 0].min() >= y0 and diff[:, 0].max() < y1
+        assert diff[:, 1].min() >= x0 and diff[:, 1].max() < x1
+
+    f0, log0 = run()
+    assert changed_box_between(log0, run()[1]) is None
+    pvg.regions[1].scale_laplacian(1.5)                    # additive steps only
+    f1, log1 = run()
+    box = changed_box_between(log0, log1)
+    assert_bounds(box, f0, f1)
+    # the steps that differ are the scaled region's (its pattern is new)
+    changed = [e[0] for e in log1 if e[:2] not in [d[:2] for d in log0]]
+    assert changed and box == (min(b[0] for b in changed), max(b[1] for b in changed),
+                               min(b[2] for b in changed), max(b[3] for b in changed))
+    pvg.regions[3].blend = "alpha"                          # an alpha blend after it
+    f2, log2 = run()
+    pvg.regions[1].scale_laplacian(1 / 1.5)
+    f3, log3 = run()
+    box = changed_box_between(log2, log3)
+    assert_bounds(box, f2, f3)
+    first = next(i for i, (a, b) in enumerate(zip(log2, log3)) if a[:2] != b[:2])
+    later = [e[0] for e in log2[first:] + log3[first:]]
+    assert box == (min(b[0] for b in later), max(b[1] for b in later),
+                   min(b[2] for b in later), max(b[3] for b in later))

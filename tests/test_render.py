@@ -152,3 +152,23 @@ def test_solver_pool_is_bounded_and_keyed_by_shape(ctx):
     assert pool.take(ctx, (20, 30)) is c       # the most recently returned first
     assert pool.take(ctx, (30, 20)) is not b   # another shape: a new solver
     assert pool.take(ctx, (20, 30)) is b and len(pool) == 0
+
+
+def test_region_edit_solves_a_window_first_and_stays_exact():
+    pvg = synthetic_pvg(512, 448, seed=9, n_regions=4)
+    r = Renderer(pvg)
+    r.render()
+    rng = np.random.default_rng(3)
+    region = add_random_region(pvg, rng)
+    img = r.render()
+    st = r.last_stats
+    assert st["window"] is not None and st["window_iterations"] > 0 and st["uploaded"] == ["f"]
+    assert np.abs(img - exact(pvg)).max() <= TARGET
+    region.opacity = 0.3                                   # a light edit of the same region
+    img = r.render()
+    assert r.last_stats["window"] is not None
+    assert np.abs(img - exact(pvg)).max() <= TARGET
+    pvg.fields["residual"].coefficient = 0.5               # a global change: no window
+    img = r.render()
+    assert r.last_stats["window"] is None
+    assert np.abs(img - exact(pvg)).max() <= TARGET

@@ -337,3 +337,36 @@ def test_warm_correction_runs_its_fixed_iterations(system512, solver512):
     res = solver512.solve(f, x0=state, out=state, warm_correction=True)
     assert res.coarse_iterations == WARM_CORRECTION_ITERATIONS
     assert res.converged and np.abs(res.u - ref).max() <= TARGET
+
+
+def test_window_solve_after_a_local_change_of_f(system512, solver512):
+    """changed=box: a window around the box is solved first, then the whole
+    grid; the result is the exact solve of the new f all the same."""
+    mask, values, f, _ = system512
+    state = solver512.new_state()
+    solver512.solve(f, out=state)
+    f2 = f.copy()
+    f2[300:360, 200:300] += 4e-3
+    f2[mask] = 0
+    res = solver512.solve(f2, x0=state, out=state, merge=False, changed=(300, 360, 200, 300))
+    y0, y1, x0, x1 = res.window
+    assert y0 <= 300 - 64 and y1 >= 360 + 64 and x0 <= 200 - 64 and x1 >= 300 + 64
+    assert res.window_iterations > 0
+    assert np.abs(res.u - reference_solve(mask, values, f2)).max() <= TARGET
+    # nothing changed or no box: no window
+    assert solver512.solve(f2, x0=state, out=state, changed=None).window is None
+    assert solver512._window((0, 0, 5, 5)) is None
+    assert solver512._window((0, 512, 0, 512)) is None        # would cover the image
+
+
+def test_reshape_reuses_the_buffers_for_a_smaller_grid():
+    big = MultigridSolver(None, (256, 192))
+    for shape in ((150, 97), (256, 64), (71, 190)):
+        mask, values, f = curve_system(shape, seed=sum(shape))
+        big.reshape(shape)
+        big.set_mask(mask, values)
+        res = big.solve(f)
+        assert res.u.shape == shape + (3,)
+        assert np.abs(res.u - reference_solve(mask, values, f)).max() <= TARGET
+    with pytest.raises(InputError, match=r"shape \(300, 10\) exceeds the solver's capacity \(256, 192\)"):
+        big.reshape((300, 10))

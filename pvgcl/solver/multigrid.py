@@ -28,6 +28,14 @@ Method (see ``kernels/multigrid.cl`` for the layout):
   iterations to 3-4 (more coarse iterations do not help: what is left is
   the fine-scale error at the region's border); after a curve edit it does
   not pay (the renderer then skips it);
+- local change (``changed``, a box outside which ``f`` equals the one
+  ``x0`` solves): after that correction the error is concentrated around
+  the box, so a window around it is solved first, with the window's border
+  held at the current values (Dirichlet), by a second solver of the full
+  size reshaped to the window (no allocation, same kernel objects); then
+  the whole grid is iterated from there, usually only for the V-cycle that
+  confirms convergence.  The stop is decided on the whole grid, so the
+  result is as accurate as without the window;
 - dot products: every fine-level work-item stores its partial sums and
   maxima; a first kernel folds them into a few thousand (many work-groups),
   a single work-group finishes (and decides convergence);
@@ -85,14 +93,26 @@ DEFAULT_MAX_ITER = 50
 #: converged), so that a repeat solve needs one look.  An iteration enqueued
 #: past convergence costs ~0.4 ms at 1024² on PoCL (its launches return at
 #: once), less than a look that finds the solve unfinished.
-FIRST_GUESS = {"cold": 7, "warm": 5, "coarse": 6, "coarse-level": 6, "coarse-correction": 3}
+FIRST_GUESS = {"cold": 7, "warm": 5, "coarse": 6, "coarse-level": 6, "coarse-correction": 3,
+               "window": 2}
 #: The nested-iteration cold start solves the half-resolution problem to
 #: this error estimate (its own discretisation error near the curves is
 #: larger), in at most this many iterations.
 COARSE_GUESS_TOL = 2.0 / 255
 COARSE_GUESS_MAX_ITER = 8
-#: Half-resolution PCG iterations of the warm-start coarse correction.
-WARM_CORRECTION_ITERATIONS = 2
+#: Half-resolution PCG iterations of the warm-start coarse correction, and
+#: of the one before a window solve (which then fixes what is near the
+#: change; measured: 1 leaves the same final iteration count in 8 of 9 edits).
+WARM_CORRECTION_ITERATIONS, WINDOW_CORRECTION_ITERATIONS = 2, 1
+#: Window solve after a local change of f (``solve(changed=...)``): the
+#: changed box grown by WINDOW_MARGIN of the smaller image side (at least
+#: WINDOW_MIN_MARGIN pixels) each way, its sides rounded up to WINDOW_ROUND;
+#: used while it covers at most WINDOW_MAX_AREA of the image, and on images
+#: of at least WINDOW_MIN_IMAGE pixels a side.  Measured after adding a
+#: region to a 1024² curve system: once the half-resolution correction has
+#: run, the error farther than 128 px from the changed box is ~0.1/255.
+WINDOW_MARGIN, WINDOW_MIN_MARGIN, WINDOW_ROUND = 1 / 8, 64, 64
+WINDOW_MAX_AREA, WINDOW_MIN_IMAGE = 0.5, 384
 #: Iterations enqueued per later look at the flag.
 BATCH = 1
 #: Work-items per work-group of the 2-D kernels; the shape is chosen per
@@ -233,6 +253,11 @@ class SolveResult:
         Half-resolution PCG iterations (each about 1/4 of a finest-level
         one) of the nested-iteration cold start or of the warm-start
         correction, else 0.
+    window_iterations : int
+        PCG iterations of the window solved first (``changed``), each
+        costing the window's share of a full one; 0 without one.
+    window : (y0, y1, x0, x1) or None
+        That window.
     """
 
     u: object
@@ -242,6 +267,8 @@ class SolveResult:
     converged: bool
     state: object = field(default=None, repr=False)
     coarse_iterations: int = 0
+    window_iterations: int = 0
+    window: tuple = None
 
 
 class MultigridSolver:
@@ -289,6 +316,9 @@ class MultigridSolver:
         self.k = {name: cl.Kernel(prog, name) for name in _KERNELS}
         self._program = prog
         self._plans = {}
+        self._kernel_objects = {}       # name -> kernel objects of the plans, reused
+        self._kernel_use = {}           # name -> how many the current plans use
+        self.capacity = self.shape      # the shape the buffers were allocated for
 
         self.levels = []
         for h, w in level_shapes(self.shape):
@@ -300,6 +330,7 @@ class MultigridSolver:
             lv.w = self.ctx.zeros(lv.plane, np.float32)
             lv.dm = self.ctx.zeros(h * w, np.uint8)
             self.levels.append(lv)
+        self._allocated_levels = list(self.levels)
         fine = self.levels[0]
         n = NCH * fine.plane
         # CG vectors of the levels PCG runs on (the finest, and level 1 for
@@ -333,6 +364,43 @@ class MultigridSolver:
         self.n_free = None
         self.pinned = False
         self._expected = dict(FIRST_GUESS)
+        self._tol, self._max_iter = DEFAULT_TOL, DEFAULT_MAX_ITER   # set per solve
+        self._mask = None               # the Dirichlet mask set (host), for windows
+        self._window_solver = None      # (solver, state) for window solves, built on first use
+
+    def reshape(self, shape):
+        """Use the solver for a grid of ``shape`` (at most the allocated
+        ``capacity`` each side) without reallocating: the levels are laid out
+        anew in the same buffers, their padding zeroed, the iteration plans
+        re-armed with the same kernel objects.  :meth:`set_mask` must follow.
+        States from :meth:`new_state` keep their (full) size; their part in
+        use is the new layout's."""
+        H, W = (int(v) for v in shape)
+        if not (1 <= H <= self.capacity[0] and 1 <= W <= self.capacity[1]):
+            raise InputError(f"shape {(H, W)} exceeds the solver's capacity {self.capacity}")
+        if (H, W) == self.shape:
+            return
+        shapes = level_shapes((H, W))
+        if len(shapes) < 3:
+            raise InputError(f"shape {(H, W)} is too small to reshape to")
+        self.levels = []
+        for (h, w), old in zip(shapes, self._allocated_levels):
+            lv = _Level(h, w, self.vw, sd=old.sd, r=old.r, e=old.e, e2=old.e2, w=old.w, dm=old.dm)
+            for buf, size in ((lv.sd, lv.plane), (lv.w, lv.plane), (lv.r, NCH * lv.plane),
+                              (lv.e, NCH * lv.plane), (lv.e2, NCH * lv.plane)):
+                self.ctx.fill(buf[:size], 0)
+            self.levels.append(lv)
+        for top, (r2, p, qv) in self._cg_vectors.items():
+            size = NCH * self.levels[top].plane
+            for buf in (r2, *p, qv):
+                self.ctx.fill(buf[:size], 0)
+        self.ctx.fill(self.xc[:NCH * self.levels[1].plane], 0)
+        self.shape = (H, W)
+        (gx, gy), _ = self.levels[0].launch()
+        self.ngroups = gx * gy
+        self._plans.clear()
+        self._kernel_use.clear()
+        self.n_free = None
 
     # ------------------------------------------------------------------ mask
     def set_mask(self, mask, values):
@@ -343,11 +411,15 @@ class MultigridSolver:
         mask : (H, W) bool
             True on Dirichlet pixels.  An empty mask is pinned as documented
             in :mod:`pvgcl.solver.reference`.
-        values : (H, W, 3) float32, or (n, 3) float32
+        values : (H, W, 3) float32, (n, 3) float32, or None
             Dirichlet values: an image (read on the mask), or those of the n
-            mask pixels in row-major order (``values_image[mask]``).
+            mask pixels in row-major order (``values_image[mask]``); None:
+            none, for guesses that carry them (``solve(merge=False)``).
         """
         mask = np.asarray(mask)
+        keep_values = values is None
+        if keep_values:
+            values = np.zeros((0, NCH), np.float32)
         compact = np.ndim(values) == 2
         mask, full, _ = check_inputs(mask, None if compact else values)
         if mask.shape != self.shape:
@@ -360,7 +432,10 @@ class MultigridSolver:
         q = self.ctx.queue
         # Coarse masks and the sd planes are built on the device from the
         # 1-byte mask (host numpy took ~50 ms at 1024²).
-        self.levels[0].dm.set(mask.view(np.uint8).ravel(), queue=q)
+        # Uploads do not wait for the queue (the device may still be busy):
+        # the host arrays are the solver's own copies, kept until replaced.
+        self._mask = mask = mask.copy()
+        self.levels[0].dm[:mask.size].set(mask.view(np.uint8).ravel(), queue=q, async_=True)
         for l, lv in enumerate(self.levels):
             if l > 0:
                 a = self.levels[l - 1]
@@ -371,10 +446,11 @@ class MultigridSolver:
         if self.dirichlet_index is None or self.dirichlet_index.size < len(index):
             self.dirichlet_index = self.ctx.empty(len(index), np.int32)
             self.values = self.ctx.empty(len(index) * NCH, np.float32)
-        self.dirichlet_index[:len(index)].set(index, queue=q)
+        self.dirichlet_index[:len(index)].set(index, queue=q, async_=True)
         self.n_free = mask.size - len(index)
-        self.set_values(values if compact else full.reshape(-1, NCH)[index] if not self.pinned
-                        else np.zeros((1, NCH), np.float32))
+        if not keep_values:
+            self.set_values(values if compact else full.reshape(-1, NCH)[index]
+                            if not self.pinned else np.zeros((1, NCH), np.float32))
 
     def set_values(self, values):
         """Upload new Dirichlet values for the mask already set (no mask rebuild).
@@ -397,7 +473,8 @@ class MultigridSolver:
             raise InputError("values contains NaN or infinite values")
         if self.pinned:
             values = np.full((1, NCH), ISLAND_PIN_VALUE, np.float32)
-        self.values[:n * NCH].set(np.ascontiguousarray(values).ravel(), queue=self.ctx.queue)
+        self._values_host = np.array(values, np.float32).ravel()     # own copy (async upload)
+        self.values[:n * NCH].set(self._values_host, queue=self.ctx.queue, async_=True)
 
     # ----------------------------------------------------------------- solve
     def _launch(self, name, grid, local, *args):
@@ -421,7 +498,12 @@ class MultigridSolver:
             plan = []
 
             def record(name, grid, local, *args):
-                kern = cl.Kernel(self._program, name)
+                objects = self._kernel_objects.setdefault(name, [])
+                used = self._kernel_use.get(name, 0)
+                if used == len(objects):
+                    objects.append(cl.Kernel(self._program, name))
+                self._kernel_use[name] = used + 1
+                kern = objects[used]
                 kern.set_args(*args)
                 plan.append((name, kern, grid, local, list(args)))
 
@@ -532,7 +614,8 @@ class MultigridSolver:
                          *a.dims, b.e.data, *b.dims, np.int32(0))
 
     def solve(self, f, x0=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER, out=None,
-              download=True, clamp=None, initial="coarse", warm_correction=True, merge=True):
+              download=True, clamp=None, initial="coarse", warm_correction=True, merge=True,
+              changed=None):
         """Solve for the current mask.
 
         Parameters
@@ -549,8 +632,9 @@ class MultigridSolver:
         out : padded planar pyopencl Array, optional
             Buffer to hold the solution (default: the solver's own).  Passing
             the same array as ``x0`` and ``out`` warm-starts in place.
-        download : bool
-            Return ``u`` as a numpy array (else a device array).
+        download : bool or None
+            Return ``u`` as a numpy array (False: a device array; None: no
+            ``u`` at all, the solution is in ``state``).
         clamp : (lo, hi) or None
             Clamp ``u`` to this range when unpacking.
         initial : {"coarse", "pullpush", "zero"}
@@ -564,6 +648,11 @@ class MultigridSolver:
             Write the Dirichlet values into the guess.  False only for a
             device state ``x0`` that already holds the current ones (the
             state of a solve since which they have not changed).
+        changed : (y0, y1, x0, x1) or None
+            With ``x0`` the solution for another ``f``: the box (rows y0 to
+            y1 - 1, columns x0 to x1 - 1) outside which ``f`` is unchanged.
+            A window around it is solved first (see the module notes) when
+            it is small enough.
 
         Returns
         -------
@@ -590,7 +679,7 @@ class MultigridSolver:
             merge = True
         elif isinstance(x0, np.ndarray):
             _, _, x0 = check_inputs(np.zeros(self.shape, bool), None, x0)
-            self.interleaved.set(x0.ravel(), queue=q)
+            self.interleaved[:x0.size].set(x0.ravel(), queue=q)
             self._launch("mg_load_guess", *fine.launch(), self.x.data, self.interleaved.data, *dims)
             merge = True
         else:
@@ -612,24 +701,98 @@ class MultigridSolver:
         # Right-hand side.
         if isinstance(f, np.ndarray):
             _, _, f = check_inputs(np.zeros(self.shape, bool), None, f)
-            self.interleaved.set(f.ravel(), queue=q)
-            f_dev = self.interleaved
+            f_dev = self.interleaved[:f.size]
+            f_dev.set(f.ravel(), queue=q)
         else:
             if f.size != H * W * NCH:
                 raise InputError(f"f must hold H*W*3 = {H * W * NCH} floats, got {f.size}")
             f_dev = f
         kind = "cold" if x0 is None else "warm"
-        coarse_iters = 0
+        window = self._window(changed) if x0 is not None and len(self.levels) > 2 else None
+        coarse_iters = window_iters = 0
         if nested:
             coarse_iters = self._coarse_guess(f_dev)
             kind = "coarse"
-        elif x0 is not None and warm_correction and len(self.levels) > 2:
-            coarse_iters = self._coarse_correction(f_dev)
+        elif x0 is not None and (warm_correction or window) and len(self.levels) > 2:
+            coarse_iters = self._coarse_correction(
+                f_dev, WINDOW_CORRECTION_ITERATIONS if window else WARM_CORRECTION_ITERATIONS)
+        if window is not None:
+            window_iters = self._window_solve(f_dev, window)
+            kind = "window"
         iters, ctl, err = self._iterate(0, self.x, f_dev, kind)
         res = self._result(iters, int(ctl[CTL_VCYCLES]), err, bool(ctl[CTL_CONVERGED]),
                            download, clamp)
         res.coarse_iterations = coarse_iters
+        res.window_iterations, res.window = window_iters, window
         return res
+
+    def _window(self, changed):
+        """The window (y0, y1, x0, x1) to solve first for a change of f in
+        the box ``changed``, or None (no box, a small image, or too large a
+        window)."""
+        if changed is None:
+            return None
+        H, W = self.shape
+        if min(H, W) < WINDOW_MIN_IMAGE:
+            return None
+        try:
+            y0, y1, x0, x1 = (int(v) for v in changed)
+        except (TypeError, ValueError):
+            raise InputError(f"changed must be (y0, y1, x0, x1), got {changed!r}") from None
+        y0, x0, y1, x1 = max(y0, 0), max(x0, 0), min(y1, H), min(x1, W)
+        if y1 <= y0 or x1 <= x0:
+            return None
+        margin = max(WINDOW_MIN_MARGIN, int(min(H, W) * WINDOW_MARGIN))
+
+        def span(lo, hi, n):
+            size = min(_roundup(hi - lo + 2 * margin, WINDOW_ROUND), n)
+            start = min(max(lo - margin, 0), n - size)
+            return start, start + size
+
+        (Y0, Y1), (X0, X1) = span(y0, y1, H), span(x0, x1, W)
+        if (Y1 - Y0) * (X1 - X0) > WINDOW_MAX_AREA * H * W:
+            return None
+        return Y0, Y1, X0, X1
+
+    def _window_solve(self, f_dev, window):
+        """Solve the window of x, its border inside the image held at the
+        current values, by the window solver; returns its iterations."""
+        Y0, Y1, X0, X1 = window
+        H, W = self.shape
+        shape = (Y1 - Y0, X1 - X0)
+        if self._window_solver is None:                  # built once, full size
+            ws = MultigridSolver(self.ctx, self.shape, vector_width=self.vw)
+            self._window_solver = ws, ws.new_state()
+        ws, state = self._window_solver
+        ws.reshape(shape)
+        mask = self._mask[Y0:Y1, X0:X1].copy()
+        mask[0] |= Y0 > 0
+        mask[-1] |= Y1 < H
+        mask[:, 0] |= X0 > 0
+        mask[:, -1] |= X1 < W
+        ws.set_mask(mask, None)
+        for top in (0, 1):                               # while the device corrects
+            for parity in (0, 1):
+                ws._iteration_plan(top, parity)
+        q = self.ctx.queue
+        a, b = self.levels[0], ws.levels[0]
+        self.ctx.fill(state[:NCH * b.plane], 0)          # the padding of the new layout
+        main = dict(origin=((a.vw + X0) * 4, Y0 + PAD_ROWS, 0), pitches=(a.P * 4, a.plane * 4))
+        win = dict(origin=(b.vw * 4, PAD_ROWS, 0), pitches=(b.P * 4, b.plane * 4))
+        region = (shape[1] * 4, shape[0], NCH)
+        cl.enqueue_copy(q, state.data, self.x.data, src_origin=main["origin"],
+                        dst_origin=win["origin"], region=region, src_pitches=main["pitches"],
+                        dst_pitches=win["pitches"])
+        fw = ws.interleaved[:shape[0] * shape[1] * NCH]
+        cl.enqueue_copy(q, fw.data, f_dev.data, src_origin=(X0 * NCH * 4, Y0, 0),
+                        dst_origin=(0, 0, 0), region=(shape[1] * NCH * 4, shape[0], 1),
+                        src_pitches=(W * NCH * 4, 0), dst_pitches=(shape[1] * NCH * 4, 0))
+        res = ws.solve(fw, x0=state, out=state, tol=self._tol, max_iter=self._max_iter,
+                       download=None, merge=False)
+        cl.enqueue_copy(q, self.x.data, state.data, src_origin=win["origin"],
+                        dst_origin=main["origin"], region=region, src_pitches=win["pitches"],
+                        dst_pitches=main["pitches"])
+        return res.iterations
 
     def _iterate(self, top, x, f_dev, kind, init=True, fixed=False):
         """PCG on level ``top`` from the guess in ``x`` with right-hand side
@@ -710,7 +873,7 @@ class MultigridSolver:
                      self.xc.data, *b.dims, np.int32(0))
         return iters
 
-    def _coarse_correction(self, f_dev):
+    def _coarse_correction(self, f_dev, iterations=None):
         """Warm-start improvement: the residual of the guess in x, restricted,
         solved on level 1 by a few PCG iterations, prolongated and added on
         the free pixels (a two-grid correction with an accurate coarse solve:
@@ -724,7 +887,7 @@ class MultigridSolver:
                      b.sd.data, *b.dims, self.ctl.data)
         self.ctx.fill(self.xc, 0.0)
         tol, max_iter = self._tol, self._max_iter
-        self._tol, self._max_iter = 0.0, WARM_CORRECTION_ITERATIONS
+        self._tol, self._max_iter = 0.0, iterations or WARM_CORRECTION_ITERATIONS
         try:
             iters = self._iterate(1, self.xc, None, "coarse-correction", init=False,
                                   fixed=True)[0]
@@ -738,9 +901,11 @@ class MultigridSolver:
         H, W = self.shape
         fine = self.levels[0]
         lo, hi = clamp if clamp is not None else (-np.inf, np.inf)
-        u = cla.empty(self.ctx.queue, (H, W, NCH), np.float32)
-        self._launch("mg_unpack", *fine.launch(), self.x.data, u.data, *fine.dims,
-                     np.float32(lo), np.float32(hi))
+        u = None
+        if download is not None:
+            u = cla.empty(self.ctx.queue, (H, W, NCH), np.float32)
+            self._launch("mg_unpack", *fine.launch(), self.x.data, u.data, *fine.dims,
+                         np.float32(lo), np.float32(hi))
         if download:
             u = u.get(queue=self.ctx.queue)
         return SolveResult(u, iters, vcycles, residual, converged, self.x)

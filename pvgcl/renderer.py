@@ -57,6 +57,7 @@ class _System:
     f_key: tuple = None           # (top version, middle version) of f_dev
     f_dev: object = None          # H*W*3 float32 device array
     f_log: tuple = None           # (top version, apply_middle log) of what f_dev holds
+    f_host: np.ndarray = field(default=None, repr=False)   # host buffer f is built in
     state: object = None          # padded planar solution (solver.new_state())
     solved_for: tuple = None      # (values key, f_key) the state solves
     image: object = field(default=None, repr=False)   # the last render, on the device
@@ -161,7 +162,11 @@ class Renderer:
             log = []
             if rendered_regions(pvg, kinds):
                 # apply_middle writes into f: the cached top level stays intact
-                f = apply_middle(top_f.copy(), pvg, kinds, scale, cache=system.patterns, log=log)
+                # (a buffer kept per system: a fresh 12 MB one costs its page faults)
+                if system.f_host is None or system.f_host.shape != top_f.shape:
+                    system.f_host = np.empty_like(top_f)
+                np.copyto(system.f_host, top_f)
+                f = apply_middle(system.f_host, pvg, kinds, scale, cache=system.patterns, log=log)
             else:
                 f = top_f                       # nothing to apply: upload it as it is
                 system.patterns.clear()         # (as apply_middle prunes unused patterns)
@@ -179,7 +184,9 @@ class Renderer:
             if system.f_dev is None:
                 system.f_dev = self.ctx.to_device(flat)
             else:
-                system.f_dev.set(flat, queue=self.ctx.queue)
+                # no wait: f (system.f_host or the cached top level) is not
+                # written again before this render's solve has finished
+                system.f_dev.set(flat, queue=self.ctx.queue, async_=True)
             times["upload"] += time.perf_counter() - t
             system.f_key = (vt, vm)
             uploaded.append("f")

@@ -367,6 +367,8 @@ class MultigridSolver:
         self._tol, self._max_iter = DEFAULT_TOL, DEFAULT_MAX_ITER   # set per solve
         self._mask = None               # the Dirichlet mask set (host), for windows
         self._window_solver = None      # (solver, state) for window solves, built on first use
+        self._window_key = None         # (window, mask version) of the window solver's mask
+        self._mask_version = 0
 
     def reshape(self, shape):
         """Use the solver for a grid of ``shape`` (at most the allocated
@@ -435,6 +437,7 @@ class MultigridSolver:
         # Uploads do not wait for the queue (the device may still be busy):
         # the host arrays are the solver's own copies, kept until replaced.
         self._mask = mask = mask.copy()
+        self._mask_version += 1
         self.levels[0].dm[:mask.size].set(mask.view(np.uint8).ravel(), queue=q, async_=True)
         for l, lv in enumerate(self.levels):
             if l > 0:
@@ -764,19 +767,25 @@ class MultigridSolver:
             ws = MultigridSolver(self.ctx, self.shape, vector_width=self.vw)
             self._window_solver = ws, ws.new_state()
         ws, state = self._window_solver
+        relaid = ws.shape != shape
         ws.reshape(shape)
-        mask = self._mask[Y0:Y1, X0:X1].copy()
-        mask[0] |= Y0 > 0
-        mask[-1] |= Y1 < H
-        mask[:, 0] |= X0 > 0
-        mask[:, -1] |= X1 < W
-        ws.set_mask(mask, None)
+        # Repeated edits of one region (a slider) keep the window: then its
+        # mask, layout and plans stand.
+        if relaid or self._window_key != (window, self._mask_version):
+            mask = self._mask[Y0:Y1, X0:X1].copy()
+            mask[0] |= Y0 > 0
+            mask[-1] |= Y1 < H
+            mask[:, 0] |= X0 > 0
+            mask[:, -1] |= X1 < W
+            ws.set_mask(mask, None)
+            self._window_key = (window, self._mask_version)
         for top in (0, 1):                               # while the device corrects
             for parity in (0, 1):
                 ws._iteration_plan(top, parity)
         q = self.ctx.queue
         a, b = self.levels[0], ws.levels[0]
-        self.ctx.fill(state[:NCH * b.plane], 0)          # the padding of the new layout
+        if relaid:
+            self.ctx.fill(state[:NCH * b.plane], 0)      # the padding of the new layout
         main = dict(origin=((a.vw + X0) * 4, Y0 + PAD_ROWS, 0), pitches=(a.P * 4, a.plane * 4))
         win = dict(origin=(b.vw * 4, PAD_ROWS, 0), pitches=(b.P * 4, b.plane * 4))
         region = (shape[1] * 4, shape[0], NCH)

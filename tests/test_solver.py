@@ -101,16 +101,24 @@ def test_warm_start_in_place_on_device(system512, solver512):
     assert cold.state is state
 
 
+def solved_state_and_local_edit(system, solver, rows, cols, amount):
+    """A device state solving ``system``, and its f with ``amount`` added on a box."""
+    mask, values, f, _ = system
+    state = solver.new_state()
+    solver.solve(f, out=state)
+    f2 = f.copy()
+    f2[rows, cols] += amount
+    f2[mask] = 0
+    return state, f2
+
+
 def test_warm_start_without_merge_after_an_f_edit(system512, solver512):
     """A state solved with the current Dirichlet values needs no merge: after
     an edit of f the in-place warm start with merge=False still converges to
     the exact solve of the new f."""
-    mask, values, f, _ = system512
-    state = solver512.new_state()
-    solver512.solve(f, out=state)
-    f2 = f.copy()
-    f2[200:260, 100:180] += 5e-3
-    f2[mask] = 0
+    mask, values, _, _ = system512
+    state, f2 = solved_state_and_local_edit(system512, solver512, slice(200, 260),
+                                            slice(100, 180), 5e-3)
     res = solver512.solve(f2, x0=state, out=state, merge=False)
     assert np.abs(res.u - reference_solve(mask, values, f2)).max() <= TARGET
 
@@ -342,12 +350,9 @@ def test_warm_correction_runs_its_fixed_iterations(system512, solver512):
 def test_window_solve_after_a_local_change_of_f(system512, solver512):
     """changed=box: a window around the box is solved first, then the whole
     grid; the result is the exact solve of the new f all the same."""
-    mask, values, f, _ = system512
-    state = solver512.new_state()
-    solver512.solve(f, out=state)
-    f2 = f.copy()
-    f2[300:360, 200:300] += 4e-3
-    f2[mask] = 0
+    mask, values, _, _ = system512
+    state, f2 = solved_state_and_local_edit(system512, solver512, slice(300, 360),
+                                            slice(200, 300), 4e-3)
     res = solver512.solve(f2, x0=state, out=state, merge=False, changed=(300, 360, 200, 300))
     y0, y1, x0, x1 = res.window
     assert y0 <= 300 - 64 and y1 >= 360 + 64 and x0 <= 200 - 64 and x1 >= 300 + 64

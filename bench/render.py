@@ -286,7 +286,6 @@ def bench_pvg(pvg, label, args, ctx):
     row["footprint_bytes"] = device_footprint(solver)
     row["profile"] = profile_solve(ctx, mask, values, f, args.repeats)
     row["profile_pullpush"] = profile_solve(ctx, mask, values, f, args.repeats, "pullpush")
-    row["minima_s"] = dict(MINIMA)
 
     if args.peers:
         A, b, free_index = build_system(mask, values, f)

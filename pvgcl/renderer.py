@@ -142,7 +142,7 @@ class Renderer:
         # top and middle levels: they are independent, numpy and OpenCV
         # release the GIL, and the device is idle until both are uploaded.
         mask_changed = grid.base_version != vb
-        base_job = _BASE_WORKER.submit(_timed, _base_level, pvg, scale) if mask_changed else None
+        base_job = _BASE_WORKER.submit(_timed, rasterize_base, pvg, scale) if mask_changed else None
 
         top = self._tops.get(key)
         if top is None or top[0] != vt:
@@ -194,22 +194,22 @@ class Renderer:
         # Dirichlet values: the curves' colours plus the rendered top-level
         # fields' offsets on the curve pixels (see pvgcl.rasterize).
         if base_job is not None:
-            (grid.mask, grid.values, grid.index), times["base"] = base_job.result()
+            (grid.mask, grid.values), times["base"] = base_job.result()
             grid.base_version = vb
             rasterized.append("base")
         values_key = (vb, None if offsets is None else (vt, kinds))
         if mask_changed or grid.values_key != values_key:
-            # the values of the mask pixels alone (what the solver keeps)
-            values = grid.values.reshape(-1, 3)[grid.index]
-            if offsets is not None:
-                values += offsets.reshape(-1, 3)[grid.index]
             t = time.perf_counter()
             if mask_changed:
-                solver.set_mask(grid.mask, values)
-                uploaded += ["mask", "values"]
-            else:
-                solver.set_values(values)
-                uploaded.append("values")
+                solver.set_mask(grid.mask, None)
+                uploaded.append("mask")
+            # the values of the mask pixels alone (what the solver keeps)
+            index = solver.mask_index
+            values = grid.values.reshape(-1, 3)[index]
+            if offsets is not None:
+                values += offsets.reshape(-1, 3)[index]
+            solver.set_values(values)
+            uploaded.append("values")
             times["upload"] += time.perf_counter() - t
             grid.values_key = values_key
 
@@ -254,12 +254,6 @@ class Renderer:
 
 #: One worker: rasterizes the base level while the caller does the others.
 _BASE_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pvgcl-base")
-
-
-def _base_level(pvg, scale):
-    """The base level's mask and values, and the mask's row-major pixel indices."""
-    mask, values = rasterize_base(pvg, scale)
-    return mask, values, np.flatnonzero(mask)
 
 
 def _timed(fn, *args):

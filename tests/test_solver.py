@@ -265,6 +265,19 @@ def test_input_errors():
         s.set_values(np.zeros((7, 3), np.float32))
     with pytest.raises(InputError, match="values contains NaN"):
         s.set_values(np.full((8, 3), np.inf, np.float32))
+    off_mask_nan = np.zeros((8, 8, 3), np.float32)
+    off_mask_nan[0, 5] = np.nan                                # an image is checked whole
+    with pytest.raises(InputError, match="values contains NaN"):
+        s.set_values(off_mask_nan)
+
+
+def test_bad_values_leave_the_mask_as_it_was():
+    mask, values, f = curve_system((40, 48), seed=2)
+    s = MultigridSolver(None, mask.shape)
+    s.set_mask(mask, values)
+    with pytest.raises(InputError, match=r"values must have shape \(40, 48, 3\)"):
+        s.set_mask(np.zeros(mask.shape, bool), values[mask][:-1])
+    assert np.abs(s.solve(f).u - reference_solve(mask, values, f)).max() <= TARGET
 
 
 def test_values_of_the_mask_pixels_alone_are_the_same_problem():

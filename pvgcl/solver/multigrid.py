@@ -418,25 +418,23 @@ class MultigridSolver:
             mask pixels in row-major order (``values_image[mask]``); None:
             none, for guesses that carry them (``solve(merge=False)``).
         """
-        mask = np.asarray(mask)
-        keep_values = values is None
-        if keep_values:
-            values = np.zeros((0, NCH), np.float32)
-        compact = np.ndim(values) == 2
-        mask, full, _ = check_inputs(mask, None if compact else values)
+        mask = check_inputs(mask, None)[0]
         if mask.shape != self.shape:
             raise InputError(f"mask has shape {mask.shape}, solver was built for {self.shape}")
         index = np.flatnonzero(mask).astype(np.int32)
-        self.pinned = len(index) == 0
-        if self.pinned:
+        pinned = len(index) == 0
+        if pinned:
             mask, _, _ = pin_islands(mask, np.zeros(mask.shape + (NCH,), np.float32))
             index = np.zeros(1, np.int32)
+        # validated before anything is uploaded: a bad input changes nothing
+        compact = None if values is None else self._mask_pixel_values(values, index, pinned)
+        self.pinned = pinned
         q = self.ctx.queue
         # Coarse masks and the sd planes are built on the device from the
         # 1-byte mask (host numpy took ~50 ms at 1024²).
         # Uploads do not wait for the queue (the device may still be busy):
         # the host arrays are the solver's own copies, kept until replaced.
-        self._mask = mask = mask.copy()
+        self._mask = mask = mask if pinned else mask.copy()
         self._mask_version += 1
         self.levels[0].dm[:mask.size].set(mask.view(np.uint8).ravel(), queue=q, async_=True)
         for l, lv in enumerate(self.levels):
@@ -451,9 +449,16 @@ class MultigridSolver:
             self.values = self.ctx.empty(len(index) * NCH, np.float32)
         self.dirichlet_index[:len(index)].set(index, queue=q, async_=True)
         self.n_free = mask.size - len(index)
-        if not keep_values:
-            self.set_values(values if compact else full.reshape(-1, NCH)[index]
-                            if not self.pinned else np.zeros((1, NCH), np.float32))
+        if compact is not None:
+            self._upload_values(compact)
+
+    @property
+    def mask_index(self):
+        """Row-major indices of the mask pixels set (int32): the order of the
+        (n, 3) values :meth:`set_values` takes."""
+        if self.n_free is None:
+            raise InputError("set_mask must be called first")
+        return self._index_host
 
     def set_values(self, values):
         """Upload new Dirichlet values for the mask already set (no mask rebuild).
@@ -465,19 +470,29 @@ class MultigridSolver:
         """
         if self.n_free is None:
             raise InputError("set_mask must be called before set_values")
-        n = len(self._index_host)
+        self._upload_values(self._mask_pixel_values(values, self._index_host, self.pinned))
+
+    def _mask_pixel_values(self, values, index, pinned):
+        """The validated values of the mask pixels ``index``, a new flat
+        float32 array, from an (H, W, 3) image (checked whole) or an (n, 3)
+        array; the pinned pixel of an empty mask takes ISLAND_PIN_VALUE."""
         values = np.asarray(values, dtype=np.float32)
-        if values.shape == self.shape + (NCH,):
-            values = values.reshape(-1, NCH)[self._index_host]
-        elif values.shape != (n, NCH) and not (self.pinned and values.shape == (0, NCH)):
+        n = len(index)
+        image = values.shape == self.shape + (NCH,)
+        if not image and values.shape != (n, NCH) and not (pinned and values.shape == (0, NCH)):
             raise InputError(f"values must have shape {self.shape + (NCH,)} or ({n}, 3) "
                              f"(one per mask pixel), got {values.shape}")
         if not np.all(np.isfinite(values)):
             raise InputError("values contains NaN or infinite values")
-        if self.pinned:
-            values = np.full((1, NCH), ISLAND_PIN_VALUE, np.float32)
-        self._values_host = np.array(values, np.float32).ravel()     # own copy (async upload)
-        self.values[:n * NCH].set(self._values_host, queue=self.ctx.queue, async_=True)
+        if pinned:
+            return np.full(NCH, ISLAND_PIN_VALUE, np.float32)
+        return (values.reshape(-1, NCH)[index] if image else np.array(values)).ravel()
+
+    def _upload_values(self, compact):
+        """Upload the mask pixels' values without waiting (kept as the
+        solver's own until replaced)."""
+        self._values_host = compact
+        self.values[:compact.size].set(compact, queue=self.ctx.queue, async_=True)
 
     # ----------------------------------------------------------------- solve
     def _launch(self, name, grid, local, *args):

@@ -115,16 +115,19 @@ def _select(spec):
 def kernel_source(name: str) -> str:
     """The text of ``kernels/<name>.cl`` (installed or in a source checkout)."""
     filename = f"{name}.cl"
+    # A source checkout's own kernels come first, so that an editable install
+    # (or PYTHONPATH pointing at another checkout) never pairs this package's
+    # host code with another tree's kernels.
+    path = Path(__file__).resolve().parent.parent / "kernels" / filename
+    if path.is_file():
+        return path.read_text()
     try:
         path = resources.files("pvgcl.kernels") / filename
         if path.is_file():
             return path.read_text()
     except ModuleNotFoundError:
         pass
-    path = Path(__file__).resolve().parent.parent / "kernels" / filename
-    if not path.is_file():
-        raise DeviceError(f"kernel source {filename} not found (broken installation)")
-    return path.read_text()
+    raise DeviceError(f"kernel source {filename} not found (broken installation)")
 
 
 @dataclass(eq=False)

@@ -1,0 +1,5 @@
+"""Edits that span primitives: semantic colour transfer, recolouring, geometry.
+
+Each edit takes a :class:`~pvgcl.model.HierarchicalPVG` and returns a new one;
+the input is left untouched.
+"""

@@ -323,19 +323,34 @@ def _pixel_slots(index: np.ndarray, size: int):
     return hit, pixels, label[index].astype(np.intp)   # what bincount takes
 
 
-def rasterize_base(pvg, scale: float = 1.0):
+#: Bits of :func:`rasterize_base`'s ``sides``: which side's chain claims a curve pixel.
+LEFT_SIDE, RIGHT_SIDE = 1, 2
+
+
+def rasterize_base(pvg, scale: float = 1.0, sides: bool = False):
     """Dirichlet mask and values of the diffusion curves.
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+    scale : float
+    sides : bool
+        Also return which side claims each curve pixel.
 
     Returns
     -------
     mask : (H, W) bool
     values : (H, W, 3) float32
+    sides : (H, W) uint8, only with ``sides=True``
+        :data:`LEFT_SIDE` | :data:`RIGHT_SIDE` bits of the chains that claim
+        the pixel (both bits where the two sides' chains meet), 0 off the mask.
     """
     h, w = scaled_shape(pvg, scale)
     polylines = _all_side_polylines(pvg.curves, scale)
     values = np.zeros((h, w, 3), dtype=np.float32)
     if polylines is None:
-        return np.zeros((h, w), dtype=bool), values
+        mask = np.zeros((h, w), dtype=bool)
+        return (mask, values, np.zeros((h, w), np.uint8)) if sides else (mask, values)
     pts, colors, lengths = polylines
     a, b, t = _sample_polylines(pts, lengths)
     s = 1 - t
@@ -363,7 +378,16 @@ def rasterize_base(pvg, scale: float = 1.0):
                   out=mean[:, ch], casting="same_kind")
     on = len(pixels) - int(hit[n_pix])             # the extra pixel sorts last
     _as_pixels(values)[pixels[:on]] = _as_pixels(mean[:on])
-    return hit[:n_pix].reshape(h, w), values
+    mask = hit[:n_pix].reshape(h, w)
+    if not sides:
+        return mask, values
+    # polylines alternate left, right curve by curve (see _all_side_polylines)
+    right = (np.repeat(np.arange(len(lengths)), lengths)[a] & 1).astype(np.float64)
+    n_right = np.bincount(slot, weights=right, minlength=len(pixels))
+    bits = np.where(n_right > 0, RIGHT_SIDE, 0) | np.where(n_right < count, LEFT_SIDE, 0)
+    side_map = np.zeros(n_pix, np.uint8)
+    side_map[pixels[:on]] = bits[:on]
+    return mask, values, side_map.reshape(h, w)
 
 
 def _as_pixels(a: np.ndarray) -> np.ndarray:
@@ -629,9 +653,10 @@ def _compensation_weight(pvg, kinds) -> float:
 def top_laplacian(pvg, kinds, scale: float = 1.0) -> np.ndarray:
     """The top-level part of ``f``: ``Σ coefficient·field`` of the rendered fields.
 
-    At ``scale ≠ 1`` each field is resampled bilinearly and divided by
-    ``scale²``: the 5-point Laplacian of a function sampled ``s`` times more
-    densely is ``1/s²`` as large per pixel.
+    At ``scale ≠ 1`` each field is regenerated on the render grid from its
+    potential (:mod:`pvgcl.regrid`): the potential is resized (Lanczos with
+    back-projection when enlarging, area averaging when reducing) and its
+    5-point Laplacian taken on the render grid.
 
     Returns
     -------
@@ -639,13 +664,15 @@ def top_laplacian(pvg, kinds, scale: float = 1.0) -> np.ndarray:
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     h, w = scaled_shape(pvg, scale)
-    terms = []
-    for field in _rendered_fields(pvg, kinds):
-        lap = field.laplacian
-        if (h, w) != lap.shape[:2]:
-            lap = cv2.resize(lap, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(
-                (pvg.width / w) * (pvg.height / h))
-        terms.append((np.float32(field.coefficient), lap))
+    fields = list(_rendered_fields(pvg, kinds))
+    if (h, w) != pvg.shape and fields:
+        from .regrid import Resize, field_sources, regrid_laplacian
+        sources = field_sources(pvg, [f.name for f in fields])
+        grid = Resize((h, w))
+        terms = [(np.float32(f.coefficient), regrid_laplacian(sources[f.name], grid))
+                 for f in fields]
+    else:
+        terms = [(np.float32(f.coefficient), f.laplacian) for f in fields]
     return _sum_of_products(terms, (h, w, 3), from_zero=True)
 
 
@@ -690,11 +717,14 @@ def _rendered_fields(pvg, kinds):
             yield field
 
 
-def top_boundary(pvg, kinds, scale: float = 1.0):
+def top_boundary(pvg, kinds, scale: float = 1.0, base=None):
     """The top level's colour offsets on curve pixels, ``Σ coefficient·boundary``.
 
-    Resampled bilinearly at ``scale ≠ 1`` (they are colours, not
-    Laplacians).  Returns ``None`` when no rendered field has a boundary.
+    At ``scale ≠ 1`` they are regenerated for the curve pixels of the render
+    grid (:func:`pvgcl.regrid.regrid_boundary`), which needs that grid's
+    base level: ``base`` is :func:`rasterize_base`'s ``(mask, values,
+    sides)`` at ``scale`` (computed when not given).  Returns ``None`` when
+    no rendered field has a boundary.
 
     Returns
     -------
@@ -702,15 +732,20 @@ def top_boundary(pvg, kinds, scale: float = 1.0):
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     h, w = scaled_shape(pvg, scale)
-    terms = []
-    for field in _rendered_fields(pvg, kinds):
-        if field.boundary is None:
-            continue
-        b = field.boundary
-        if (h, w) != b.shape[:2]:
-            b = cv2.resize(b, (w, h), interpolation=cv2.INTER_LINEAR)
-        terms.append((np.float32(field.coefficient), b))
-    return _sum_of_products(terms, (h, w, 3), from_zero=False) if terms else None
+    fields = [f for f in _rendered_fields(pvg, kinds) if f.boundary is not None]
+    if not fields:
+        return None
+    if (h, w) == pvg.shape:
+        terms = [(np.float32(f.coefficient), f.boundary) for f in fields]
+    else:
+        from .regrid import Resize, field_sources, regrid_boundary
+        if base is None:
+            base = rasterize_base(pvg, scale, sides=True)
+        sources = field_sources(pvg, [f.name for f in fields])
+        grid = Resize((h, w))
+        terms = [(np.float32(f.coefficient), regrid_boundary(sources[f.name], grid, *base))
+                 for f in fields]
+    return _sum_of_products(terms, (h, w, 3), from_zero=False)
 
 
 def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
@@ -730,8 +765,9 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
         the render grid ``(round(height·scale), round(width·scale))``.
     """
     kinds = parse_levels(levels)
-    mask, values = rasterize_base(pvg, scale)
-    offsets = top_boundary(pvg, kinds, scale)
+    base = rasterize_base(pvg, scale, sides=scaled_shape(pvg, scale) != pvg.shape)
+    mask, values = base[:2]
+    offsets = top_boundary(pvg, kinds, scale, base=base if len(base) == 3 else None)
     if offsets is not None:
         add_on_mask(values, offsets, mask)
     f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale)

@@ -145,9 +145,11 @@ class Renderer:
         base_job = _BASE_WORKER.submit(_timed, rasterize_base, pvg, scale) if mask_changed else None
 
         top = self._tops.get(key)
-        if top is None or top[0] != vt:
+        # off the PVG's own grid the offsets are made for the render's curve pixels
+        top_key = vt if shape == pvg.shape else (vt, vb)
+        if top is None or top[0] != top_key:
             t = time.perf_counter()
-            top = self._tops[key] = (vt, top_laplacian(pvg, kinds, scale),
+            top = self._tops[key] = (top_key, top_laplacian(pvg, kinds, scale),
                                      top_boundary(pvg, kinds, scale))
             times["top"] = time.perf_counter() - t
             rasterized.append("top")

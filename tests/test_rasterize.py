@@ -104,7 +104,7 @@ def test_scale_keeps_the_integral_laplacian_and_scales_fields():
     field = np.full((40, 40, 3), 0.01, np.float32)
     pvg.set_field("residual", field)
     f2 = top_laplacian(pvg, parse_levels("top"), scale=2.0)
-    assert f2.shape == (80, 80, 3) and np.allclose(f2, 0.0025)
+    assert f2.shape == (80, 80, 3) and np.allclose(f2, 0.0025, rtol=1e-4)
 
 
 def residual_pvg():

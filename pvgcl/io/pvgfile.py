@@ -64,7 +64,7 @@ _FIELD_DTYPES = (np.dtype("<i2"), np.dtype("<i4"))
 
 
 # ------------------------------------------------------------------ fields
-def field_potential(f: np.ndarray):
+def field_potential(f: np.ndarray, dtype=np.float64):
     """Potential ``φ`` and mean ``m`` with ``Δφ = f − m`` (Neumann 5-point Δ).
 
     The Neumann 5-point Laplacian is diagonalised by the type-II DCT, with
@@ -74,21 +74,24 @@ def field_potential(f: np.ndarray):
     Parameters
     ----------
     f : (H, W, 3) array
+    dtype : float64 (the file format's exact potential) or float32 (twice as
+        fast, for resampling the field on another grid)
 
     Returns
     -------
-    phi : (H, W, 3) float64
+    phi : (H, W, 3) ``dtype``
     mean : (3,) float64
     """
-    f = np.asarray(f, dtype=np.float64)
+    f = np.asarray(f, dtype=dtype)
     h, w = f.shape[:2]
     mean = f.mean(axis=(0, 1))
     lam = (2 * np.cos(np.pi * np.arange(h) / h) - 2)[:, None] + \
           (2 * np.cos(np.pi * np.arange(w) / w) - 2)[None, :]
     lam[0, 0] = 1.0  # the constant mode carries no potential
-    spectrum = fft.dctn(f - mean, type=2, axes=(0, 1), norm="ortho") / lam[..., None]
+    spectrum = fft.dctn(f - mean.astype(dtype), type=2, axes=(0, 1), norm="ortho")
+    spectrum /= lam[..., None].astype(dtype)
     spectrum[0, 0] = 0.0
-    return fft.idctn(spectrum, type=2, axes=(0, 1), norm="ortho"), mean
+    return fft.idctn(spectrum, type=2, axes=(0, 1), norm="ortho"), mean.astype(np.float64)
 
 
 def quantize(values: np.ndarray, step: float) -> np.ndarray:

@@ -1,6 +1,4 @@
 """The vectorization pipeline: top fields, composition, inputs, end to end, CLI."""
-import importlib.util
-
 import cv2
 import numpy as np
 import pytest
@@ -16,11 +14,6 @@ EXACT = 0.5 / 255
 #: Issue #3: base + top vs the input, mean FLIP.
 MAX_BASE_TOP_FLIP = 0.003
 MAX_DC_RATIO = 0.05
-
-_FULL_PIPELINE = all(importlib.util.find_spec(f"pvgcl.vectorization.{m}") is not None
-                     for m in ("curves", "parsing", "dcmask", "edges"))
-needs_pipeline = pytest.mark.skipif(not _FULL_PIPELINE,
-                                    reason="the curve stages (curves.py, parsing.py) are not in this checkout yet")
 
 
 def _solve(pvg, levels):
@@ -122,7 +115,6 @@ def astronaut():
     return cv2.resize(data.astronaut(), (256, 256), interpolation=cv2.INTER_AREA)
 
 
-@needs_pipeline
 def test_end_to_end_astronaut(astronaut):
     pytest.importorskip("flip_evaluator")
     stages = []
@@ -152,7 +144,6 @@ def test_end_to_end_astronaut(astronaut):
     assert set(top) == {"fine", "residual"}
 
 
-@needs_pipeline
 def test_end_to_end_astronaut_flip(astronaut):
     pytest.importorskip("flip_evaluator")
     pvg, inter = vectorize(astronaut, return_intermediates=True)
@@ -179,7 +170,6 @@ def _tiny_edge_model(path, side=64):
     return path
 
 
-@needs_pipeline
 def test_edge_model_path(tmp_path, astronaut):
     pytest.importorskip("onnx")
     model = _tiny_edge_model(tmp_path / "edges.onnx")
@@ -200,7 +190,6 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
     assert code != 0 and ".pvg" in capsys.readouterr().err
 
 
-@needs_pipeline
 def test_cli_vectorize_with_previews(tmp_path, astronaut, capsys):
     pytest.importorskip("pvgcl.renderer")
     from pvgcl import load

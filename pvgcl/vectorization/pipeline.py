@@ -47,8 +47,13 @@ import numpy as np
 
 from ..device import get_context
 from ..errors import InputError
+from ..illumination import highlights_and_shadows
+from ..io.images import read_image, read_label_map
 from ..model import HierarchicalPVG
+from ..rasterize import rasterize_base
+from . import compensate, curves, dcmask, edges, retouch
 from .fields import top_fields
+from .parsing import coarse_parse
 from .regions import add_regions, extract_regions
 
 #: The stages in the order they run.
@@ -56,12 +61,6 @@ STAGES = ("read", "parsing", "skin", "illumination", "retouch", "compensate", "e
           "dc_mask", "curves", "rasterize", "regions", "fields")
 #: A soft skin mask above this is skin for the region support.
 SKIN_THRESHOLD = 0.5
-
-
-def _preprocessing():
-    """The retouch and compensation stages (the one place that imports them)."""
-    from . import compensate, retouch
-    return retouch, compensate
 
 
 class _DeviceLevel(Mapping):
@@ -115,6 +114,7 @@ class Intermediates:
     values : (H, W, 3)         their colours
     fields : TopFields         the top-level fields (Laplacians and curve-pixel offsets)
     timings : dict             seconds per stage
+    pvg : HierarchicalPVG      the PVG the stages fill in
     """
 
     image: np.ndarray = None
@@ -133,6 +133,7 @@ class Intermediates:
     values: np.ndarray = None
     fields: object = None
     timings: dict = field(default_factory=dict)
+    pvg: HierarchicalPVG = None
 
 
 class Vectorizer:
@@ -179,9 +180,9 @@ class Vectorizer:
         self.buffers: dict = {}
 
     # ------------------------------------------------------------------
-    def _stage(self, name, fn, *args, **kwargs):
+    def _stage(self, name, fn, *args):
         start = time.perf_counter()
-        result = fn(*args, **kwargs)
+        result = fn(*args)
         self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - start
         if self.progress is not None:
             self.progress(name, (STAGES.index(name) + 1) / len(STAGES))
@@ -219,111 +220,110 @@ class Vectorizer:
             For an unusable image, retouch or label map (the message names
             which and why).
         """
-        from ..io.images import read_image, read_label_map
-
-        ctx = self.ctx
         self.timings = {}
         self.buffers = {}
-        inter = Intermediates()
         t0 = time.perf_counter()
-
-        def read_inputs():
-            img = read_image(image)
-            ret = None
-            if retouched is not None:
-                ret = read_image(retouched)
-                if ret.shape != img.shape:
-                    raise InputError(f"the retouched image is {ret.shape[1]}×{ret.shape[0]}, "
-                                     f"the portrait {img.shape[1]}×{img.shape[0]}; they must match")
-            lab = None if parsing is None else read_label_map(parsing, img.shape[:2])
-            return img, ret, lab
-
-        img, ret, labels = self._stage("read", read_inputs)
-        inter.image = img
-        # The later stages load only once the inputs are known to be good.
-        from ..illumination import highlights_and_shadows
-        from . import curves as curves_mod
-        from . import dcmask, edges as edges_mod
-        retouch, compensate = _preprocessing()
-        if labels is None:
-            from .parsing import coarse_parse
-            labels = self._stage("parsing", coarse_parse, img)
-        else:
-            self.timings["parsing"] = 0.0
-        inter.labels = labels = np.asarray(labels)
-        inter.skin = skin = self._stage("skin", retouch.skin_mask, img, labels)
-
-        inter.highlight, inter.shadow = self._stage("illumination", highlights_and_shadows,
-                                                    img, ctx)
-        if ret is None:
-            ret = self._stage("retouch", retouch.auto_retouch, img, skin_mask=skin, ctx=ctx,
-                              highlight=inter.highlight)
-        else:
-            self.timings["retouch"] = 0.0
-        inter.retouched = ret
-        # The retouch only acts on the skin, so only there were highlights
-        # removed to be put back; elsewhere I_h responds to eyes, teeth and
-        # background, and adding it would brighten them (I_r = I there).
-        inter.image_rh, inter.eps = self._stage("compensate", compensate.highlight_compensated,
-                                                img, ret, inter.highlight * np.asarray(skin))
-        inter.edges = self._stage("edges", edges_mod.probability_edges, inter.image_rh, ctx=ctx)
-        inter.dc_mask = self._stage("dc_mask", dcmask.dc_mask, inter.image_rh, inter.highlight,
-                                    inter.shadow, parsing=labels, edge_model=self.edge_model,
-                                    ctx=ctx)
-
-        height, width = img.shape[:2]
-        pvg = HierarchicalPVG(width=width, height=height)
-
-        def curves():
-            specs = curves_mod.extract_curves(inter.image_rh, inter.edges, inter.dc_mask, labels)
-            if not specs:  # a featureless image: a PVG needs at least one curve
-                specs = [curves_mod.anchor_curve(inter.image_rh)]
-            curves_mod.add_curves(pvg, specs)
-            return specs
-
-        inter.curve_specs = self._stage("curves", curves)
-
-        def rasterize():
-            from ..rasterize import rasterize_base
-            mask, values = rasterize_base(pvg)
-            self.buffers["base"] = _DeviceLevel(ctx, {
-                "mask": lambda: mask.astype(np.uint8),
-                "values": lambda: np.moveaxis(values, 2, 0),
-            })
-            return mask, values
-
-        inter.dirichlet, inter.values = self._stage("rasterize", rasterize)
-
-        def regions():
-            specs = extract_regions(inter.highlight, inter.shadow, img,
-                                    support=np.asarray(skin) > SKIN_THRESHOLD, labels=labels,
-                                    ctx=ctx)
-            add_regions(pvg, specs)
-            return specs
-
-        inter.region_specs = self._stage("regions", regions)
-
-        def fields():
-            top = top_fields(img, inter.image_rh, inter.dirichlet, inter.values, ctx)
-            top.add_to(pvg)
-            self.buffers["top"] = _DeviceLevel(ctx, {
-                "fine": lambda: np.moveaxis(top.fine, 2, 0),
-                "residual": lambda: np.moveaxis(top.residual, 2, 0),
-            })
-            return top
-
-        inter.fields = self._stage("fields", fields)
+        inter = self._stage("read", _read_inputs, image, retouched, parsing)
+        given = {"parsing": parsing is not None, "retouch": retouched is not None}
+        steps = (("parsing", self._parsing), ("skin", self._skin),
+                 ("illumination", self._illumination), ("retouch", self._retouch),
+                 ("compensate", self._compensate), ("edges", self._edges),
+                 ("dc_mask", self._dc_mask), ("curves", self._curves),
+                 ("rasterize", self._rasterize), ("regions", self._regions),
+                 ("fields", self._fields))
+        for name, step in steps:
+            if given.get(name):     # the caller supplied this stage's result
+                self.timings[name] = 0.0
+            else:
+                self._stage(name, step, inter)
         self.timings["total"] = time.perf_counter() - t0
         inter.timings = dict(self.timings)
+        pvg = inter.pvg
         pvg.metadata["vectorizer"] = {
             "eps": float(inter.eps),
             "dc_pixel_ratio": float(inter.dirichlet.mean()),
             "retouched": "given" if retouched is not None else "auto",
             "parsing": "given" if parsing is not None else "coarse",
             "edge_model": self.edge_model is not None,
-            "device": ctx.name,
+            "device": self.ctx.name,
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
         }
         if not return_intermediates:
             return pvg
         return pvg, inter
+
+    # ------------------------------------------------------------ stages
+    def _parsing(self, inter):
+        inter.labels = coarse_parse(inter.image)
+
+    def _skin(self, inter):
+        inter.skin = retouch.skin_mask(inter.image, inter.labels)
+
+    def _illumination(self, inter):
+        inter.highlight, inter.shadow = highlights_and_shadows(inter.image)
+
+    def _retouch(self, inter):
+        inter.retouched = retouch.auto_retouch(inter.image, skin_mask=inter.skin, ctx=self.ctx,
+                                               highlight=inter.highlight)
+
+    def _compensate(self, inter):
+        # The retouch only acts on the skin, so only there were highlights
+        # removed to be put back; elsewhere I_h responds to eyes, teeth and
+        # background, and adding it would brighten them (I_r = I there).
+        inter.image_rh, inter.eps = compensate.highlight_compensated(
+            inter.image, inter.retouched, inter.highlight * np.asarray(inter.skin))
+
+    def _edges(self, inter):
+        inter.edges = edges.probability_edges(inter.image_rh, ctx=self.ctx)
+
+    def _dc_mask(self, inter):
+        inter.dc_mask = dcmask.dc_mask(inter.image_rh, inter.highlight, inter.shadow,
+                                       parsing=inter.labels, edge_model=self.edge_model,
+                                       ctx=self.ctx)
+
+    def _curves(self, inter):
+        specs = curves.extract_curves(inter.image_rh, inter.edges, inter.dc_mask, inter.labels)
+        if not specs:  # a featureless image: a PVG needs at least one curve
+            specs = [curves.anchor_curve(inter.image_rh)]
+        curves.add_curves(inter.pvg, specs)
+        inter.curve_specs = specs
+
+    def _rasterize(self, inter):
+        mask, values = rasterize_base(inter.pvg)
+        self.buffers["base"] = _DeviceLevel(self.ctx, {
+            "mask": lambda: mask.astype(np.uint8),
+            "values": lambda: np.moveaxis(values, 2, 0),
+        })
+        inter.dirichlet, inter.values = mask, values
+
+    def _regions(self, inter):
+        specs = extract_regions(inter.highlight, inter.shadow, inter.image,
+                                support=np.asarray(inter.skin) > SKIN_THRESHOLD,
+                                labels=inter.labels, ctx=self.ctx)
+        add_regions(inter.pvg, specs)
+        inter.region_specs = specs
+
+    def _fields(self, inter):
+        top = top_fields(inter.image, inter.image_rh, inter.dirichlet, inter.values, self.ctx)
+        top.add_to(inter.pvg)
+        self.buffers["top"] = _DeviceLevel(self.ctx, {
+            "fine": lambda: np.moveaxis(top.fine, 2, 0),
+            "residual": lambda: np.moveaxis(top.residual, 2, 0),
+        })
+        inter.fields = top
+
+
+def _read_inputs(image, retouched, parsing) -> Intermediates:
+    """The validated inputs: the portrait, the given retouch and label map
+    (None when not given) and an empty PVG of the portrait's size."""
+    img = read_image(image)
+    ret = None
+    if retouched is not None:
+        ret = read_image(retouched)
+        if ret.shape != img.shape:
+            raise InputError(f"the retouched image is {ret.shape[1]}×{ret.shape[0]}, "
+                             f"the portrait {img.shape[1]}×{img.shape[0]}; they must match")
+    labels = None if parsing is None else np.asarray(read_label_map(parsing, img.shape[:2]))
+    height, width = img.shape[:2]
+    return Intermediates(image=img, retouched=ret, labels=labels,
+                         pvg=HierarchicalPVG(width=width, height=height))

@@ -666,10 +666,10 @@ def top_laplacian(pvg, kinds, scale: float = 1.0) -> np.ndarray:
     h, w = scaled_shape(pvg, scale)
     fields = list(_rendered_fields(pvg, kinds))
     if (h, w) != pvg.shape and fields:
-        from .regrid import Resize, field_sources, regrid_laplacian
+        from .regrid import Resize, field_sources, regrid_field
         sources = field_sources(pvg, [f.name for f in fields])
         grid = Resize((h, w))
-        terms = [(np.float32(f.coefficient), regrid_laplacian(sources[f.name], grid))
+        terms = [(np.float32(f.coefficient), regrid_field(sources[f.name], grid)[0])
                  for f in fields]
     else:
         terms = [(np.float32(f.coefficient), f.laplacian) for f in fields]
@@ -721,7 +721,7 @@ def top_boundary(pvg, kinds, scale: float = 1.0, base=None):
     """The top level's colour offsets on curve pixels, ``Σ coefficient·boundary``.
 
     At ``scale ≠ 1`` they are regenerated for the curve pixels of the render
-    grid (:func:`pvgcl.regrid.regrid_boundary`), which needs that grid's
+    grid (:func:`pvgcl.regrid.regrid_field`), which needs that grid's
     base level: ``base`` is :func:`rasterize_base`'s ``(mask, values,
     sides)`` at ``scale`` (computed when not given).  Returns ``None`` when
     no rendered field has a boundary.
@@ -738,13 +738,13 @@ def top_boundary(pvg, kinds, scale: float = 1.0, base=None):
     if (h, w) == pvg.shape:
         terms = [(np.float32(f.coefficient), f.boundary) for f in fields]
     else:
-        from .regrid import Resize, field_sources, regrid_boundary
+        from .regrid import Resize, field_sources, regrid_field
         if base is None:
             base = rasterize_base(pvg, scale, sides=True)
         sources = field_sources(pvg, [f.name for f in fields])
         grid = Resize((h, w))
-        terms = [(np.float32(f.coefficient), regrid_boundary(sources[f.name], grid, *base))
-                 for f in fields]
+        terms = [(np.float32(f.coefficient),
+                  regrid_field(sources[f.name], grid, base, laplacian=False)[1]) for f in fields]
     return _sum_of_products(terms, (h, w, 3), from_zero=False)
 
 

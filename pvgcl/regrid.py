@@ -31,8 +31,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .laplacian import laplacian_numpy
 
+#: Offsets that differ from the potential (plus a constant) by less than
+#: this (colour units, 1/4 of an 8-bit level; the ``.pvg`` quantization is
+#: below 1/8000) are taken as the potential plus the constant.
+DETAIL_TOLERANCE = 1.0 / 1020.0
 #: Back-projection steps of :class:`Resize`'s enlargement (one takes the
 #: FLIP of a 2× upscale of area-downsampled portraits 10–17 % below
 #: Lanczos's; more steps change < 2 % and start to ring).
@@ -50,12 +53,15 @@ class FieldSource:
     mean : (3,) float64
         The Laplacian's mean (its constant part).
     boundary : (H, W, 3) float32 or None
-        Fine field: the offsets as they are (an image on the whole grid).
+        Fine field: the offsets as they are (an image on the whole grid),
+        unless they are ``φ + c`` (then ``offset`` is ``c``).
     offset : (3,) float32 or None
-        Residual field: ``c``, the target on the curve pixels is ``φ + c + δ``.
+        ``c``: the target on the curve pixels is ``φ + c + δ``.
     detail : tuple of two (H, W, 3) float32, or None
         Residual field: ``δ`` extended from the left and from the right
-        sides' curve pixels.
+        sides' curve pixels; None where it is below :data:`DETAIL_TOLERANCE`.
+    relative : bool
+        The offsets are relative to the curves' colours (the residual field).
     """
 
     phi: np.ndarray
@@ -63,6 +69,7 @@ class FieldSource:
     boundary: np.ndarray = None
     offset: np.ndarray = None
     detail: tuple = None
+    relative: bool = False
 
 
 class Resize:
@@ -92,10 +99,10 @@ class Resize:
             out += cv2.resize(error, (w, h), interpolation=cv2.INTER_LANCZOS4)
         return out
 
-    def linear(self, image):
-        h, w = self.shape
-        return cv2.resize(np.ascontiguousarray(image, dtype=np.float32), (w, h),
-                          interpolation=cv2.INTER_LINEAR)
+    def sample(self, image, rows, cols):
+        """Bilinear samples (N, C) of ``image`` at the new grid's pixels ``(rows, cols)``."""
+        sy, sx = (image.shape[0] / self.shape[0], image.shape[1] / self.shape[1])
+        return _bilinear(image, (cols + 0.5) * sx - 0.5, (rows + 0.5) * sy - 0.5)
 
 
 class Remap:
@@ -106,15 +113,19 @@ class Remap:
     map_x, map_y : (H, W) float32
         Source coordinates (pixels of the old grid) of every new pixel, i.e.
         the inverse of the deformation.
+    laplacian_factor : float
+        What a constant per-pixel Laplacian becomes: ``1/|det J|`` for a map
+        with Jacobian ``J`` (1 for a deformation that keeps the scale).
     """
 
-    def __init__(self, map_x, map_y):
+    def __init__(self, map_x, map_y, laplacian_factor=1.0):
         self.map_x = np.ascontiguousarray(map_x, dtype=np.float32)
         self.map_y = np.ascontiguousarray(map_y, dtype=np.float32)
         self.shape = self.map_x.shape
+        self._factor = float(laplacian_factor)
 
     def laplacian_factor(self, source_shape):
-        return 1.0
+        return self._factor
 
     def _remap(self, image, interpolation):
         return cv2.remap(np.ascontiguousarray(image, dtype=np.float32), self.map_x, self.map_y,
@@ -123,8 +134,23 @@ class Remap:
     def smooth(self, image):
         return self._remap(image, cv2.INTER_CUBIC)
 
-    def linear(self, image):
-        return self._remap(image, cv2.INTER_LINEAR)
+    def sample(self, image, rows, cols):
+        """Bilinear samples (N, C) of ``image`` at the new grid's pixels ``(rows, cols)``."""
+        return _bilinear(image, self.map_x[rows, cols], self.map_y[rows, cols])
+
+
+def _bilinear(image, x, y):
+    """Bilinear samples (N, C) of an (H, W, C) image at points, the border replicated."""
+    h, w = image.shape[:2]
+    x = np.clip(np.asarray(x, np.float64), 0, w - 1)
+    y = np.clip(np.asarray(y, np.float64), 0, h - 1)
+    x0 = np.minimum(x.astype(np.int64), w - 2) if w > 1 else np.zeros(len(x), np.int64)
+    y0 = np.minimum(y.astype(np.int64), h - 2) if h > 1 else np.zeros(len(y), np.int64)
+    tx, ty = (x - x0)[:, None], (y - y0)[:, None]
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    top = image[y0, x0] * (1 - tx) + image[y0, x1] * tx
+    bottom = image[y1, x0] * (1 - tx) + image[y1, x1] * tx
+    return (top * (1 - ty) + bottom * ty).astype(np.float32)
 
 
 _SOURCES = weakref.WeakKeyDictionary()
@@ -151,8 +177,14 @@ def field_sources(pvg, names=None) -> dict:
         phi, mean = field_potential(field.laplacian, dtype=np.float32)
         source = FieldSource(np.ascontiguousarray(phi, dtype=np.float32), mean)
         if field.boundary is not None and name == "fine":
-            source.boundary = field.boundary
+            rest = cv2.subtract(field.boundary, source.phi)
+            offset = np.median(rest[::7, ::7].reshape(-1, 3), axis=0).astype(np.float32)
+            if np.abs(rest - offset).max() < DETAIL_TOLERANCE:
+                source.offset = offset          # the offsets are the potential
+            else:
+                source.boundary = field.boundary
         elif field.boundary is not None:
+            source.relative = True
             if base is None:
                 base = rasterize_base(pvg, 1.0, sides=True)
             source.offset, source.detail = _relative_target(phi, field.boundary, *base)
@@ -170,6 +202,8 @@ def _relative_target(phi, boundary, mask, values, sides):
         return np.zeros(3, np.float32), (zero, zero)
     rest = (values + boundary - phi)[mask]
     offset = np.median(rest, axis=0).astype(np.float32)
+    if np.abs(rest - offset).max() < DETAIL_TOLERANCE:
+        return offset, None
     detail = np.zeros_like(phi)
     detail[mask] = rest - offset
     left, right = (sides & LEFT_SIDE) > 0, (sides & RIGHT_SIDE) > 0
@@ -177,40 +211,69 @@ def _relative_target(phi, boundary, mask, values, sides):
                     nearest_fill(detail, right if right.any() else mask))
 
 
-def regrid_laplacian(source: FieldSource, grid) -> np.ndarray:
-    """The field's Laplacian on the new grid: ``Δ(grid(φ)) + mean·factor``, (h, w, 3) float32."""
-    lap = laplacian_numpy(grid.smooth(source.phi))
-    factor = grid.laplacian_factor(source.phi.shape[:2])
-    lap += (source.mean * factor).astype(np.float32)
-    return lap
+def five_point_laplacian(image) -> np.ndarray:
+    """The renderer's 5-point Neumann Laplacian (:func:`pvgcl.laplacian.laplacian_numpy`)
+    by OpenCV: a replicated border pixel adds ``u − u = 0``, i.e. the outside
+    neighbour is dropped.  (H, W, 3) float32."""
+    return cv2.filter2D(np.ascontiguousarray(image, dtype=np.float32), -1, _FIVE_POINT,
+                        borderType=cv2.BORDER_REPLICATE)
 
 
-def regrid_boundary(source: FieldSource, grid, mask, values, sides):
-    """The field's curve-pixel offsets on the new grid (meaningful on ``mask``).
+_FIVE_POINT = np.array([[0, 1, 0], [1, -4, 1], [0, 1, 0]], np.float32)
+
+
+def regrid_field(source: FieldSource, grid, base=None, laplacian=True):
+    """One field on the new grid: its Laplacian and curve-pixel offsets.
 
     Parameters
     ----------
     source : FieldSource
     grid : Resize or Remap
-    mask, values, sides : the new grid's base level
-        (:func:`pvgcl.rasterize.rasterize_base` with ``sides=True``).
+    base : (mask, values, sides), optional
+        The new grid's base level (:func:`pvgcl.rasterize.rasterize_base`
+        with ``sides=True``); without it no offsets are made.
+    laplacian : bool
+        Make the Laplacian.
 
     Returns
     -------
-    (h, w, 3) float32 or None (a field without offsets)
+    laplacian : (h, w, 3) float32 or None
+        ``Δ(grid(φ)) + mean·factor``.
+    boundary : (h, w, 3) float32 or None
+        The offsets, meaningful on the new curve pixels (zero off them for
+        a residual field; the fine field's offsets cover the whole grid).
     """
+    warped = None
+    lap = boundary = None
+    if laplacian:
+        warped = grid.smooth(source.phi)
+        lap = five_point_laplacian(warped)
+        lap += (source.mean * grid.laplacian_factor(source.phi.shape[:2])).astype(np.float32)
+    if base is not None and source.boundary is not None:
+        boundary = grid.smooth(source.boundary)
+    elif base is not None and source.offset is not None:
+        if warped is None:
+            warped = grid.smooth(source.phi)
+        if source.relative:
+            boundary = _relative_boundary(source, grid, warped, *base)
+        else:
+            boundary = warped if lap is not None else warped.copy()
+            boundary += source.offset
+    return lap, boundary
+
+
+def _relative_boundary(source, grid, warped, mask, values, sides):
+    """``grid(φ) + c + δ(side) − values`` on the new curve pixels, zero elsewhere."""
     from .rasterize import LEFT_SIDE, RIGHT_SIDE
 
-    if source.boundary is not None:
-        return grid.smooth(source.boundary)
-    if source.offset is None:
-        return None
-    target = grid.smooth(source.phi)
-    target += source.offset
-    left, right = (grid.linear(d) for d in source.detail)
-    has_left, has_right = (sides & LEFT_SIDE) > 0, (sides & RIGHT_SIDE) > 0
-    both = (has_left & has_right)[..., None]
-    target += np.where(both, 0.5 * (left + right), np.where(has_right[..., None], right, left))
-    target -= values
-    target[~mask] = 0.0
-    return target
+    rows, cols = np.nonzero(mask)
+    detail = 0.0
+    if source.detail is not None:
+        left, right = (grid.sample(d, rows, cols) for d in source.detail)
+        side = sides[rows, cols]
+        has_left, has_right = (side & LEFT_SIDE) > 0, (side & RIGHT_SIDE) > 0
+        detail = np.where((has_left & has_right)[:, None], 0.5 * (left + right),
+                          np.where(has_right[:, None], right, left))
+    boundary = np.zeros(mask.shape + (3,), np.float32)
+    boundary[rows, cols] = warped[rows, cols] + source.offset + detail - values[rows, cols]
+    return boundary

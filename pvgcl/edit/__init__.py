@@ -3,3 +3,5 @@
 Each edit takes a :class:`~pvgcl.model.HierarchicalPVG` and returns a new one;
 the input is left untouched.
 """
+from .deform import deform, generate_residual
+from .geometry import transform

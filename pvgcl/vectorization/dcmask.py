@@ -162,27 +162,29 @@ def smooth_mask(prob, sigma: float = SMOOTH_SIGMA, threshold: float = MASK_THRES
 
 # ---------------------------------------------------------------- ONNX model
 @lru_cache(maxsize=4)
-def _session_cached(path: str, mtime: float):
+def _session_cached(path: str, mtime: float, what: str):
     import onnxruntime as ort
 
     try:
         return ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own Fail/InvalidProtobuf types
-        raise InputError(f"edge model {path!r} is not a valid ONNX model ({exc})") from None
+        raise InputError(f"{what} {path!r} is not a valid ONNX model ({exc})") from None
 
 
-def _session(model):
+def _session(model, what="edge model"):
+    """An onnxruntime session from a path (cached per file) or a session as it is;
+    ``what`` names the model in error messages."""
     if hasattr(model, "run") and hasattr(model, "get_inputs"):
         return model
     try:
         path = Path(os.fspath(model)).expanduser()
     except TypeError:
-        raise InputError(f"edge model must be a path to an ONNX file or an onnxruntime "
+        raise InputError(f"{what} must be a path to an ONNX file or an onnxruntime "
                          f"InferenceSession, not {type(model).__name__}") from None
     if not path.is_file():
-        raise InputError(f"edge model file {str(path)!r} does not exist")
+        raise InputError(f"{what} file {str(path)!r} does not exist")
     path = path.resolve()
-    return _session_cached(str(path), path.stat().st_mtime)
+    return _session_cached(str(path), path.stat().st_mtime, what)
 
 
 def _model_side(session) -> tuple:

@@ -19,6 +19,7 @@ import os
 import sys
 import time
 
+from ._validate import MEMORY_ENV, check_not_input
 from .errors import PVGError
 
 EXIT_ERROR = 2
@@ -43,6 +44,7 @@ def cmd_render(args):
     from .io.images import write_image
     from .io.pvgfile import load
     from .renderer import Renderer
+    check_not_input(args.output, [args.input])
     pvg = load(args.input)
     start = time.perf_counter()
     renderer = Renderer(pvg, device=args.device)
@@ -93,6 +95,7 @@ def cmd_info(args):
 def cmd_svg(args):
     from .io.pvgfile import load
     from .io.svg import export_svg
+    check_not_input(args.output, [args.input])
     pvg = load(args.input)
     background = None
     if args.background:
@@ -164,14 +167,31 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         result = args.func(args)
-    except (PVGError, OSError) as exc:
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"pvgcl: error: {message}", file=sys.stderr)
-        return EXIT_ERROR
     except KeyboardInterrupt:
         print("pvgcl: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - every failure ends in one line
+        print(f"pvgcl: error: {error_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
     return int(result or 0)
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line the CLI prints for ``exc``: the message of a pvgcl error or
+    an OS error, else the kind of failure and its first line."""
+    try:
+        text = str(exc).strip()
+    except Exception:  # noqa: BLE001 - e.g. an int too long to print
+        text = ""
+    first = text.splitlines()[0] if text else ""
+    if isinstance(exc, (PVGError, OSError)):
+        return first or type(exc).__name__
+    if isinstance(exc, MemoryError):
+        return (f"out of memory{f' ({first})' if first else ''}; {MEMORY_ENV} bounds "
+                "what a job may plan to use")
+    if isinstance(exc, RecursionError):
+        return "input nested too deeply"
+    return f"unexpected {type(exc).__name__}" + (f": {first}" if first else "")
 
 
 if __name__ == "__main__":  # pragma: no cover

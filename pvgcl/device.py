@@ -11,6 +11,7 @@ context and per set of build options, then reused.
 from __future__ import annotations
 
 import os
+import re
 import threading
 from dataclasses import dataclass, field
 from importlib import resources
@@ -76,6 +77,25 @@ def describe(dev) -> str:
             f"{dev.max_compute_units} compute units, {dev.global_mem_size >> 20} MiB")
 
 
+def _parse_index(text: str):
+    """``"P:D"`` (or ``"P"``, device 0 of platform P) as the canonical ``"P:D"``;
+    None when ``text`` is a name.
+
+    Raises
+    ------
+    DeviceError
+        For text with a colon that is not two non-negative indices (``a:b``,
+        ``:``, ``0:0:0``, ``-1:-1``).
+    """
+    match = re.fullmatch(r"(\d{1,4})(?::(\d{1,4}))?", text)
+    if match is not None:
+        return f"{int(match.group(1))}:{int(match.group(2) or 0)}"
+    if ":" in text or text.lstrip("-").isdigit():
+        raise DeviceError(f"device {text!r} is not 'P:D' (a platform and a device index "
+                          "from `pvgcl devices`), 'gpu', 'cpu' or part of a device name")
+    return None
+
+
 def _select(spec):
     """Resolve a device specification to a ``cl.Device``."""
     rows = list_devices()
@@ -98,13 +118,13 @@ def _select(spec):
                 return dev
         raise DeviceError(f"no OpenCL {lowered.upper()} device; available: "
                           + "; ".join(f"{i} {describe(d)}" for i, _, d in rows))
-    if ":" in text or text.isdigit():
-        p_text, _, d_text = text.partition(":")
-        p_index = int(p_text) if p_text.isdigit() else 0
-        d_index = int(d_text) if d_text.isdigit() else 0
+    index_spec = _parse_index(text)
+    if index_spec is not None:
         for index, _, dev in rows:
-            if index == f"{p_index}:{d_index}":
+            if index == index_spec:
                 return dev
+        raise DeviceError(f"no OpenCL device {index_spec}; available: "
+                          + "; ".join(f"{i} {describe(d)}" for i, _, d in rows))
     for _, _, dev in rows:
         if lowered in dev.name.lower():
             return dev

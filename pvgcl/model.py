@@ -22,11 +22,12 @@ read-only views for the same reason.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import (MAX_COEFFICIENT, MAX_COORDINATE, MAX_FIELD_VALUE, MAX_REGION_LAPLACIAN, as_colors,
+                        as_number, as_points, as_triple, check_size)
 from .errors import InputError
 
 LEVELS = ("base", "middle", "top")
@@ -38,9 +39,6 @@ CURVE_LABELS = ("background", "skin", "hair", "eye", "brow", "nose", "lip", "mou
                 "ear", "neck", "cloth", "hat", "eyeglasses", "earring", "necklace")
 #: Default shrink distance δ of a region, as a fraction of its bounding-box diagonal.
 DEFAULT_DELTA_FRACTION = 0.05
-#: Size limits that keep a file or a typo from asking for absurd memory.
-MAX_SIDE = 16384
-MAX_PIXELS = 64 * 1024 * 1024
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -49,45 +47,8 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def _as_points(points, name="points", closed_ok=False) -> np.ndarray:
-    try:
-        pts = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be an N×2 array of (x, y) pixel coordinates") from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise InputError(f"{name} must be an N×2 array of (x, y) pixel coordinates, got shape {pts.shape}")
-    if not np.all(np.isfinite(pts)):
-        raise InputError(f"{name} contain NaN or infinite coordinates")
-    return pts
-
-
-def _as_colors(colors, n: int, name: str) -> np.ndarray:
-    try:
-        c = np.asarray(colors, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be one RGB colour or one RGB colour per vertex") from None
-    if c.shape == (3,):
-        c = np.broadcast_to(c, (n, 3))
-    if c.shape != (n, 3):
-        raise InputError(f"{name} must be one RGB colour or one per vertex ({n}×3), got shape {c.shape}")
-    if not np.all(np.isfinite(c)):
-        raise InputError(f"{name} contain NaN or infinite values")
-    if c.min(initial=0.0) < 0.0 or c.max(initial=0.0) > 1.0:
-        raise InputError(f"{name} must be float RGB in [0, 1], got values in "
-                         f"[{c.min():.4g}, {c.max():.4g}]")
-    return c
-
-
-def _as_rgb(value, name: str) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be three numbers (r, g, b)") from None
-    if v.shape == ():
-        v = np.repeat(v, 3)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"{name} must be three finite numbers (r, g, b), got {value!r}")
-    return v
+def _shift(dx, dy) -> np.ndarray:
+    return np.array([as_number(dx, "dx"), as_number(dy, "dy")], dtype=np.float64)
 
 
 def _choice(value, allowed, name):
@@ -139,12 +100,12 @@ class Curve(_Primitive):
 
     def __init__(self, points, left, right, label=None, in_mask=True, side_labels=None):
         super().__init__()
-        pts = _as_points(points)
+        pts = as_points(points)
         if len(pts) < 2:
             raise InputError(f"a curve needs at least 2 points, got {len(pts)}")
         self._points = _readonly(pts)
-        self._left = _readonly(_as_colors(left, len(pts), "left colours"))
-        self._right = _readonly(_as_colors(right, len(pts), "right colours"))
+        self._left = _readonly(as_colors(left, len(pts), "left colours"))
+        self._right = _readonly(as_colors(right, len(pts), "right colours"))
         self._label = None if label is None else str(label)
         self._side_labels = self._check_side_labels(side_labels)
         self._in_mask = bool(in_mask)
@@ -217,14 +178,14 @@ class Curve(_Primitive):
         """Replace the left and/or right colours (one RGB or one per vertex)."""
         n = len(self._points)
         if left is not None:
-            self._left = _readonly(_as_colors(left, n, "left colours"))
+            self._left = _readonly(as_colors(left, n, "left colours"))
         if right is not None:
-            self._right = _readonly(_as_colors(right, n, "right colours"))
+            self._right = _readonly(as_colors(right, n, "right colours"))
         self._changed()
 
     def set_points(self, points):
         """Move the vertices; the vertex count must stay the same (colours are per vertex)."""
-        pts = _as_points(points)
+        pts = as_points(points)
         if pts.shape != self._points.shape:
             raise InputError(f"set_points needs {len(self._points)} points like the curve has, "
                              f"got {len(pts)}; use HierarchicalPVG.add_curve for a new curve")
@@ -233,7 +194,7 @@ class Curve(_Primitive):
 
     def translate(self, dx: float, dy: float):
         """Move the whole curve by ``(dx, dy)`` pixels."""
-        self.set_points(self._points + np.array([dx, dy], dtype=np.float64))
+        self.set_points(self._points + _shift(dx, dy))
 
     def __repr__(self):
         return (f"Curve({len(self._points)} points, length {self.length:.1f} px, "
@@ -285,7 +246,7 @@ class Region(_Primitive):
         super().__init__()
         self._polygon = self._check_polygon(polygon, "polygon")
         self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
-        self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+        self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
         self._kind = _choice(kind, REGION_KINDS, "kind")
         self._blend = _choice(blend, BLEND_MODES, "blend")
         self._opacity = self._check_opacity(opacity)
@@ -295,39 +256,28 @@ class Region(_Primitive):
 
     @staticmethod
     def _check_polygon(polygon, name):
-        pts = _as_points(polygon, name)
+        pts = as_points(polygon, name)
         if len(pts) < 3:
             raise InputError(f"a region {name} needs at least 3 points, got {len(pts)}")
         return _readonly(pts)
 
     @staticmethod
     def _check_opacity(value):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"opacity must be a number in [0, 1], got {value!r}") from None
-        if not 0.0 <= value <= 1.0:
-            raise InputError(f"opacity must be in [0, 1], got {value}")
-        return value
+        return as_number(value, "opacity", 0.0, 1.0)
 
     @staticmethod
     def _check_delta(value):
         if value is None:
             return None
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"delta must be a positive number of pixels, got {value!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"delta must be a positive number of pixels, got {value}")
-        return value
+        return as_number(value, "delta (pixels)", 0.0, MAX_COORDINATE, low_open=True)
 
     def _check_origin(self, origin):
         try:
             return {
                 "polygon": self._check_polygon(origin["polygon"], "origin polygon"),
                 "holes": tuple(self._check_polygon(h, "origin hole") for h in origin.get("holes", ())),
-                "laplacian": _readonly(_as_rgb(origin["laplacian"], "origin laplacian")),
+                "laplacian": _readonly(as_triple(origin["laplacian"], "origin laplacian",
+                                                    MAX_REGION_LAPLACIAN)),
                 "opacity": self._check_opacity(origin.get("opacity", 1.0)),
                 "delta": self._check_delta(origin.get("delta")),
             }
@@ -379,12 +329,14 @@ class Region(_Primitive):
     # -- edits -------------------------------------------------------------
     def set_laplacian(self, laplacian):
         """Set the integral Laplacian P (three numbers, or one for all channels)."""
-        self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+        self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
         self._changed()
 
     def scale_laplacian(self, factor: float):
         """Multiply P by ``factor`` (strengthen or weaken the highlight/shadow)."""
-        self.set_laplacian(self._laplacian * float(factor))
+        factor = as_number(factor, "factor")
+        with np.errstate(over="ignore"):       # an overflow is refused by set_laplacian
+            self.set_laplacian(self._laplacian * factor)
 
     def set_polygon(self, polygon, holes=None, delta=None):
         """Replace the geometry (``holes=None`` keeps no holes)."""
@@ -395,9 +347,9 @@ class Region(_Primitive):
 
     def translate(self, dx: float, dy: float):
         """Move the region by ``(dx, dy)`` pixels."""
-        shift = np.array([dx, dy], dtype=np.float64)
-        self._polygon = _readonly(self._polygon + shift)
-        self._holes = tuple(_readonly(h + shift) for h in self._holes)
+        shift = _shift(dx, dy)
+        self._polygon = self._check_polygon(self._polygon + shift, "polygon")
+        self._holes = tuple(self._check_polygon(h + shift, "hole") for h in self._holes)
         self._changed()
 
     def __repr__(self):
@@ -462,17 +414,14 @@ class Field(_Primitive):
             raise InputError(f"a field {part} must be an H×W×3 array of {what}, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise InputError(f"a field {part} contains NaN or infinite values")
+        if arr.size and float(np.abs(arr).max()) > MAX_FIELD_VALUE:
+            raise InputError(f"a field {part} must lie within ±{MAX_FIELD_VALUE:g}, got "
+                             f"{float(np.abs(arr).max()):g}")
         return _readonly(arr)
 
     @staticmethod
     def _check_coefficient(value):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"coefficient must be a number, got {value!r}") from None
-        if not math.isfinite(value):
-            raise InputError(f"coefficient must be finite, got {value}")
-        return value
+        return as_number(value, "coefficient", -MAX_COEFFICIENT, MAX_COEFFICIENT)
 
     laplacian = property(lambda self: self._laplacian)
     boundary = property(lambda self: self._boundary)
@@ -654,18 +603,3 @@ class HierarchicalPVG:
         return (f"HierarchicalPVG({self.width}×{self.height}: {c['dc']} curves, "
                 f"{c['hpr']} hPR, {c['spr']} sPR, fields={sorted(self._fields)})")
 
-
-def check_size(width, height):
-    """Validate a grid size; returns ``(width, height)`` as ints."""
-    try:
-        w, h = int(width), int(height)
-    except (TypeError, ValueError):
-        raise InputError(f"width and height must be integers, got {width!r}×{height!r}") from None
-    if w != width or h != height:
-        raise InputError(f"width and height must be integers, got {width!r}×{height!r}")
-    if w < 1 or h < 1:
-        raise InputError(f"width and height must be positive, got {w}×{h}")
-    if w > MAX_SIDE or h > MAX_SIDE or w * h > MAX_PIXELS:
-        raise InputError(f"size {w}×{h} exceeds the limit ({MAX_SIDE} px a side, "
-                         f"{MAX_PIXELS} pixels in all)")
-    return w, h

@@ -43,14 +43,15 @@ to the other.  Pixels claimed several times take the mean of the claims.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from .errors import InputError
-from .model import MAX_PIXELS, MAX_SIDE, default_delta
+from ._validate import (MAX_COORDINATE, MAX_PIXELS, MAX_SIDE, RASTERIZE_BYTES_PER_PIXEL, as_number,
+                        check_job_memory)
+from .model import default_delta
 
 #: Primitive kinds, and which level each belongs to.
 PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")
@@ -62,10 +63,20 @@ FIELD_KIND_OF = {"fine": "fpr", "residual": "rpr"}
 SIDE_OFFSET = 0.75
 #: Spacing of the samples along a side; ≤ 0.5 px keeps the chain 8-connected.
 SAMPLE_STEP = 0.5
+#: Curves are sampled only within this many pixels of the render: off the
+#: render a sample claims nothing, and the margin keeps each chain
+#: 8-connected up to the border.
+CLIP_MARGIN = 2.0
+#: Sampling work allowed per pixel of the render (an ordinary portrait's
+#: curves need well under 1), plus a floor for small renders.
+MAX_SAMPLES_PER_PIXEL = 8
+SAMPLE_BUDGET_FLOOR = 1 << 20
 #: Longest miter at a sharp corner, in units of SIDE_OFFSET.
 MAX_MITER = 2.0
 #: cv2.fillPoly fractional bits for sub-pixel polygon vertices.
 _POLY_SHIFT = 4
+#: Largest render coordinate a polygon vertex may have (int32 fixed point).
+MAX_RENDER_COORDINATE = float(2 ** (31 - _POLY_SHIFT - 1))
 
 
 @dataclass
@@ -139,15 +150,22 @@ def parse_levels(levels=None) -> frozenset:
 
 def scaled_shape(pvg, scale: float):
     """``(height, width)`` of a render at ``scale``."""
-    try:
-        scale = float(scale)
-    except (TypeError, ValueError):
-        raise InputError(f"scale must be a positive number, got {scale!r}") from None
-    if not (math.isfinite(scale) and scale > 0):
-        raise InputError(f"scale must be a positive number, got {scale}")
+    scale = as_number(scale, "scale", 0.0, low_open=True)
+    if max(pvg.height, pvg.width) * scale > MAX_SIDE + 1:     # before rounding overflows
+        raise InputError(f"a render at scale {scale:g} would be over {MAX_SIDE} px a side, "
+                         "the size limit")
     h, w = max(1, round(pvg.height * scale)), max(1, round(pvg.width * scale))
     if h > MAX_SIDE or w > MAX_SIDE or h * w > MAX_PIXELS:
         raise InputError(f"a render at scale {scale:g} would be {w}×{h}, over the size limit")
+    if scale * MAX_COORDINATE > MAX_RENDER_COORDINATE:
+        # only small PVGs render this large; their regions' vertices must still
+        # fit the fixed-point polygon fill at this scale
+        outlines = [a for r in pvg.regions for a in (r.polygon, *r.holes, *(
+            () if r.origin is None else (r.origin["polygon"], *r.origin["holes"])))]
+        reach = max((float(np.abs(a).max()) for a in outlines), default=0.0)
+        if (reach + 1.0) * scale > MAX_RENDER_COORDINATE:
+            raise InputError(f"at scale {scale:g} the regions' vertices (up to {reach:g} px) "
+                             "leave the coordinate range of a render")
     return h, w
 
 
@@ -277,10 +295,15 @@ def _ranges(lengths: np.ndarray) -> np.ndarray:
     return np.arange(total) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
-def _sample_polylines(pts: np.ndarray, lengths: np.ndarray):
+def _sample_polylines(pts: np.ndarray, lengths: np.ndarray, shape):
     """Samples every ≤ SAMPLE_STEP px along consecutive polylines (``lengths`` vertices
     each, ``pts`` (2, N) planar) concatenated.  Each polyline's last vertex is a
     segment of length 0 to itself: one sample at t = 0, which is the vertex exactly.
+
+    Only the part of each segment within :data:`CLIP_MARGIN` px of the render
+    of ``shape`` (H, W) is sampled (samples off the render claim nothing), so
+    the work is bounded by the render's size, not by the curves' length; a
+    segment wholly outside gets one sample, at its first vertex.
 
     Returns
     -------
@@ -289,15 +312,62 @@ def _sample_polylines(pts: np.ndarray, lengths: np.ndarray):
     t : (S,) float64
         ... and where: the sample is ``v[a]·(1 − t) + v[b]·t`` of any per-vertex
         quantity ``v`` (see :func:`_lerp`).
+
+    Raises
+    ------
+    InputError
+        If the samples would exceed :data:`MAX_SAMPLES_PER_PIXEL` per pixel of
+        the render (plus :data:`SAMPLE_BUDGET_FLOOR`), before allocating them.
     """
     nxt = np.arange(1, pts.shape[1] + 1)
     nxt[np.cumsum(lengths) - 1] -= 1
-    seg_len = np.hypot(*(pts[:, nxt] - pts))
+    step = pts[:, nxt] - pts
+    seg_len = np.hypot(*step)
     n = np.maximum(np.ceil(seg_len / SAMPLE_STEP).astype(np.int64), 1)
-    a = np.repeat(np.arange(len(nxt)), n)
-    start = np.cumsum(n) - n
-    t = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
+    # Of each segment's samples j/n, keep those from just before it enters the
+    # clip box to just after it leaves: the others are off the render, so the
+    # result is exactly that of sampling the whole segment.
+    t0, t1 = _clip_to_render(pts, step, shape)
+    first = np.zeros_like(n)
+    count = n.copy()
+    cut = ~((t0 == 0.0) & (t1 == 1.0))
+    if cut.any():
+        nc = n[cut]
+        lo = np.clip(np.floor(t0[cut] * nc) - 1, 0, nc - 1).astype(np.int64)
+        hi = np.clip(np.ceil(t1[cut] * nc) + 1, 0, nc - 1).astype(np.int64)
+        empty = t0[cut] > t1[cut]
+        first[cut] = np.where(empty, 0, lo)
+        count[cut] = np.where(empty, 1, np.maximum(hi - lo + 1, 1))
+    total = int(count.sum())
+    budget = MAX_SAMPLES_PER_PIXEL * shape[0] * shape[1] + SAMPLE_BUDGET_FLOOR
+    if total > budget:
+        raise InputError(f"the curves need {total} samples on this {shape[1]}×{shape[0]} "
+                         f"render, more than the limit of {budget} ({MAX_SAMPLES_PER_PIXEL} "
+                         "per pixel): too many or too long curves inside the image")
+    a = np.repeat(np.arange(len(nxt)), count)
+    start = np.cumsum(count) - count
+    t = (np.arange(total) - np.repeat(start - first, count)) / np.repeat(n, count)
     return a, nxt[a], t
+
+
+def _clip_to_render(p: np.ndarray, d: np.ndarray, shape):
+    """Parameters ``[t0, t1]`` of the part of each segment ``p + t·d`` (t in [0, 1],
+    (2, N) planar) within :data:`CLIP_MARGIN` px of the render's pixel centres
+    (Liang–Barsky); ``t0 > t1`` where no part is."""
+    h, w = shape
+    t0, t1 = np.zeros(p.shape[1]), np.ones(p.shape[1])
+    for axis, size in ((0, w), (1, h)):
+        lo, hi = -CLIP_MARGIN, size - 1 + CLIP_MARGIN
+        pa, da = p[axis], d[axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (lo - pa) / da, (hi - pa) / da
+        flat = da == 0
+        inside = (pa >= lo) & (pa <= hi)
+        enter = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+        leave = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+        np.maximum(t0, enter, out=t0)
+        np.minimum(t1, leave, out=t1)
+    return t0, t1
 
 
 def _lerp(v: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray, s: np.ndarray):
@@ -332,12 +402,13 @@ def rasterize_base(pvg, scale: float = 1.0):
     values : (H, W, 3) float32
     """
     h, w = scaled_shape(pvg, scale)
+    check_job_memory((h, w), RASTERIZE_BYTES_PER_PIXEL, "rasterizing")
     polylines = _all_side_polylines(pvg.curves, scale)
     values = np.zeros((h, w, 3), dtype=np.float32)
     if polylines is None:
         return np.zeros((h, w), dtype=bool), values
     pts, colors, lengths = polylines
-    a, b, t = _sample_polylines(pts, lengths)
+    a, b, t = _sample_polylines(pts, lengths, (h, w))
     s = 1 - t
     col = np.rint(_lerp(pts[0], a, b, t, s)).astype(np.int64)
     row = np.rint(_lerp(pts[1], a, b, t, s)).astype(np.int64)

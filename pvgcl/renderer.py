@@ -32,7 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._validate import RENDER_BYTES_PER_PIXEL, check_job_memory
 from .device import get_context
+from .errors import InputError
+from .model import HierarchicalPVG
 from .rasterize import (apply_middle, changed_box_between, parse_levels, rasterize_base, rendered_regions,
                         scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
@@ -92,6 +95,8 @@ class Renderer:
     """
 
     def __init__(self, pvg, device=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):
+        if not isinstance(pvg, HierarchicalPVG):
+            raise InputError(f"Renderer needs a HierarchicalPVG, got {type(pvg).__name__}")
         self.pvg = pvg
         self.ctx = get_context(device)
         self.tol, self.max_iter = tol, max_iter
@@ -128,6 +133,7 @@ class Renderer:
         pvg = self.pvg
         kinds = parse_levels(levels)
         shape = scaled_shape(pvg, scale)
+        check_job_memory(shape, RENDER_BYTES_PER_PIXEL, "rendering")
         scale = float(scale)
         times = dict.fromkeys(("base", "top", "middle", "upload", "solve"), 0.0)
         uploaded, rasterized = [], []

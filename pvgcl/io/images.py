@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..model import MAX_PIXELS, MAX_SIDE
+from .._validate import MAX_PIXELS, MAX_SIDE
 from .atomic import atomic_write
 
 # MAX_PIXELS (64 Mi pixels) and MAX_SIDE (16384) are the model's size limits.
@@ -231,9 +231,61 @@ def _decode_pillow(im, path: Path) -> np.ndarray:
     return np.asarray(im.convert("RGB"))
 
 
+_TIFF_MAGIC = (b"II*\x00", b"MM\x00*")
+#: TIFF SampleFormat tag values: unsigned integer, signed integer, float.
+_TIFF_SAMPLE_KINDS = {1: "unsigned integer", 2: "signed integer", 3: "float"}
+
+
+def _tiff_header(path: Path):
+    """``(width, height, kind, bits)`` of a TIFF's first image, from its tags
+    only, or None when ``path`` is not a TIFF or its header is unreadable."""
+    from PIL import TiffImagePlugin
+
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(8)
+            if head[:4] not in _TIFF_MAGIC:
+                return None
+            ifd = TiffImagePlugin.ImageFileDirectory_v2(head)
+            handle.seek(ifd.next)
+            ifd.load(handle)
+        width, height = int(ifd[256]), int(ifd[257])
+        bits = ifd.get(258, (1,))
+        kind = ifd.get(339, (1,))
+    except Exception:  # noqa: BLE001 - any damage: let the caller report the file
+        return None
+    first = lambda v: int(v[0] if isinstance(v, tuple) else v)  # noqa: E731
+    return width, height, _TIFF_SAMPLE_KINDS.get(first(kind), "unknown"), first(bits)
+
+
+def _read_tiff_cv2(path: Path) -> np.ndarray:
+    """A TIFF Pillow cannot open (float or 32-bit samples in colour), decoded by
+    OpenCV after its size is checked from the header."""
+    header = _tiff_header(path)
+    if header is None:
+        raise InputError(f"{str(path)!r} is not a readable image (unknown or corrupt format)")
+    width, height, kind, bits = header
+    _check_size(height, width, f"image file {str(path)!r}")
+    arr = _decode_cv2(path)
+    if arr is None:
+        raise InputError(f"image file {str(path)!r} is a TIFF of {bits}-bit {kind} samples, "
+                         "which cannot be decoded; use 8 or 16-bit integers or 32-bit floats")
+    if arr.dtype.kind in "iu" and arr.dtype not in (np.uint8, np.uint16):
+        if arr.min() < 0 or arr.max() > 65535:
+            raise InputError(f"image file {str(path)!r} holds {arr.dtype} samples outside the "
+                             "16-bit range; convert it to 8 or 16 bits")
+        arr = arr.astype(np.uint16)
+    return arr
+
+
 def _read_file(path: Path) -> tuple[np.ndarray, int]:
     """Decoded pixels (any supported dtype/layout) and the EXIF orientation."""
-    im = _open_header(path)
+    try:
+        im = _open_header(path)
+    except InputError:
+        if _tiff_header(path) is None:
+            raise
+        return _read_tiff_cv2(path), 1
     with im:
         width, height = im.size
         _check_size(height, width, f"image file {str(path)!r}")
@@ -253,6 +305,27 @@ def _as_path(source) -> Path | None:
 # --------------------------------------------------------------------------
 # public API
 # --------------------------------------------------------------------------
+def image_shape(source) -> tuple:
+    """``(height, width)`` of an image array or file, from the header only
+    (EXIF orientation applied), so that a job can be sized before decoding.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_image` does for a missing, unreadable or oversized file.
+    """
+    path = _as_path(source)
+    if path is None:
+        shape = np.shape(source)
+        return tuple(int(s) for s in shape[:2]) if len(shape) >= 2 else (0, 0)
+    with _open_header(path) as im:
+        width, height = im.size
+        _check_size(height, width, f"image file {str(path)!r}")
+        if _orientation_of(im) >= 5:           # a quarter turn swaps the sides
+            width, height = height, width
+    return height, width
+
+
 def read_image(source) -> np.ndarray:
     """Read or validate an RGB image.
 

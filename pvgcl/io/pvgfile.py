@@ -47,19 +47,18 @@ from scipy import fft
 
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
-from ..model import FIELD_NAMES, HierarchicalPVG, check_size
+from .._validate import check_size
+from ..model import FIELD_NAMES, HierarchicalPVG
 from .atomic import atomic_write
+from .manifest import (MANIFEST, check_counts, check_members, check_size_types, check_version,
+                       read_manifest)
 
 FORMAT_NAME = "pvgcl.pvg"
 FORMAT_VERSION = 1
-MANIFEST = "manifest.json"
 #: Quantization step of the field potentials, in colour units (see module doc).
 FIELD_STEP = 1.0 / 4080.0
 #: Quantization step of the fields' colour offsets on curve pixels.
 BOUNDARY_STEP = 1.0 / 8160.0
-#: Refuse members or manifests larger than these before reading them.
-MAX_MANIFEST_BYTES = 256 * 1024 * 1024
-MAX_MEMBERS = 64
 _FIELD_DTYPES = (np.dtype("<i2"), np.dtype("<i4"))
 
 
@@ -237,34 +236,13 @@ def load(path) -> HierarchicalPVG:
         raise PVGFormatError(f"{path} is not a readable .pvg file (damaged or not a zip container: {exc})") from None
 
 
-def _member(zf: zipfile.ZipFile, name: str, limit: int) -> bytes:
-    try:
-        info = zf.getinfo(name)
-    except KeyError:
-        raise PVGFormatError(f"the file has no {name} member") from None
-    if info.file_size > limit:
-        raise PVGFormatError(f"member {name} declares {info.file_size} bytes, more than the {limit} allowed")
-    with zf.open(info) as handle:
-        data = handle.read(limit + 1)
-    if len(data) > limit:
-        raise PVGFormatError(f"member {name} is larger than the {limit} bytes allowed")
-    return data
-
-
 def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
-    if len(zf.infolist()) > MAX_MEMBERS:
-        raise PVGFormatError(f"{path} has {len(zf.infolist())} members, more than a .pvg holds")
-    try:
-        manifest = json.loads(_member(zf, MANIFEST, MAX_MANIFEST_BYTES).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PVGFormatError(f"the manifest is not valid JSON: {exc}") from None
-    if not isinstance(manifest, dict):
-        raise PVGFormatError("the manifest must be a JSON object")
+    check_members(zf, path)
+    manifest = read_manifest(zf)
     if manifest.get("format") != FORMAT_NAME:
         raise PVGFormatError(f"not a pvgcl file: format is {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
-    version = manifest.get("version")
-    if version != FORMAT_VERSION:
-        raise PVGFormatError(f"unsupported .pvg version {version!r}; this pvgcl reads version {FORMAT_VERSION}")
+    check_version(manifest.get("version"), (FORMAT_VERSION,))
+    check_size_types(manifest.get("width"), manifest.get("height"))
     try:
         width, height = check_size(manifest.get("width"), manifest.get("height"))
     except InputError as exc:
@@ -276,6 +254,7 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
                               ("fields", fields, dict), ("metadata", metadata, dict)):
         if not isinstance(value, kind):
             raise PVGFormatError(f"manifest entry {name!r} must be a JSON {'array' if kind is list else 'object'}")
+    check_counts(curves, regions)
     pvg.metadata = metadata
     for i, c in enumerate(curves):
         with _context(f"curve {i}"):
@@ -325,7 +304,8 @@ class _context:
     def __exit__(self, kind, exc, tb):
         if exc is None:
             return False
-        if isinstance(exc, (PVGFormatError, InputError, TypeError, ValueError, AttributeError, KeyError)):
+        if isinstance(exc, (PVGFormatError, InputError, TypeError, ValueError, AttributeError, KeyError,
+                            OverflowError)):
             raise PVGFormatError(f"{self.where}: {exc}") from None
         return False
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import as_ppd, check_not_input
 from ..errors import InputError
 
 METRICS = ("flip", "isflip", "ssim", "kl", "hellinger")
@@ -42,13 +43,14 @@ def metric_command(args) -> int:
     from .histogram import histogram_hellinger, histogram_kl, rgbuv_histogram
 
     names = _parse_metrics(args.metric)
+    ppd = as_ppd(DEFAULT_PPD if args.ppd is None else args.ppd)
+    check_not_input(args.map, [args.reference, args.test], "--map")
     reference = _read(args.reference)
     test = _read(args.test)
     if reference.shape != test.shape and any(m in names for m in ("flip", "isflip", "ssim")):
         raise InputError(f"{args.reference} is {reference.shape[1]}×{reference.shape[0]} but "
                          f"{args.test} is {test.shape[1]}×{test.shape[0]}; the images must have "
                          "the same size")
-    ppd = DEFAULT_PPD if args.ppd is None else args.ppd
     error_map = None
     histograms = None
     for name in names:

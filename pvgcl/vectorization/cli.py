@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import sys
 
+from .._validate import check_not_input
 from ..errors import InputError
 
 
@@ -45,8 +46,11 @@ def add_vectorize_parser(subparsers):
 
 
 def _check_file(path, what):
-    if path is not None and not os.path.isfile(path):
-        raise InputError(f"{what} {str(path)!r} does not exist")
+    if path is None or os.path.isfile(path):
+        return
+    if os.path.isdir(path):
+        raise InputError(f"{what} {str(path)!r} is a directory, not a file")
+    raise InputError(f"{what} {str(path)!r} does not exist")
 
 
 def vectorize_command(args) -> int:
@@ -63,6 +67,11 @@ def vectorize_command(args) -> int:
     if not os.path.isdir(folder):
         raise InputError(f"cannot write {output!r}: folder {folder!r} does not exist")
     _check_file(args.edge_model, "edge model")
+    inputs = [args.input, args.retouched, args.parsing, args.edge_model]
+    check_not_input(output, inputs)
+    if args.preview is not None:
+        from .preview import check_preview_folder
+        check_preview_folder(args.preview, inputs)
     start = time.perf_counter()
     vec = Vectorizer(device=getattr(args, "device", None), edge_model=args.edge_model)
     want = args.preview is not None

@@ -219,7 +219,8 @@ class Vectorizer:
             For an unusable image, retouch or label map (the message names
             which and why).
         """
-        from ..io.images import read_image, read_label_map
+        from .._validate import VECTORIZE_BYTES_PER_PIXEL, check_job_memory
+        from ..io.images import image_shape, read_image, read_label_map
 
         ctx = self.ctx
         self.timings = {}
@@ -228,6 +229,7 @@ class Vectorizer:
         t0 = time.perf_counter()
 
         def read_inputs():
+            check_job_memory(image_shape(image), VECTORIZE_BYTES_PER_PIXEL, "vectorizing")
             img = read_image(image)
             ret = None
             if retouched is not None:

@@ -30,7 +30,9 @@ import os
 import cv2
 import numpy as np
 
+from .._validate import check_not_input, gray_to_rgb
 from ..errors import InputError
+from ..io.atomic import atomic_write
 
 #: Panels of the sheet: (file stem, label, levels for the renderer).
 RENDER_PANELS = (
@@ -42,6 +44,19 @@ RENDER_PANELS = (
     ("dc_rpr", "DC+rPR (retouched)", "dc+rpr"),
     ("base_top", "base+top", "base+top"),
 )
+#: Panels of the pipeline's intermediate images: stem, label, attribute of
+#: Intermediates, whether to stretch the contrast.
+INTERMEDIATE_PANELS = (("highlight", "I_h (highlights)", "highlight", 1),
+                       ("shadow", "I_s (shadows)", "shadow", 1),
+                       ("retouched", "I_r (retouched)", "retouched", 0),
+                       ("image_rh", "I_rh", "image_rh", 0),
+                       ("dc_mask", "I_m (DC mask)", "dc_mask", 0))
+#: Every file name a preview folder receives.
+PREVIEW_FILES = tuple(f"{stem}.png" for stem in
+                      ("original", *(p[0] for p in RENDER_PANELS), "light_edit", "primitives",
+                       *(p[0] for p in INTERMEDIATE_PANELS), "contact_sheet"))
+#: The list of files pvgcl wrote into a preview folder: only these it replaces.
+PREVIEW_MARKER = ".pvgcl-previews"
 #: Strength factors of the light-editing demo panel.
 LIGHT_EDIT_HIGHLIGHT = 2.0
 LIGHT_EDIT_SHADOW = 0.5
@@ -61,13 +76,6 @@ REGION_COLOURS = {"highlight": (255, 230, 0), "shadow": (0, 90, 255)}
 
 def _u8(image) -> np.ndarray:
     return (np.clip(np.asarray(image, dtype=np.float32), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-
-
-def _as_rgb(image) -> np.ndarray:
-    a = np.asarray(image, dtype=np.float32)
-    if a.ndim == 2:
-        a = np.repeat(a[:, :, None], 3, axis=2)
-    return a
 
 
 def _label_colour(label) -> tuple:
@@ -91,7 +99,7 @@ def primitives_overlay(pvg, image, thickness=None) -> np.ndarray:
     (H, W, 3) uint8 RGB
     """
     h, w = pvg.height, pvg.width
-    base = _u8(0.35 + 0.4 * _as_rgb(image))
+    base = _u8(0.35 + 0.4 * gray_to_rgb(image))
     canvas = np.ascontiguousarray(base)
     if thickness is None:
         thickness = max(1, round(max(h, w) / 512))
@@ -160,6 +168,42 @@ def _light_edit(pvg, renderer):
             region.set_laplacian(lap)
 
 
+def check_preview_folder(out_dir, inputs=()) -> None:
+    """Refuse a preview folder that would lose a file, before any work is done.
+
+    The panels (:data:`PREVIEW_FILES`) may replace only files an earlier
+    preview wrote (listed in :data:`PREVIEW_MARKER`), never an input or a
+    user's own ``dc.png``.
+
+    Raises
+    ------
+    InputError
+        If ``out_dir`` is a file, cannot be created (missing parent), or holds
+        a file named like a panel that pvgcl did not write, or an input.
+    """
+    folder = os.fspath(out_dir)
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise InputError(f"preview folder {folder!r} is a file, not a folder")
+    parent = os.path.dirname(os.path.abspath(folder))
+    if not os.path.isdir(folder) and not os.path.isdir(parent):
+        raise InputError(f"cannot create preview folder {folder!r}: {parent!r} does not exist")
+    ours = _previews_written(folder)
+    for name in PREVIEW_FILES:
+        path = os.path.join(folder, name)
+        check_not_input(path, inputs, "preview panel")
+        if os.path.lexists(path) and name not in ours:
+            raise InputError(f"preview folder {folder!r} already holds {name}, which pvgcl did "
+                             "not write; choose an empty folder")
+
+
+def _previews_written(folder) -> set:
+    try:
+        with open(os.path.join(folder, PREVIEW_MARKER), encoding="utf-8") as handle:
+            return set(handle.read().split())
+    except (OSError, UnicodeDecodeError):
+        return set()
+
+
 def write_previews(pvg, image, out_dir, intermediates=None, device=None) -> dict:
     """Write the preview panels and the labelled contact sheet.
 
@@ -187,10 +231,13 @@ def write_previews(pvg, image, out_dir, intermediates=None, device=None) -> dict
     if photo.shape[:2] != pvg.shape:
         raise InputError(f"the photo is {photo.shape[1]}×{photo.shape[0]}, the PVG "
                          f"{pvg.width}×{pvg.height}; previews need the same size")
+    check_preview_folder(out_dir, [image])
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create preview folder {str(out_dir)!r}: {exc}") from None
+    atomic_write(os.path.join(out_dir, PREVIEW_MARKER),
+                 lambda handle: handle.write("\n".join(PREVIEW_FILES).encode() + b"\n"))
     renderer = Renderer(pvg, device=device)
     written = {}
     tiles = []
@@ -208,16 +255,11 @@ def write_previews(pvg, image, out_dir, intermediates=None, device=None) -> dict
     emit("primitives", f"primitives ({len(pvg.curves)} DC, {len(pvg.regions)} PR)",
          primitives_overlay(pvg, photo))
     if intermediates is not None:
-        extra = (("highlight", "I_h (highlights)", "highlight", 1),
-                 ("shadow", "I_s (shadows)", "shadow", 1),
-                 ("retouched", "I_r (retouched)", "retouched", 0),
-                 ("image_rh", "I_rh", "image_rh", 0),
-                 ("dc_mask", "I_m (DC mask)", "dc_mask", 0))
-        for stem, label, attr, stretch in extra:
+        for stem, label, attr, stretch in INTERMEDIATE_PANELS:
             data = getattr(intermediates, attr, None)
             if data is None:
                 continue
-            data = _as_rgb(data)
+            data = gray_to_rgb(data)
             if stretch and data.max() > 0:
                 # The maps are faint on skin; stretch to their 99.5th percentile.
                 data = data / max(float(np.quantile(data, 0.995)), 1e-6)

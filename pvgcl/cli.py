@@ -9,6 +9,7 @@
     pvgcl svg in.pvg -o out.svg             base curves and middle regions as SVG
     pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / SSIM / KL / Hellinger
     pvgcl devices                           OpenCL platforms and devices
+    pvgcl bench [--device all|P:D ...]      compare devices: render, FLIP, vectorize, kernels
 
 Errors print one line (``pvgcl: error: …``) and exit with status 2.
 """
@@ -156,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_vectorize_parser(sub)
     from .metrics.cli import add_metric_parser
     add_metric_parser(sub)
+    from .benchmark.cli import add_bench_parser
+    add_bench_parser(sub)
     return parser
 
 

@@ -28,6 +28,15 @@ except Exception as exc:  # pragma: no cover - exercised only on broken installs
 else:
     _IMPORT_ERROR = None
 
+#: Environment variable: set to ``1`` to take the GPU code paths on every
+#: device (vector widths, no ``-DINLINE_VECTOR_OPS``, the generic median
+#: filter), so that a CPU device such as PoCL tests them.
+GPU_PATHS_ENV = "PVGCL_GPU_PATHS"
+#: Environment variable: an upper bound on the work-group sizes pvgcl uses
+#: (reductions, 2-D kernels, FLIP), as GPUs and their per-kernel limits
+#: impose; tests run the kernels with small work-groups on PoCL through it.
+MAX_WORK_GROUP_ENV = "PVGCL_MAX_WORK_GROUP"
+
 NO_PLATFORM_MESSAGE = (
     "no OpenCL platform found: install a CPU OpenCL driver with "
     "`pip install pocl-binary-distribution` (or a GPU vendor's OpenCL driver)"
@@ -154,7 +163,27 @@ class DeviceContext:
 
     @property
     def is_gpu(self) -> bool:
-        return bool(self.device.type & cl.device_type.GPU)
+        """Whether pvgcl takes its GPU code paths here: the device is a GPU,
+        or ``PVGCL_GPU_PATHS=1`` (:data:`GPU_PATHS_ENV`) asks for them."""
+        return bool(self.device.type & cl.device_type.GPU) \
+            or os.environ.get(GPU_PATHS_ENV, "").strip() not in ("", "0")
+
+    @property
+    def max_work_group_size(self) -> int:
+        """The device's work-group size limit, lowered to
+        ``PVGCL_MAX_WORK_GROUP`` (:data:`MAX_WORK_GROUP_ENV`) when that is set."""
+        limit = int(self.device.max_work_group_size)
+        text = os.environ.get(MAX_WORK_GROUP_ENV, "").strip()
+        if text:
+            try:
+                cap = int(text)
+            except ValueError:
+                raise DeviceError(f"{MAX_WORK_GROUP_ENV} must be a positive integer, "
+                                  f"got {text!r}") from None
+            if cap < 1:
+                raise DeviceError(f"{MAX_WORK_GROUP_ENV} must be a positive integer, got {cap}")
+            limit = min(limit, cap)
+        return limit
 
     def program(self, name: str, options: tuple = (), inline_vector_ops: bool | None = None):
         """The built program for ``kernels/<name>.cl``, compiled once per options.

@@ -322,8 +322,9 @@ class FlipScorer:
             raise InputError(f"rows must be 1 to 16, got {rows!r}")
         if local_size is None:
             local_size = 64 if gpu else 32
-        local_size = _pow2_at_most(min(int(local_size), dev.max_work_group_size))
-        reduce_size = _pow2_at_most(min(256, dev.max_work_group_size))
+        limit = self.ctx.max_work_group_size
+        local_size = _pow2_at_most(min(int(local_size), limit))
+        reduce_size = _pow2_at_most(min(256, limit))
         self.local_size = local_size
         self.vector_width = vector_width
         self.rows = rows

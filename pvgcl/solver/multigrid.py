@@ -203,6 +203,7 @@ class _Level:
     e2: object = None        # float, NCH planes: half-sweep ping-pong
     w: object = None         # float plane: pull-push weights (coarse levels)
     dm: object = None        # uchar H*W: Dirichlet flags of the level
+    wg: int = WG_SIZE        # work-items per work-group of the 2-D kernels
 
     @property
     def P(self):
@@ -221,8 +222,8 @@ class _Level:
         """(global, local) sizes of a kernel with ``per_item`` pixels per work-item along x
         (default the vector width) and one row per work-item."""
         items = -(-self.W // (per_item or self.vw))
-        lx = min(WG_SIZE, 1 << max(items - 1, 0).bit_length())
-        ly = WG_SIZE // lx
+        lx = min(self.wg, 1 << max(items - 1, 0).bit_length())
+        ly = self.wg // lx
         return (_roundup(items, lx), _roundup(self.H, ly)), (lx, ly)
 
     def index(self):
@@ -304,8 +305,10 @@ class MultigridSolver:
         self.shape = (H, W)
         q = self.ctx.queue
         dev = self.ctx.device
-        self.red_wg = int(min(256, dev.max_work_group_size))
+        limit = self.ctx.max_work_group_size
+        self.red_wg = int(min(256, limit))
         self.red_wg = 1 << (self.red_wg.bit_length() - 1)  # a power of two
+        self.wg = min(WG_SIZE, self.red_wg)
         if vector_width is None:
             vector_width = GPU_VECTOR_WIDTH if self.ctx.is_gpu else CPU_VECTOR_WIDTH
         if vector_width not in (4, 8, 16):
@@ -322,7 +325,7 @@ class MultigridSolver:
 
         self.levels = []
         for h, w in level_shapes(self.shape):
-            lv = _Level(h, w, self.vw)
+            lv = _Level(h, w, self.vw, wg=self.wg)
             lv.sd = self.ctx.zeros(lv.plane, np.float32)
             lv.r = self.ctx.zeros(NCH * lv.plane, np.float32)
             lv.e = self.ctx.zeros(NCH * lv.plane, np.float32)
@@ -369,6 +372,7 @@ class MultigridSolver:
         self._window_solver = None      # (solver, state) for window solves, built on first use
         self._window_key = None         # (window, mask version) of the window solver's mask
         self._mask_version = 0
+        self._observer = None           # observe_launches
 
     def reshape(self, shape):
         """Use the solver for a grid of ``shape`` (at most the allocated
@@ -387,7 +391,7 @@ class MultigridSolver:
             raise InputError(f"shape {(H, W)} is too small to reshape to")
         self.levels = []
         for (h, w), old in zip(shapes, self._allocated_levels):
-            lv = _Level(h, w, self.vw, sd=old.sd, r=old.r, e=old.e, e2=old.e2, w=old.w, dm=old.dm)
+            lv = _Level(h, w, self.vw, wg=self.wg, sd=old.sd, r=old.r, e=old.e, e2=old.e2, w=old.w, dm=old.dm)
             for buf, size in ((lv.sd, lv.plane), (lv.w, lv.plane), (lv.r, NCH * lv.plane),
                               (lv.e, NCH * lv.plane), (lv.e2, NCH * lv.plane)):
                 self.ctx.fill(buf[:size], 0)
@@ -503,7 +507,24 @@ class MultigridSolver:
 
     def _enqueue(self, name, kern, grid, local, args):
         """Every launch goes through here (``args`` as set, for profilers)."""
-        cl.enqueue_nd_range_kernel(self.ctx.queue, kern, grid, local)
+        event = cl.enqueue_nd_range_kernel(self.ctx.queue, kern, grid, local)
+        if self._observer is not None:
+            self._observer(name, args, event)
+
+    def observe_launches(self, observer):
+        """Report every kernel launch of this solver to ``observer``.
+
+        Parameters
+        ----------
+        observer : callable or None
+            Called as ``observer(name, args, event)`` after each launch:
+            the kernel's name, its arguments in the kernel's order (buffers
+            as ``pyopencl.Buffer``) and the launch's ``pyopencl.Event``
+            (with profiling information when the context's queue has
+            profiling enabled).  ``None`` stops the reports.  Used by
+            :mod:`pvgcl.benchmark` for per-kernel times and traffic.
+        """
+        self._observer = observer
 
     def _iteration_plan(self, top, parity):
         """The launches of a PCG iteration of this parity on level ``top``,

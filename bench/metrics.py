@@ -31,6 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data" / "portraits"
 
+from pvgcl.benchmark.data import perturbed  # noqa: E402  (the test image of `pvgcl bench`)
+from pvgcl.benchmark.peers import flip_evaluator_map  # noqa: E402
+
 
 def portrait(size: int) -> np.ndarray:
     import cv2
@@ -39,15 +42,6 @@ def portrait(size: int) -> np.ndarray:
     image = io.imread(path) if path.is_file() else data.astronaut()
     image = cv2.resize(image[..., :3], (size, size), interpolation=cv2.INTER_AREA)
     return image.astype(np.float32) / np.float32(255.0)
-
-
-def perturbed(image: np.ndarray, seed: int = 0) -> np.ndarray:
-    import cv2
-    rng = np.random.default_rng(seed)
-    out = cv2.GaussianBlur(image, (0, 0), 1.2)
-    out = out * np.array([1.04, 0.98, 0.95], np.float32)
-    out = out + rng.normal(0.0, 0.02, image.shape).astype(np.float32)
-    return np.ascontiguousarray(np.clip(out, 0.0, 1.0), dtype=np.float32)
 
 
 def perturbations(image: np.ndarray):
@@ -139,18 +133,16 @@ def main(argv=None) -> int:
             emap, mean = scorer.score(ref, test)
             ours.append(time.perf_counter() - t)
             t = time.perf_counter()
-            oracle, oracle_mean, _ = flip_evaluator.evaluate(
-                ref, test, "LDR", inputsRGB=True, applyMagma=False, computeMeanError=True,
-                parameters={"ppd": ppd})
+            oracle, oracle_mean = flip_evaluator_map(ref, test, ppd)
             theirs.append(time.perf_counter() - t)
-        diff = np.abs(emap - oracle[..., 0])
+        diff = np.abs(emap - oracle)
         t_ours, t_theirs = statistics.median(ours), statistics.median(theirs)
         rows.append((size, t_ours, t_theirs))
         print(f"{size}×{size}  ppd {ppd:.4f}  device: {scorer.device_name}")
         print(f"  pvgcl FLIP      median {t_ours * 1e3:8.1f} ms  (set-up + first call {setup:.2f} s)")
         print(f"  flip-evaluator  median {t_theirs * 1e3:8.1f} ms")
         print(f"  speed-up        {t_theirs / t_ours:8.2f}×")
-        exact_mean = float(oracle[..., 0].mean(dtype=np.float64))
+        exact_mean = float(oracle.mean(dtype=np.float64))
         print(f"  agreement       p99.9 |diff| {np.percentile(diff, 99.9):.2e}  max {diff.max():.2e}  "
               f"bit-equal {np.mean(diff == 0):.1%}")
         print(f"  mean            {mean:.7f}; its map's exact mean {exact_mean:.7f} "

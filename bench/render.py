@@ -36,7 +36,6 @@ after; compare medians, not single runs.
 from __future__ import annotations
 
 import argparse
-import collections
 import json
 import os
 import statistics
@@ -48,252 +47,88 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import pyopencl as cl  # noqa: E402
-import pyopencl.array as cla  # noqa: E402
-
-from pvgcl.device import DeviceContext, get_context  # noqa: E402
+from pvgcl.benchmark.data import bench_pvg as synthetic_bench_pvg  # noqa: E402
+from pvgcl.benchmark.measure import (COPY_BYTES, copy_bandwidth, profile_solve,  # noqa: E402
+                                     render_timings, solver_footprint, timed)
+from pvgcl.benchmark.peers import sparse_peers  # noqa: E402
+from pvgcl.device import get_context  # noqa: E402
+from pvgcl.errors import DeviceError  # noqa: E402
 from pvgcl.io.pvgfile import load as pvgcl_load  # noqa: E402
 from pvgcl.rasterize import rasterize  # noqa: E402
-from pvgcl.renderer import Renderer  # noqa: E402
-from pvgcl.solver import MultigridSolver, build_system, scatter_solution  # noqa: E402
-from pvgcl.solver.pool import default_pool  # noqa: E402
-from pvgcl.solver.synthetic import add_random_region, synthetic_pvg  # noqa: E402
-
-#: Size of the buffer copied to measure the device's bandwidth.
-COPY_BYTES = 256 << 20
-#: Arguments each kernel writes (index into its argument list); every other
-#: buffer argument is read.  Read-and-written buffers are in both sets.
-WRITES = {
-    "mg_residual": {1}, "mg_restrict": {4}, "mg_smooth_pre": {1}, "mg_coarsest": {1},
-    "mg_prolong_red": {2}, "mg_sweep": {2}, "mg_sweep_dot": {2}, "mg_cg_direction": {2, 3, 4},
-    "mg_cg_update": {2, 3}, "mg_cg_beta": set(), "mg_cg_alpha": set(),
-    "mg_reduce_partials": {3},
-    # the small levels' V-cycle (4 slots of r, e, t, sd; unused slots repeat
-    # the last level, counted once): a lower bound, as it passes over each
-    # level several times
-    "mg_tail": {0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14},
-}
-ALSO_READ = {"mg_cg_direction": {4}, "mg_coarsest": {1}}
+from pvgcl.solver import MultigridSolver  # noqa: E402
 
 
-#: Minimum of every timed quantity, next to the median: the machine is
-#: shared, and the minimum is the run least disturbed by other processes.
-MINIMA = {}
-
-
-def median_time(fn, repeats, key=None):
-    times = []
-    out = None
-    for _ in range(repeats):
+def edit_times(renderer, edit, undo, repeats):
+    """Median time and iterations of re-renders after ``edit(i)`` (``undo(i)`` after each)."""
+    times, iterations = [], []
+    for i in range(repeats):
+        edit(i)
         t = time.perf_counter()
-        out = fn()
+        renderer.render()
         times.append(time.perf_counter() - t)
-    if key:
-        MINIMA[key] = min(times)
-    return statistics.median(times), out
-
-
-def copy_bandwidth(ctx, nbytes=COPY_BYTES):
-    """Device buffer-to-buffer copy bandwidth in GB/s (bytes read + written)
-    of an ``nbytes`` buffer."""
-    nbytes = int(nbytes) // 4 * 4
-    q = cl.CommandQueue(ctx.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
-    a = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, nbytes)
-    b = cl.Buffer(ctx.context, cl.mem_flags.READ_WRITE, nbytes)
-    cl.enqueue_fill_buffer(q, a, np.float32(1), 0, nbytes)
-    cl.enqueue_fill_buffer(q, b, np.float32(0), 0, nbytes)
-    q.finish()
-    times = []
-    for _ in range(5):
-        ev = cl.enqueue_copy(q, b, a)
-        ev.wait()
-        times.append((ev.profile.end - ev.profile.start) * 1e-9)
-    return 2 * nbytes / statistics.median(times) / 1e9
-
-
-def device_footprint(solver):
-    """Bytes of the solver's device arrays (each counted once)."""
-    arrays = {id(a): a for a in vars(solver).values() if isinstance(a, cla.Array)}
-    arrays.update((id(a), a) for lv in solver.levels for a in vars(lv).values()
-                  if isinstance(a, cla.Array))
-    arrays.update((id(a), a) for r2, ps, qv in solver._cg_vectors.values() for a in (r2, *ps, qv))
-    return sum(a.nbytes for a in arrays.values())
-
-
-def profile_solve(ctx, mask, values, f, repeats, initial="coarse"):
-    """Per-kernel device times of a cold solve and the modelled bytes moved.
-
-    The per-iteration figures are meaningful for ``initial="pullpush"``, where
-    every loop kernel belongs to the finest level's PCG (the nested cold start
-    adds half-resolution PCG iterations to the loop kernels).
-    """
-    q = cl.CommandQueue(ctx.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
-    pctx = DeviceContext(ctx.device, ctx.context, q)
-    solver = MultigridSolver(pctx, mask.shape)
-    solver.set_mask(mask, values)
-    log = []
-
-    def enqueue(name, kern, grid, local, args):
-        log.append((name, args, cl.enqueue_nd_range_kernel(q, kern, grid, local)))
-
-    solver._enqueue = enqueue
-    best = None
-    for _ in range(repeats):
-        log.clear()
-        res = solver.solve(f, initial=initial)
-        q.finish()
-        per = collections.defaultdict(float)
-        loop_time = loop_bytes = 0.0
-        for name, args, ev in log:
-            dt = (ev.profile.end - ev.profile.start) * 1e-9
-            per[name] += dt
-            if name in WRITES:
-                nbytes = 0
-                seen = set()
-                for i, a in enumerate(args):
-                    if isinstance(a, cl.Buffer) and a.int_ptr not in seen:
-                        seen.add(a.int_ptr)
-                        nbytes += a.size * ((i in WRITES[name]) + (i not in WRITES[name]
-                                                                    or i in ALSO_READ.get(name, ())))
-                loop_time += dt
-                loop_bytes += nbytes
-        total = sum(per.values())
-        if best is None or total < best["kernel_total_s"]:
-            best = {"kernel_total_s": total, "per_kernel_s": dict(per),
-                    "iterations": res.iterations, "vcycles": res.vcycles,
-                    "loop_time_s": loop_time, "loop_bytes": loop_bytes}
-    # The loop kernels run once per V-cycle (the last V-cycle only confirms
-    # convergence, the CG kernels after it return at once: count V-cycles).
-    best["bytes_per_iteration"] = best["loop_bytes"] / max(best["vcycles"], 1)
-    best["time_per_iteration_s"] = best["loop_time_s"] / max(best["vcycles"], 1)
-    return best
-
-
-def peers(A, b, mask, values, free_index, repeats, which):
-    import scipy.sparse.linalg as spla
-    out = {}
-    Acsc = A.tocsc()
-    direct = None
-    if "spsolve" in which:
-        t, x = median_time(lambda: spla.spsolve(Acsc, b), repeats)
-        direct = x
-        out["spsolve"] = {"time_s": t}
-    if "splu" in which or direct is None:
-        def lu_solve():
-            t0 = time.perf_counter()
-            lu = spla.splu(Acsc, permc_spec="MMD_AT_PLUS_A")
-            t1 = time.perf_counter()
-            return lu.solve(b), t1 - t0
-        t, (x, t_factor) = median_time(lu_solve, repeats)
-        direct = x if direct is None else direct
-        out["splu"] = {"time_s": t, "factor_s": t_factor}
-    u_direct = scatter_solution(mask, values, free_index, direct)
-    if "pyamg" in which:
-        import pyamg
-
-        def amg():
-            t0 = time.perf_counter()
-            ml = pyamg.smoothed_aggregation_solver(A)
-            t1 = time.perf_counter()
-            xs = np.stack([ml.solve(b[:, c], tol=1e-6, accel="cg") for c in range(3)], 1)
-            return xs, t1 - t0
-        t, (x, t_setup) = median_time(amg, repeats)
-        u = scatter_solution(mask, values, free_index, x)
-        out["pyamg"] = {"time_s": t, "setup_s": t_setup,
-                        "max_err": float(np.abs(u - u_direct).max())}
-    return out, u_direct
+        iterations.append(renderer.last_stats["iterations"])
+        if undo is not None:
+            undo(i)
+            renderer.render()
+    return statistics.median(times), min(times), statistics.median(iterations)
 
 
 def bench_pvg(pvg, label, args, ctx):
     """All measurements on one PVG (a synthetic system or a ``--pvg`` file)."""
-    MINIMA.clear()
     rng = np.random.default_rng(args.seed)
     system = rasterize(pvg)
     mask, values, f = system.mask, system.values, system.laplacian
     row = {"label": label, "shape": list(mask.shape), "dirichlet_ratio": float(mask.mean()),
            "regions": len(pvg.regions), "curves": len(pvg.curves), "fields": sorted(pvg.fields)}
+    minima = {}
 
-    # warm-up: builds the OpenCL program once
-    Renderer(pvg, device=ctx).render()
-
-    def cold():
-        r = Renderer(pvg, device=ctx)
-        img = r.render()
-        r.close()
-        return img, r.last_stats
-
-    def first():
-        default_pool.clear()
-        return cold()
-    row["first_render_s"] = median_time(first, args.repeats, "first_render")[0]
-    t_cold, (img, st) = median_time(cold, args.repeats, "cold_render")
-    row["cold_render_s"] = t_cold
+    # first (empty pool), cold (pooled solver) and warm after adding a region:
+    # the same measurements as `pvgcl bench`
+    t = render_timings(pvg, ctx, args.repeats, rng)
+    img = t["cold"].result[0]
+    st = t["cold_stats"]
+    for key in ("first", "cold", "warm_region"):
+        name = f"{key}_render" if key != "warm_region" else key
+        row[f"{name}_s"] = t[key].median
+        minima[name] = t[key].minimum
     row["cold_iterations"] = st["iterations"]
     row["cold_coarse_iterations"] = st["coarse_iterations"]
     row["cold_phases_s"] = st["times"]
+    row["warm_region_iterations"] = t["warm_region_iterations"]
+    r = t["renderer"]
 
     solver = MultigridSolver(ctx, mask.shape)
     solver.set_mask(mask, values)
-    t_solve, res = median_time(lambda: solver.solve(f), args.repeats, "cold_solve")
-    row["cold_solve_s"] = t_solve
+    solve = timed(lambda: solver.solve(f), args.repeats)
+    res = solve.result
+    row["cold_solve_s"], minima["cold_solve"] = solve.median, solve.minimum
     row["solve_iterations"] = res.iterations
 
-    # warm re-render after adding one region (middle edit)
-    r = Renderer(pvg, device=ctx)
-    r.render()
-    warm_t, warm_it = [], []
-    for _ in range(args.repeats):
-        region = add_random_region(pvg, rng)
-        t = time.perf_counter()
-        r.render()
-        warm_t.append(time.perf_counter() - t)
-        warm_it.append(r.last_stats["iterations"])
-        pvg.remove_region(region)
-        r.render()
-    row["warm_region_s"] = statistics.median(warm_t)
-    MINIMA["warm_region"] = min(warm_t)
-    row["warm_region_iterations"] = statistics.median(warm_it)
     # warm re-render after changing one curve's colours (base edit)
     curve = pvg.curves[0]
     left0 = curve.left.copy()
-    col_t, col_it = [], []
-    for i in range(args.repeats):
-        curve.set_colors(left=np.clip(left0 * (0.9 if i % 2 == 0 else 1.0) + 0.02, 0, 1))
-        t = time.perf_counter()
-        r.render()
-        col_t.append(time.perf_counter() - t)
-        col_it.append(r.last_stats["iterations"])
+    row["warm_colour_s"], minima["warm_colour"], row["warm_colour_iterations"] = edit_times(
+        r, lambda i: curve.set_colors(left=np.clip(left0 * (0.9 if i % 2 == 0 else 1.0) + 0.02, 0, 1)),
+        None, args.repeats)
     curve.set_colors(left=left0)
-    row["warm_colour_s"] = statistics.median(col_t)
-    MINIMA["warm_colour"] = min(col_t)
-    row["warm_colour_iterations"] = statistics.median(col_it)
     # warm re-render after a light edit: one region's P × 1.5 (and back)
     if pvg.regions:
-        light_t, light_it = [], []
-        for i in range(args.repeats):
-            region = pvg.regions[i % len(pvg.regions)]
-            region.scale_laplacian(1.5)
-            t = time.perf_counter()
-            r.render()
-            light_t.append(time.perf_counter() - t)
-            light_it.append(r.last_stats["iterations"])
-            region.scale_laplacian(1 / 1.5)
-            r.render()
-        row["warm_light_s"] = statistics.median(light_t)
-        MINIMA["warm_light"] = min(light_t)
-        row["warm_light_iterations"] = statistics.median(light_it)
+        regions = pvg.regions
+        row["warm_light_s"], minima["warm_light"], row["warm_light_iterations"] = edit_times(
+            r, lambda i: regions[i % len(regions)].scale_laplacian(1.5),
+            lambda i: regions[i % len(regions)].scale_laplacian(1 / 1.5), args.repeats)
+    r.close()
 
-    row["footprint_bytes"] = device_footprint(solver)
+    row["footprint_bytes"] = solver_footprint(solver)
     row["profile"] = profile_solve(ctx, mask, values, f, args.repeats)
     row["profile_pullpush"] = profile_solve(ctx, mask, values, f, args.repeats, "pullpush")
 
     if args.peers:
-        A, b, free_index = build_system(mask, values, f)
-        peer, u_direct = peers(A, b, mask, values, free_index, args.peer_repeats, args.peers)
+        peer, u_direct = sparse_peers(mask, values, f, args.peer_repeats, args.peers)
         row["peers"] = peer
         row["max_err_render"] = float(np.abs(img - np.clip(u_direct, 0, 1)).max())
         row["max_err_solve"] = float(np.abs(res.u - u_direct).max())
-    row["minima_s"] = dict(MINIMA)
+    row["minima_s"] = minima
     return row
 
 
@@ -358,13 +193,17 @@ def main(argv=None):
     ap.add_argument("--device", default=None)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    ctx = get_context(args.device)
+    try:
+        ctx = get_context(args.device)
+    except DeviceError as exc:
+        print(f"bench/render.py: error: {exc}", file=sys.stderr)
+        return 2
     load0 = os.getloadavg()
     print(f"device: {ctx.name}; load average {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
     bw = copy_bandwidth(ctx)
     print(f"device copy bandwidth ({COPY_BYTES >> 20} MB buffer copy): {bw:.1f} GB/s")
     rows = []
-    cases = [(f"synthetic {n}²", lambda n=n: synthetic_pvg(n, n, seed=args.seed, n_regions=8))
+    cases = [(f"synthetic {n}²", lambda n=n: synthetic_bench_pvg(n, seed=args.seed))
              for n in (args.sizes if not args.pvg else [])]
     cases += [(Path(p).name, lambda p=p: pvgcl_load(p)) for p in args.pvg]
     for label, make in cases:
@@ -379,4 +218,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -46,11 +46,10 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data"
 
 
 def flip_mean(ref, test) -> float:
-    import flip_evaluator as flip
-    _, mean, _ = flip.evaluate(np.ascontiguousarray(ref, np.float32),
-                               np.ascontiguousarray(np.clip(test, 0, 1), np.float32),
-                               "LDR", inputsRGB=True, applyMagma=False, computeMeanError=True)
-    return float(mean)
+    """flip-evaluator's mean FLIP (default ppd) of ``test`` clamped to [0, 1]."""
+    from pvgcl.benchmark.peers import flip_evaluator_map
+    from pvgcl.metrics import DEFAULT_PPD
+    return flip_evaluator_map(ref, np.clip(test, 0, 1), DEFAULT_PPD)[1]
 
 
 def renderer_for(pvg, ctx):

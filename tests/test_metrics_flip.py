@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pvgcl.benchmark.peers import flip_evaluator_map
 from pvgcl.errors import InputError
 from pvgcl.metrics import DEFAULT_PPD, FlipScorer, flip, flip_batch, ppd_from_viewing
 
@@ -19,14 +20,9 @@ flip_evaluator = pytest.importorskip("flip_evaluator")
 
 
 def oracle(reference, test, ppd):
-    """flip-evaluator on contiguous H×W×3 float32 (it accepts garbage otherwise)."""
-    reference = np.ascontiguousarray(reference, dtype=np.float32)
-    test = np.ascontiguousarray(test, dtype=np.float32)
-    assert reference.ndim == 3 and reference.shape[2] == 3
-    emap, mean, _ = flip_evaluator.evaluate(reference, test, "LDR", inputsRGB=True,
-                                            applyMagma=False, computeMeanError=True,
-                                            parameters={"ppd": float(ppd)})
-    return emap[..., 0], float(mean)
+    """flip-evaluator's map and reported mean (the wrapper `pvgcl bench` uses)."""
+    assert np.ndim(reference) == 3 and np.shape(reference)[2] == 3
+    return flip_evaluator_map(reference, test, ppd)
 
 
 def assert_matches_oracle(reference, test, ppd):

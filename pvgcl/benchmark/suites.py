@@ -29,8 +29,9 @@ DEFAULT_REPEATS, QUICK_REPEATS = 5, 3
 PEER_MAX_SIDE = 1024
 #: Heaviest kernels kept per size.
 TOP_KERNELS = 6
-#: The warm edit of the render suite: seed of the random regions.
-EDIT_SEED = 2
+#: The warm edit of the render suite: seed of the random regions (as
+#: ``bench/render.py``, which seeds its PVG and its edits alike).
+EDIT_SEED = data.PVG_SEED
 
 
 @dataclass

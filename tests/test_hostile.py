@@ -8,6 +8,7 @@ leaked temporary.  Where memory is the point, the peak is measured
 """
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
@@ -498,3 +499,89 @@ def test_bad_preview_folder_is_refused_before_any_work(tmp_path, capsys):
                      "--preview", str(preview)])
         assert message in _one_line_error(capsys, code)
         assert not (tmp_path / "o.pvg").exists()
+
+
+# ------------------------------------------- property: mutated manifests
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+_JSON_LEAVES = st.one_of(
+    st.none(), st.booleans(), st.text(max_size=8),
+    st.integers(min_value=-10 ** 30, max_value=10 ** 30),
+    st.sampled_from([0, 1, 2, -1, 1e30, -1e308, 1e308, 0.5, 5e-324, 10 ** 400]),
+    st.floats(allow_nan=False, allow_infinity=False))
+_JSON = st.recursive(_JSON_LEAVES, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=6), inner, max_size=4)),
+    max_leaves=12)
+
+
+def _valid_container():
+    pvg = HierarchicalPVG(12, 10)
+    pvg.add_curve([(1, 1), (10, 8), (4, 9)], left=(1, 0, 0), right=[(0, 0, 1)] * 3, label="hair")
+    pvg.add_region([(2, 2), (9, 2), (9, 8)], laplacian=(3, 2, 1), label="skin",
+                   origin={"polygon": [(2, 2), (9, 2), (9, 8)], "laplacian": (3, 2, 1)})
+    pvg.set_field("residual", np.full((10, 12, 3), 0.01), boundary=np.zeros((10, 12, 3)))
+    pvg.metadata = {"vectorizer": {"eps": 0.1}}
+    buffer = io.BytesIO()
+    from pvgcl.io.pvgfile import _write_zip
+    from pvgcl.io.pvgfile import _manifest as manifest_of
+    arrays = {}
+    manifest = manifest_of(pvg, arrays)
+    _write_zip(buffer, json.dumps(manifest), arrays)
+    with zipfile.ZipFile(io.BytesIO(buffer.getvalue())) as zf:
+        members = [(n, zf.read(n)) for n in zf.namelist() if n != "manifest.json"]
+    return manifest, members
+
+
+_VALID = _valid_container()
+
+
+def _paths(value, prefix=()):
+    yield prefix
+    if isinstance(value, dict):
+        for key, child in value.items():
+            yield from _paths(child, prefix + (key,))
+    elif isinstance(value, list):
+        for i, child in enumerate(value):
+            yield from _paths(child, prefix + (i,))
+
+
+def _mutate(manifest, path, action, value):
+    import copy
+    manifest = copy.deepcopy(manifest)
+    if not path:
+        return value if action == "replace" else manifest
+    parent = manifest
+    for key in path[:-1]:
+        parent = parent[key]
+    if action == "replace":
+        parent[path[-1]] = value
+    elif action == "delete":
+        del parent[path[-1]]
+    elif action == "wrap":
+        parent[path[-1]] = [parent[path[-1]]]
+    return manifest
+
+
+@settings(max_examples=80, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_load_of_mutated_manifests_fails_only_with_a_format_error(tmp_path_factory, data):
+    manifest, members = _VALID
+    for _ in range(data.draw(st.integers(1, 3), label="mutations")):
+        paths = list(_paths(manifest))
+        path = data.draw(st.sampled_from(paths), label="path")
+        action = data.draw(st.sampled_from(["replace", "delete", "wrap"]), label="action")
+        manifest = _mutate(manifest, path, action, data.draw(_JSON, label="value"))
+    folder = tmp_path_factory.mktemp("fuzz")
+    raw = json.dumps(manifest, allow_nan=True).encode() if isinstance(manifest, (dict, list)) \
+        else json.dumps(manifest).encode()
+    path = _write_pvg(folder / "m.pvg", None, members, raw_manifest=raw)
+    start = time.perf_counter()
+    with peak_memory() as m:
+        try:
+            pvgcl.load(path)
+        except PVGFormatError:
+            pass
+    assert time.perf_counter() - start < 1.0
+    assert m.peak < 1024 * MiB

@@ -183,13 +183,30 @@ class Curve(_Primitive):
             self._right = _readonly(as_colors(right, n, "right colours"))
         self._changed()
 
-    def set_points(self, points):
-        """Move the vertices; the vertex count must stay the same (colours are per vertex)."""
+    def set_points(self, points, left=None, right=None):
+        """Replace the vertices, any number of them (at least 2).
+
+        With the same count the colours stay per vertex.  With another count,
+        colours not given are resampled: each new vertex takes the colour the
+        old curve had at the same fraction of its length (what the renderer
+        interpolates there), so a curve resampled along itself keeps its
+        colours.  ``left``/``right`` (one RGB or one per new vertex) replace
+        them instead.
+        """
         pts = as_points(points)
-        if pts.shape != self._points.shape:
-            raise InputError(f"set_points needs {len(self._points)} points like the curve has, "
-                             f"got {len(pts)}; use HierarchicalPVG.add_curve for a new curve")
-        self._points = _readonly(pts)
+        if len(pts) < 2:
+            raise InputError(f"a curve needs at least 2 points, got {len(pts)}")
+        if len(pts) != len(self._points):
+            old_t, new_t = _arc_fraction(self._points), _arc_fraction(pts)
+            resampled = [np.stack([np.interp(new_t, old_t, c[:, ch]) for ch in range(3)], axis=1)
+                         for c in (self._left, self._right)]
+            left = resampled[0] if left is None else left
+            right = resampled[1] if right is None else right
+        n = len(pts)
+        new_left = self._left if left is None else _readonly(as_colors(left, n, "left colours"))
+        new_right = self._right if right is None else _readonly(
+            as_colors(right, n, "right colours"))
+        self._points, self._left, self._right = _readonly(pts), new_left, new_right
         self._changed()
 
     def translate(self, dx: float, dy: float):
@@ -199,6 +216,15 @@ class Curve(_Primitive):
     def __repr__(self):
         return (f"Curve({len(self._points)} points, length {self.length:.1f} px, "
                 f"label={self._label!r}, in_mask={self._in_mask})")
+
+
+def _arc_fraction(points) -> np.ndarray:
+    """Each vertex's fraction of the polyline's length, 0 … 1 (by index if it has none)."""
+    steps = np.hypot(*np.diff(points, axis=0).T)
+    total = steps.sum()
+    if total <= 0:
+        return np.linspace(0.0, 1.0, len(points))
+    return np.concatenate([[0.0], np.cumsum(steps)]) / total
 
 
 class Region(_Primitive):
@@ -532,6 +558,27 @@ class HierarchicalPVG:
 
     def remove_curve(self, curve: Curve):
         self._remove(curve, self._curves)
+
+    def curves_by_label(self, *labels, sides=True) -> tuple:
+        """The curves of semantic parts, in drawing order.
+
+        Parameters
+        ----------
+        *labels : str
+            Part names (``"lip"``, ``"eye"``, ``"brow"``, ``"nose"``, …); a
+            curve matches one of them.
+        sides : bool
+            Also match curves that have the part on one side only (the outline
+            between lip and skin is ``label="skin"``, ``side_labels=("lip",
+            "skin")`` at times).
+
+        Returns
+        -------
+        tuple of Curve
+        """
+        wanted = {str(name) for name in labels}
+        return tuple(c for c in self._curves
+                     if c.label in wanted or (sides and wanted.intersection(c.side_labels)))
 
     # -- middle ------------------------------------------------------------
     def add_region(self, polygon, laplacian, kind="highlight", blend=None, opacity=1.0,

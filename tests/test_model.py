@@ -84,12 +84,43 @@ def test_size_limits():
         HierarchicalPVG(10.5, 10)
 
 
-def test_set_points_keeps_vertex_count():
-    _, curve, _ = make()
-    with pytest.raises(InputError, match="set_points needs 3 points"):
-        curve.set_points([(0, 0), (1, 1)])
-    curve.set_points(curve.points + 1)
-    assert curve.points[0].tolist() == [3.0, 3.0]
+def test_set_points_takes_any_count_and_resamples_the_colours():
+    pvg = HierarchicalPVG(64, 64)
+    curve = pvg.add_curve([(4, 10), (30, 10), (60, 40)], left=[(0, 0, 0), (0.5, 0.5, 0.5), (1, 1, 1)],
+                          right=(0.2, 0.4, 0.6))
+    before = pvgcl.rasterize(pvg, "base")
+    # the same polyline with a vertex in the middle of every segment
+    pts = curve.points
+    dense = np.insert(pts, [1, 2], [(pts[0] + pts[1]) / 2, (pts[1] + pts[2]) / 2], axis=0)
+    version = pvg.version("base")
+    curve.set_points(dense)
+    assert pvg.version("base") > version and len(curve.points) == 5
+    # arc-length fractions: the midpoint of the first segment (26 of 68.4 px) gets the lerp
+    assert np.allclose(curve.left[1], 0.25)
+    after = pvgcl.rasterize(pvg, "base")
+    # (the sides are sampled from each vertex on: a few chain pixels shift)
+    both = after.mask & before.mask
+    assert (after.mask ^ before.mask).sum() <= 0.15 * both.sum()
+    assert np.abs(after.values - before.values)[both].max() < 0.03
+    assert np.allclose(curve.right, (0.2, 0.4, 0.6))
+    curve.set_points([(0, 0), (10, 10)], left=(1, 0, 0))
+    assert curve.left.shape == (2, 3) and np.allclose(curve.left, (1, 0, 0))
+    with pytest.raises(InputError, match="a curve needs at least 2 points, got 1"):
+        curve.set_points([(0, 0)])
+    with pytest.raises(InputError, match=r"left colours must be one RGB colour or one per vertex \(2×3\)"):
+        curve.set_points([(0, 0), (1, 1)], left=[(1, 0, 0)] * 3)
+
+
+def test_curves_by_label_matches_labels_and_sides():
+    pvg = HierarchicalPVG(32, 32)
+    lip = pvg.add_curve([(1, 1), (5, 5)], (0, 0, 0), (1, 1, 1), label="lip")
+    edge = pvg.add_curve([(1, 5), (5, 9)], (0, 0, 0), (1, 1, 1), label="skin",
+                         side_labels=("lip", "skin"))
+    pvg.add_curve([(9, 1), (15, 5)], (0, 0, 0), (1, 1, 1), label="eye")
+    assert pvg.curves_by_label("lip") == (lip, edge)
+    assert pvg.curves_by_label("lip", sides=False) == (lip,)
+    assert len(pvg.curves_by_label("lip", "eye")) == 3
+    assert pvg.curves_by_label("brow") == ()
 
 
 def test_primitive_cannot_join_two_pvgs():

@@ -43,7 +43,8 @@ def test_a_translation_by_handles_is_the_translated_render(pvg_and_render):
         assert np.allclose(c.points, p + (2, 1), atol=1e-6)
     assert np.allclose(out.regions[0].polygon, pvg.regions[0].polygon + (2, 1), atol=1e-6)
     expect = np.roll(render, (1, 2), axis=(0, 1))
-    assert np.abs(pvgcl.render(out) - expect)[6:58, 6:58].max() < 0.5 / 255
+    # where the pixel and its source both lie in the handles' hull
+    assert np.abs(pvgcl.render(out) - expect)[7:58, 7:58].max() < 0.5 / 255
 
 
 def test_a_deformed_render_is_the_render_warped(pvg_and_render):

@@ -5,3 +5,5 @@ the input is left untouched.
 """
 from .deform import deform, generate_residual
 from .geometry import transform
+from .landmarks import LANDMARK_NAMES, landmarks
+from .expression import open_eyes, raise_brows, smile

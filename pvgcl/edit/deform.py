@@ -48,8 +48,9 @@ def deform(pvg, source_points, target_points, *, stiffness=0.0, radius=None, fin
         ~0.1 px); larger: a smoother field that approaches the targets.
     radius : float, optional
         Distance in pixels from the handles' convex hull over which the
-        displacement fades to zero (default: tied to the handles' spread;
-        see :mod:`pvgcl.edit.displacement`).
+        displacement fades to zero (default: 10 % of the image's smaller
+        side, or 4× the largest handle motion if more; see
+        :mod:`pvgcl.edit.displacement`).
     fine : {"warp", "drop"}
         The fine-detail field (fPR) follows the warp, or is dropped.
     residual_model : path or onnxruntime.InferenceSession, optional

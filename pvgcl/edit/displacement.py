@@ -13,12 +13,13 @@ A handle moves from a source point to a target point.  The displacement
   cost one (K+3)² solve.  Moving least squares would be as smooth but has no
   closed form per pixel (a 2×2 solve per point per evaluation) and moves
   every pixel by its weighted average, so it never fades.
-- ``α`` fades ``g`` out: 1 on the convex hull of the sources, falling
-  smoothly (C², quintic) to 0 at the distance ``radius`` from it, so a mouth
-  edit does not move the hair.  The default ``radius`` is tied to the
-  handles' spread (the hull's diameter), with floors of
-  :data:`MIN_RADIUS_FRACTION` of the image and :data:`RADIUS_PER_MOTION`
-  times the largest handle motion (so the fade itself cannot fold).
+- ``α`` fades ``g`` out: 1 on the convex hull of the sources (the handles'
+  spread: there the spline alone decides), falling smoothly (C², quintic) to
+  0 at the distance ``radius`` from it, so a mouth edit does not move the
+  hair.  The default ``radius`` is the larger of
+  :data:`MIN_RADIUS_FRACTION` of the image's smaller side and
+  :data:`RADIUS_PER_MOTION` times the largest handle motion (so the fade
+  itself cannot fold); pin what must not move with handles that stay put.
 
 The field is evaluated on a lattice of at most :data:`LATTICE_NODES` nodes
 (node ``(i, j)`` at pixel ``((j + ½)·step − ½, (i + ½)·step − ½)``) and
@@ -177,7 +178,8 @@ def handle_displacement(shape, source, target, stiffness=0.0, radius=None) -> Di
         larger values trade that for a smoother field (coordinates are
         normalized by the image's larger side, so it is dimensionless).
     radius : float, optional
-        Fade distance in pixels (default: see the module doc).
+        Fade distance in pixels from the sources' convex hull (default: see
+        the module doc).
 
     Raises
     ------
@@ -193,7 +195,7 @@ def handle_displacement(shape, source, target, stiffness=0.0, radius=None) -> Di
     forward = np.zeros(nodes.shape)
     if np.any(motion != 0):
         if radius is None:
-            radius = max(_diameter(src), MIN_RADIUS_FRACTION * min(shape),
+            radius = max(MIN_RADIUS_FRACTION * min(shape),
                          RADIUS_PER_MOTION * float(np.abs(motion).max()))
         radius = _non_negative(radius, "radius")
         if radius == 0:
@@ -215,13 +217,6 @@ def _non_negative(value, name):
     if not (math.isfinite(value) and value >= 0):
         raise InputError(f"{name} must be a number ≥ 0, got {value}")
     return value
-
-
-def _diameter(points):
-    if len(points) < 2:
-        return 0.0
-    hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
-    return float(np.max(np.hypot(*(hull[:, None] - hull[None]).transpose(2, 0, 1))))
 
 
 def _fade(t):

@@ -27,7 +27,7 @@ LANDMARK_NAMES = (
     "nose_tip", "chin",
 )
 #: A labelled part needs this many curve vertices to be trusted.
-MIN_PART_POINTS = 6
+MIN_PART_POINTS = 3
 #: Average proportions, in units of the distance between the eye centres,
 #: that place the points YuNet does not give.
 EYE_HALF_WIDTH = 0.2

@@ -10,6 +10,9 @@
     pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / SSIM / KL / Hellinger
     pvgcl devices                           OpenCL platforms and devices
     pvgcl bench [--device all|P:D ...]      compare devices: render, FLIP, vectorize, kernels
+    pvgcl deform in.pvg --move x0,y0:x1,y1 -o out.pvg   move handles, deform around them
+    pvgcl smile in.pvg 0.5 -o out.pvg       lift the mouth corners
+    pvgcl landmarks in.pvg                  named facial points
 
 Errors print one line (``pvgcl: error: …``) and exit with status 2.
 """
@@ -162,6 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_metric_parser(sub)
     from .benchmark.cli import add_bench_parser
     add_bench_parser(sub)
+    from .edit.cli import add_edit_parsers
+    add_edit_parsers(sub)
     return parser
 
 

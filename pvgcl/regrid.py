@@ -32,10 +32,6 @@ import cv2
 import numpy as np
 
 
-#: Offsets that differ from the potential (plus a constant) by less than
-#: this (colour units, 1/4 of an 8-bit level; the ``.pvg`` quantization is
-#: below 1/8000) are taken as the potential plus the constant.
-DETAIL_TOLERANCE = 1.0 / 1020.0
 #: Back-projection steps of :class:`Resize`'s enlargement (one takes the
 #: FLIP of a 2× upscale of area-downsampled portraits 10–17 % below
 #: Lanczos's; more steps change < 2 % and start to ring).
@@ -53,13 +49,12 @@ class FieldSource:
     mean : (3,) float64
         The Laplacian's mean (its constant part).
     boundary : (H, W, 3) float32 or None
-        Fine field: the offsets as they are (an image on the whole grid),
-        unless they are ``φ + c`` (then ``offset`` is ``c``).
+        Fine field: the offsets as they are (an image on the whole grid).
     offset : (3,) float32 or None
-        ``c``: the target on the curve pixels is ``φ + c + δ``.
+        Residual field: ``c``, the target on the curve pixels is ``φ + c + δ``.
     detail : tuple of two (H, W, 3) float32, or None
         Residual field: ``δ`` extended from the left and from the right
-        sides' curve pixels; None where it is below :data:`DETAIL_TOLERANCE`.
+        sides' curve pixels.
     relative : bool
         The offsets are relative to the curves' colours (the residual field).
     """
@@ -177,12 +172,7 @@ def field_sources(pvg, names=None) -> dict:
         phi, mean = field_potential(field.laplacian, dtype=np.float32)
         source = FieldSource(np.ascontiguousarray(phi, dtype=np.float32), mean)
         if field.boundary is not None and name == "fine":
-            rest = cv2.subtract(field.boundary, source.phi)
-            offset = np.median(rest[::7, ::7].reshape(-1, 3), axis=0).astype(np.float32)
-            if np.abs(rest - offset).max() < DETAIL_TOLERANCE:
-                source.offset = offset          # the offsets are the potential
-            else:
-                source.boundary = field.boundary
+            source.boundary = field.boundary
         elif field.boundary is not None:
             source.relative = True
             if base is None:
@@ -202,8 +192,6 @@ def _relative_target(phi, boundary, mask, values, sides):
         return np.zeros(3, np.float32), (zero, zero)
     rest = (values + boundary - phi)[mask]
     offset = np.median(rest, axis=0).astype(np.float32)
-    if np.abs(rest - offset).max() < DETAIL_TOLERANCE:
-        return offset, None
     detail = np.zeros_like(phi)
     detail[mask] = rest - offset
     left, right = (sides & LEFT_SIDE) > 0, (sides & RIGHT_SIDE) > 0
@@ -254,11 +242,7 @@ def regrid_field(source: FieldSource, grid, base=None, laplacian=True):
     elif base is not None and source.offset is not None:
         if warped is None:
             warped = grid.smooth(source.phi)
-        if source.relative:
-            boundary = _relative_boundary(source, grid, warped, *base)
-        else:
-            boundary = warped if lap is not None else warped.copy()
-            boundary += source.offset
+        boundary = _relative_boundary(source, grid, warped, *base)
     return lap, boundary
 
 

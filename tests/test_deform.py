@@ -95,6 +95,14 @@ def test_bad_handles_get_one_clear_error(pvg_and_render):
     assert str(err.value) == "target_points[0] = (1, -3) lies outside the 64×64 image"
     with pytest.raises(InputError, match="source_points must be a K×2 array"):
         deform(pvg, [1, 2, 3], [1, 2, 3])
+    with pytest.raises(InputError) as err:
+        deform(pvg, [[1, 1], [9, 9], [1, 1]], [[1, 1], [9, 9], [2, 1]])
+    assert str(err.value) == ("source_points[0] and source_points[2] are the same point (1, 1) "
+                              "with different targets")
+    # the same handle twice is one handle
+    twice = deform(pvg, [[30, 30], [30, 30]], [[31, 30], [31, 30]])
+    once = deform(pvg, [[30, 30]], [[31, 30]])
+    assert np.array_equal(twice.curves[0].points, once.curves[0].points)
     with pytest.raises(InputError, match="stiffness must be a number ≥ 0, got -1"):
         deform(pvg, [[1, 1]], [[2, 2]], stiffness=-1)
 

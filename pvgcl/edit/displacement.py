@@ -162,7 +162,22 @@ def check_handles(shape, source, target):
     if len(arrays[0]) != len(arrays[1]):
         raise InputError(f"source_points has {len(arrays[0])} points and target_points "
                          f"{len(arrays[1])}; give one target per source")
-    return arrays
+    return _merge_repeated(*arrays)
+
+
+def _merge_repeated(src, dst):
+    """Repeated handles once each; a source repeated with another target is an error."""
+    _, first, inverse = np.unique(src, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if len(first) == len(src):
+        return src, dst
+    clash = np.flatnonzero(np.any(dst != dst[first[inverse]], axis=1))
+    if len(clash):
+        k, j = int(clash[0]), int(first[inverse[clash[0]]])
+        raise InputError(f"source_points[{j}] and source_points[{k}] are the same point "
+                         f"({src[k, 0]:g}, {src[k, 1]:g}) with different targets")
+    keep = np.sort(first)
+    return src[keep], dst[keep]
 
 
 def handle_displacement(shape, source, target, stiffness=0.0, radius=None) -> Displacement:

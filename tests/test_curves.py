@@ -202,32 +202,6 @@ def test_extract_curves_checks_shapes(ctx):
         curves.extract_curves(img, em, np.zeros((10, 10)), None)
 
 
-def test_coarse_parse_of_the_astronaut():
-    from skimage import data
-
-    img = data.astronaut().astype(np.float32) / 255
-    lab = parsing.coarse_parse(img)
-    assert lab.shape == img.shape[:2] and lab.dtype == np.uint8
-    assert set(np.unique(lab)) <= {0, 1, 13, 17, 18}
-    assert lab[140, 220] == 1                     # her cheek
-    assert lab[45, 220] == 13                     # her hair
-    assert lab[10, 10] == 0                       # the flag in the corner
-
-
-def test_coarse_parse_with_the_face_detector():
-    model = DATA.parent / "models" / "face_detection_yunet_2026may.onnx"
-    if not model.is_file():
-        pytest.skip(f"YuNet model {model} is absent (only in the development workspace)")
-    from skimage import data
-
-    img = data.astronaut().astype(np.float32) / 255
-    face = parsing.detect_face(img, model)
-    assert face is not None
-    x, y, w, h = face["box"]
-    assert x < 220 < x + w and y < 140 < y + h
-    assert parsing.coarse_parse(img, face_detector=model)[140, 220] == 1
-
-
 def test_real_portrait_budget_and_labels(ctx):
     if not (DATA / "portraits").is_dir():
         pytest.skip(f"shared data folder {DATA} is absent (only in the development workspace)")

@@ -25,7 +25,7 @@ def vectorize(image, retouched=None, parsing=None, edge_model=None, device=None,
     retouched : path or array_like, optional
         A retouched version of the same size; default: automatic retouch.
     parsing : path or array_like, optional
-        CelebAMask-HQ label map (ids 0–18, any size); default: coarse parser.
+        CelebAMask-HQ label map (ids 0–18, any size); default: :func:`pvgcl.parse_face`.
     edge_model : path or onnxruntime.InferenceSession, optional
         ONNX edge network for the DC mask.
     device : None, str or DeviceContext, optional

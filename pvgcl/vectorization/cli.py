@@ -31,7 +31,7 @@ def add_vectorize_parser(subparsers):
                         "retouch)")
     p.add_argument("--parsing", default=None, metavar="LABELS",
                    help="CelebAMask-HQ face-parsing label map, ids 0-18, any size (default: "
-                        "built-in coarse parsing)")
+                        "built-in parser, pvgcl.parse_face)")
     p.add_argument("--edge-model", dest="edge_model", default=None, metavar="ONNX",
                    help="ONNX edge network for the DC mask")
     p.add_argument("--preview", default=None, metavar="DIR",

@@ -11,7 +11,7 @@ probability map are offered:
   *material* edges that drops illumination-only ones.  Shading scales a
   pixel's colour and a white highlight adds grey, so neither changes its hue
   (the direction of its opponent-colour part); hue edges are material.
-  Parsing-label boundaries (given or from :func:`~.parsing.coarse_parse`)
+  Parsing-label boundaries (given or from :func:`~.parsing.parse_face`)
   add the material edges hue misses (dark hair on skin, the chin line).
   Inside strong highlights or shadows (``I_h``, ``I_s``) hue is unreliable
   and its edges are damped.

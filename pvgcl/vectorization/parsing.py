@@ -1,15 +1,16 @@
-"""Face-parsing labels: the CelebAMask-HQ ids and a built-in coarse parser.
+"""Face parsing: CelebAMask-HQ ids, the face locator and :func:`parse_face`.
 
 The vectorizer labels each diffusion curve with the facial part it bounds
 (``"hair"``, ``"eye"``, …) so that semantic edits can select curves.  Labels
 come from a CelebAMask-HQ label map when the user gives one, else from
-:func:`coarse_parse`: skin / hair / background (plus neck and cloth below
-the chin) from a colour model and portrait geometry, optionally guided by
-OpenCV's YuNet face detector.
+:func:`parse_face`: a face-parsing ONNX network when given, else the
+built-in parser of :mod:`.face_parts` (no weights), placed by a face locator
+(the optional YuNet ONNX detector, else OpenCV's bundled Haar cascade).
 """
 from __future__ import annotations
 
 import os
+import warnings
 from functools import lru_cache
 from pathlib import Path
 
@@ -36,23 +37,19 @@ CURVE_LABEL_OF = {
 CURVE_LABEL_PRIORITY = ("eye", "brow", "lip", "mouth", "nose", "eyeglasses", "ear", "earring",
                         "necklace", "hat", "hair", "neck", "cloth", "skin", "background")
 
-BACKGROUND, SKIN, HAIR, NECK, CLOTH = 0, 1, 13, 17, 18
-#: Long side of the parser's working copy (labels are coarse anyway).
-WORK_SIDE = 160
-#: Generic skin gamut in CIE Lab, for the first guess of the face.
-SKIN_HUE_DEG = (15.0, 85.0)
-SKIN_CHROMA = (8.0, 45.0)
-SKIN_MIN_L = 15.0
-#: Mahalanobis radius (in (a, b)) of the refined skin model.
-SKIN_RADIUS = 3.0
-#: Colour clusters of the frame (background model) and the scale that puts
-#: their distance on the skin model's Mahalanobis scale.
-BORDER_CLUSTERS = 4
-BORDER_SCALE = 1.5
-#: The neck is narrower than this fraction of the face width.
-NECK_NARROWING = 0.7
-#: GrabCut iterations for the person / background split.
-GRABCUT_ITERATIONS = 4
+#: Landmarks (YuNet's order: right eye, left eye, nose tip, right and left
+#: mouth corner) as fractions of the square face box of OpenCV's Haar
+#: frontal-face cascade: the mean over YuNet on 13 portraits (spread ≤ 0.026).
+HAAR_LANDMARKS = np.array([[0.323, 0.391], [0.687, 0.392], [0.515, 0.613],
+                           [0.337, 0.763], [0.661, 0.767]])
+#: Long side the Haar cascade runs at, and its smallest face (fraction of it).
+HAAR_SIDE, HAAR_MIN_FACE = 320, 0.12
+#: The face-parsing network: input side when the model leaves it open, and
+#: the per-channel normalisation of RGB in [0, 1] (ImageNet's, as BiSeNet).
+MODEL_SIDE = 512
+MODEL_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
+MODEL_STD = np.array([0.229, 0.224, 0.225], np.float32)
+MODEL_CLASSES = 19
 
 
 def curve_label(ids) -> str:
@@ -99,212 +96,185 @@ def detect_face(image, model_path):
     return {"box": best[:4] / scale, "landmarks": best[4:14].reshape(5, 2) / scale}
 
 
-def _skin_candidates(lab):
-    a, b = lab[:, :, 1], lab[:, :, 2]
-    hue = np.degrees(np.arctan2(b, a))
-    chroma = np.hypot(a, b)
-    return ((hue >= SKIN_HUE_DEG[0]) & (hue <= SKIN_HUE_DEG[1]) & (chroma >= SKIN_CHROMA[0])
-            & (chroma <= SKIN_CHROMA[1]) & (lab[:, :, 0] >= SKIN_MIN_L))
+
+@lru_cache(maxsize=1)
+def _haar_cascade():
+    path = os.path.join(cv2.data.haarcascades, "haarcascade_frontalface_default.xml")
+    cascade = cv2.CascadeClassifier(path)
+    return None if cascade.empty() else cascade
 
 
-def _face_component(cand, prior):
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(cand.astype(np.uint8), connectivity=8)
-    if n <= 1:
+def _haar_face(image):
+    """The largest frontal face of OpenCV's bundled Haar cascade, or None."""
+    cascade = _haar_cascade()
+    if cascade is None:
         return None
-    score = np.bincount(comp.ravel(), weights=prior.ravel(), minlength=n)
-    score[0] = 0
-    best = int(np.argmax(score))
-    return comp == best if score[best] > 0 else None
+    h, w = image.shape[:2]
+    scale = min(1.0, HAAR_SIDE / max(h, w))
+    gray = cv2.cvtColor((np.clip(image, 0, 1) * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    if scale < 1:
+        gray = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    side = max(12, int(HAAR_MIN_FACE * max(gray.shape)))
+    for neighbours in (5, 3):
+        faces = cascade.detectMultiScale(gray, 1.1, neighbours, minSize=(side, side))
+        if len(faces):
+            x, y, bw, bh = faces[np.argmax(faces[:, 2] * faces[:, 3])] / scale
+            landmarks = np.array([x, y]) + HAAR_LANDMARKS * np.array([bw, bh])
+            return {"box": np.array([x, y, bw, bh]), "landmarks": landmarks}
+    return None
 
 
-def coarse_parse(image, face_detector=None) -> np.ndarray:
-    """A coarse CelebAMask-HQ label map of a portrait: skin, hair, background.
-
-    The face is the skin-coloured blob nearest the image centre (or the
-    YuNet box when ``face_detector`` is given); its own colour statistics
-    then define skin.  GrabCut separates the person from the background;
-    the non-skin part of the person above the chin is hair, below it cloth
-    (found where the skin narrows into the neck).
+def locate_face(image, detector=None):
+    """The face of a portrait: its box and five landmarks, or None.
 
     Parameters
     ----------
     image : (H, W, 3) float array
         RGB in [0, 1].
-    face_detector : path, optional
-        The YuNet ONNX model (``face_detection_yunet_*.onnx``), used through
-        ``cv2.FaceDetectorYN`` to place the face; everything works without it.
+    detector : path, optional
+        YuNet ONNX model (``cv2.FaceDetectorYN``); without it, or when it
+        finds nothing, OpenCV's bundled Haar frontal-face cascade, whose box
+        places the landmarks by :data:`HAAR_LANDMARKS`.
 
     Returns
     -------
-    (H, W) uint8
-        Label ids 0 (background), 1 (skin: face, neck and any bare skin),
-        13 (hair), 18 (cloth).
+    dict or None
+        ``box`` (x, y, w, h), ``landmarks`` (5×2 ``(x, y)``: right eye, left
+        eye, nose tip, right and left mouth corner) in pixels of ``image``,
+        and ``source`` (``"yunet"`` or ``"haar"``); None without a face.
     """
+    if detector is not None:
+        face = detect_face(image, detector)
+        if face is not None:
+            return dict(face, source="yunet")
+    face = _haar_face(image)
+    return None if face is None else dict(face, source="haar")
+
+
+def _check_image(image) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 2 or img.shape[1] < 2:
         raise InputError(f"image must be an H×W×3 RGB array, got shape {img.shape}")
     img = np.ascontiguousarray(img, dtype=np.float32)
     if not np.isfinite(img).all():
         raise InputError("image contains NaN or infinite values")
-    h, w = img.shape[:2]
-    scale = min(1.0, WORK_SIDE / max(h, w))
-    size = (max(2, round(w * scale)), max(2, round(h * scale)))
-    small = cv2.resize(img, size, interpolation=cv2.INTER_AREA) if scale < 1 else img.copy()
-    sh, sw = small.shape[:2]
-    lab = cv2.cvtColor(np.clip(small, 0, 1), cv2.COLOR_RGB2Lab)
-    yy, xx = np.mgrid[0:sh, 0:sw].astype(np.float32)
-
-    face = detect_face(img, face_detector) if face_detector is not None else None
-    if face is not None:
-        fx, fy, fw, fh = (np.asarray(face["box"], np.float64) * scale)
-        cx, cy, rx, ry = fx + fw / 2, fy + fh / 2, fw / 2, fh / 2
-    else:
-        # Portraits put the face near the centre, slightly above it.
-        cx, cy, rx, ry = sw / 2, sh * 0.4, sw * 0.2, sh * 0.22
-    prior = np.exp(-0.5 * (((xx - cx) / rx) ** 2 + ((yy - cy) / ry) ** 2))
-
-    # Background colours: the top strip and the upper side strips of the
-    # frame (the bottom is usually the person's clothes).
-    bg_model = _border_model(lab)
-    d_bg = bg_model(lab)
-    cand = _skin_candidates(lab)
-    seed = _face_component(cand & (prior > 0.05), prior)
-    if seed is None or seed.sum() < 0.002 * sh * sw:
-        seed = prior > 0.6
-    # Refined skin model: the seed's own Lab distribution (lightness loosely:
-    # shading changes it).
-    core = seed & (d_bg > np.median(d_bg[seed])) if seed.sum() > 50 else seed
-    if core.sum() < 20:
-        core = seed
-    pix = lab[core].astype(np.float64)
-    mean = np.median(pix, axis=0)
-    cov = np.cov((pix - mean).T) + np.diag([9.0, 1.0, 1.0])
-    cov[0, :] *= 2.0
-    cov[:, 0] *= 2.0
-    diff = lab - mean
-    maha = np.sqrt(np.einsum("...i,ij,...j->...", diff, np.linalg.inv(cov), diff))
-    skin = (maha < SKIN_RADIUS) & (maha < d_bg) & (lab[:, :, 0] >= SKIN_MIN_L)
-    skin = cv2.morphologyEx(skin.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    n, comp = cv2.connectedComponents(skin, connectivity=8)
-    keep = np.unique(comp[seed & (comp > 0)])
-    skin = np.isin(comp, keep[keep > 0])
-    # Holes of the face (eyes, brows, mouth) are face: fill them.
-    skin = _fill_holes(skin)
-
-    chin = _chin_row(skin, face, scale)
-    person = _grabcut(small, skin, cx, cy, rx, ry)
-    labels = np.full((sh, sw), BACKGROUND, np.uint8)
-    below = yy > chin
-    labels[person & ~skin & ~below] = HAIR
-    labels[person & ~skin & below] = CLOTH
-    labels[skin] = SKIN
-    if (sh, sw) != (h, w):
-        labels = _upsample_labels(labels, (h, w))
-    return labels
+    return img
 
 
-def _chin_row(skin: np.ndarray, face, scale: float) -> float:
-    """Row of the chin: below it the non-skin part of the person is cloth.
+def parse_face(image, model=None, detector=None) -> np.ndarray:
+    """CelebAMask-HQ label map of a portrait.
 
-    With a detected face, just below its box.  Otherwise where the skin blob
-    narrows into the neck: the first row, some way below the widest row of
-    the face, whose skin is under NECK_NARROWING of the face width.  Without
-    a clear neck, no row (everything non-skin on the person is hair).
+    Parameters
+    ----------
+    image : (H, W, 3) float array
+        RGB in [0, 1].
+    model : path or onnxruntime.InferenceSession, optional
+        A face-parsing network (BiSeNet-style), see :func:`run_parsing_model`.
+        Without it, the built-in parser of :mod:`.face_parts` (no weights).
+    detector : path, optional
+        YuNet face-detector ONNX for the built-in parser (see
+        :func:`locate_face`); everything works without it.
+
+    Returns
+    -------
+    (H, W) uint8
+        CelebAMask-HQ ids (:data:`LABELS`).  The built-in parser writes 0
+        background, 1 skin, 2 nose, 4/5 eyes, 6/7 brows, 8/9 ears, 11/12
+        lips, 13 hair, 17 neck, 18 cloth; where no face is found, all 0 (with
+        a warning).
+
+    Raises
+    ------
+    InputError
+        For a bad image, a missing detector file, or a model of the wrong
+        shape (one message naming the shapes).
     """
-    sh = skin.shape[0]
-    if face is not None:
-        return float((face["box"][1] + face["box"][3] * 1.05) * scale)
-    widths = cv2.GaussianBlur(skin.sum(axis=1).astype(np.float32).reshape(-1, 1), (1, 5), 0).ravel()
-    rows = np.nonzero(widths > 0)[0]
-    if len(rows) < 4:
-        return float(sh)
-    top = rows[0]
-    upper = widths[:top + max(2, int(0.6 * (rows[-1] - top)))]
-    widest = int(np.argmax(upper))
-    face_w = float(upper[widest])
-    start = widest + int(0.3 * face_w)
-    narrow = np.nonzero(widths[start:] < NECK_NARROWING * face_w)[0]
-    return float(start + narrow[0]) if len(narrow) else float(sh)
+    img = _check_image(image)
+    if model is not None:
+        return run_parsing_model(model, img)
+    face = locate_face(img, detector)
+    if face is None:
+        warnings.warn("no face found in the image: every pixel is labelled background",
+                      stacklevel=2)
+        return np.zeros(img.shape[:2], np.uint8)
+    from .face_parts import parse_portrait
+    return parse_portrait(img, face["landmarks"])
 
 
-def _border_model(lab: np.ndarray):
-    """Distance (Mahalanobis-like, Lab) to the nearest of a few frame colours."""
-    sh, sw = lab.shape[:2]
-    band = max(2, min(sh, sw) // 16)
-    strips = [lab[:band].reshape(-1, 3), lab[:sh // 2, :band].reshape(-1, 3),
-              lab[:sh // 2, -band:].reshape(-1, 3)]
-    pix = np.vstack(strips).astype(np.float32)
-    k = min(BORDER_CLUSTERS, len(pix))
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
-    cv2.setRNGSeed(0)
-    _, assign, centres = cv2.kmeans(pix, k, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
-    assign = assign.ravel()
-    spreads = []
-    for i in range(k):
-        members = pix[assign == i]
-        spreads.append(np.sqrt(((members - centres[i]) ** 2).sum(axis=1).mean() + 4.0)
-                       if len(members) else 10.0)
-
-    def distance(img):
-        flat = img.reshape(-1, 3)
-        d = np.min([np.linalg.norm(flat - c, axis=1) / s for c, s in zip(centres, spreads)],
-                   axis=0)
-        return d.reshape(img.shape[:2]) * BORDER_SCALE
-
-    return distance
-
-
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
-    m = mask.astype(np.uint8)
-    flood = np.pad(1 - m, 1, constant_values=1)
-    ff = np.zeros((flood.shape[0] + 2, flood.shape[1] + 2), np.uint8)
-    cv2.floodFill(flood, ff, (0, 0), 2)
-    outside = flood[1:-1, 1:-1] == 2
-    return ~outside
-
-
-def _grabcut(small, skin, cx, cy, rx, ry) -> np.ndarray:
-    sh, sw = small.shape[:2]
-    bgr = (np.clip(small[:, :, ::-1], 0, 1) * 255).astype(np.uint8)
-    mask = np.full((sh, sw), cv2.GC_PR_BGD, np.uint8)
-    yy, xx = np.mgrid[0:sh, 0:sw]
-    # Head and shoulders: an ellipse around the face, widened, and the
-    # column below it to the bottom of the image.
-    head = (((xx - cx) / (2.0 * rx)) ** 2 + ((yy - cy) / (1.7 * ry)) ** 2) < 1.0
-    torso = (yy > cy) & (np.abs(xx - cx) < 3.0 * rx)
-    mask[head | torso] = cv2.GC_PR_FGD
-    mask[skin] = cv2.GC_FGD
-    # The top corners are almost always background in a portrait.
-    corner = max(2, sh // 12)
-    mask[:corner, :corner] = cv2.GC_BGD
-    mask[:corner, -corner:] = cv2.GC_BGD
-    if not (mask == cv2.GC_PR_BGD).any() and not (mask == cv2.GC_BGD).any():
-        return np.ones((sh, sw), bool)
-    cv2.setRNGSeed(0)
-    bgd = np.zeros((1, 65), np.float64)
-    fgd = np.zeros((1, 65), np.float64)
+def _session(model):
+    if hasattr(model, "run") and hasattr(model, "get_inputs"):
+        return model
+    import onnxruntime as ort
+    path = Path(os.fspath(model)).expanduser()
+    if not path.is_file():
+        raise InputError(f"face-parsing model {str(path)!r} does not exist")
     try:
-        cv2.grabCut(bgr, mask, None, bgd, fgd, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
-    except cv2.error:
-        return head | torso | skin
-    person = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
-    # Keep the part connected to the face; specks elsewhere are background.
-    n, comp = cv2.connectedComponents(person.astype(np.uint8), connectivity=8)
-    keep = np.unique(comp[skin & (comp > 0)])
-    if len(keep):
-        person = np.isin(comp, keep)
-    return _fill_holes(person)
+        return ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types
+        raise InputError(f"face-parsing model {str(path)!r} could not be loaded ({exc})") from None
 
 
-def _upsample_labels(labels: np.ndarray, shape) -> np.ndarray:
-    """Resize a label map with smooth boundaries: per-label bilinear votes."""
-    h, w = shape
-    ids = np.unique(labels)
-    best = np.full((h, w), -1.0, np.float32)
-    out = np.zeros((h, w), np.uint8)
-    for i in ids:
-        vote = cv2.resize((labels == i).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-        better = vote > best
-        out[better] = i
-        best[better] = vote[better]
-    return out
+def _model_input_side(session) -> tuple:
+    """``(H, W)`` the model takes; its fixed dims, else :data:`MODEL_SIDE`."""
+    inputs, outputs = session.get_inputs(), session.get_outputs()
+    shape = list(inputs[0].shape) if len(inputs) == 1 else None
+    out = list(outputs[0].shape) if outputs else None
+    fixed = lambda d: isinstance(d, int) and d > 0  # noqa: E731
+    bad = (shape is None or len(shape) != 4 or (fixed(shape[1]) and shape[1] != 3)
+           or out is None or len(out) != 4 or (fixed(out[1]) and out[1] != MODEL_CLASSES))
+    if bad:
+        raise InputError(
+            f"face-parsing model must take one N×3×H×W image and return N×{MODEL_CLASSES}×H×W "
+            f"class scores; it takes {[tuple(i.shape) for i in inputs]} and returns "
+            f"{[tuple(o.shape) for o in outputs]}")
+    return tuple(int(d) if fixed(d) else MODEL_SIDE for d in shape[2:])
+
+
+def run_parsing_model(model, image) -> np.ndarray:
+    """Label map of a BiSeNet-style face-parsing ONNX network.
+
+    The contract: one input ``N×3×H×W`` float32, RGB in [0, 1] normalised by
+    :data:`MODEL_MEAN` / :data:`MODEL_STD` (ImageNet's), the whole image
+    resized to ``H×W`` (the model's fixed size, else 512×512); the first
+    output ``N×19×H'×W'`` holds class scores (logits or probabilities) in
+    CelebAMask-HQ id order (:data:`LABELS`), at any ``H'×W'``.  Scores are
+    resized bilinearly to the image and the best class taken per pixel.
+
+    Parameters
+    ----------
+    model : path or onnxruntime.InferenceSession
+    image : (H, W, 3) float array
+        RGB in [0, 1].
+
+    Returns
+    -------
+    (H, W) uint8
+
+    Raises
+    ------
+    InputError
+        If the model cannot be loaded or its input/output shapes differ
+        from the contract.
+    """
+    img = _check_image(image)
+    session = _session(model)
+    mh, mw = _model_input_side(session)
+    x = cv2.resize(img, (mw, mh), interpolation=cv2.INTER_AREA)
+    x = ((x - MODEL_MEAN) / MODEL_STD).transpose(2, 0, 1)[None].astype(np.float32)
+    try:
+        scores = session.run(None, {session.get_inputs()[0].name: x})[0]
+    except Exception as exc:  # onnxruntime's own exception types
+        raise InputError(f"face-parsing model failed on a 1×3×{mh}×{mw} input ({exc})") from None
+    scores = np.asarray(scores)
+    if scores.ndim != 4 or scores.shape[0] != 1 or scores.shape[1] != MODEL_CLASSES:
+        raise InputError(f"face-parsing model returned scores of shape {scores.shape}; "
+                         f"expected 1×{MODEL_CLASSES}×H×W")
+    h, w = img.shape[:2]
+    best = np.full((h, w), -np.inf, np.float32)
+    labels = np.zeros((h, w), np.uint8)
+    for cls in range(MODEL_CLASSES):
+        s = cv2.resize(scores[0, cls].astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        better = s > best
+        labels[better] = cls
+        best[better] = s[better]
+    return labels

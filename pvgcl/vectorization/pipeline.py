@@ -3,7 +3,7 @@
 Stages (names as in :attr:`Vectorizer.timings`)
 -----------------------------------------------
 ``read``          validate ``I`` (and ``I_r``, the label map) with :mod:`pvgcl.io.images`
-``parsing``       CelebAMask-HQ label map: given, or :func:`coarse_parse`
+``parsing``       CelebAMask-HQ label map: given, or :func:`parse_face`
 ``skin``          soft skin mask (retouch area and region support)
 ``illumination``  highlight image ``I_h`` and shadow image ``I_s`` (paper §3.2)
 ``retouch``       ``I_r``: given (e.g. an FFHQR retouch), or :func:`auto_retouch`
@@ -102,7 +102,7 @@ class Intermediates:
     Attributes
     ----------
     image : (H, W, 3)          the input ``I``
-    labels : (H, W) uint8      CelebAMask-HQ label ids (given or coarse)
+    labels : (H, W) uint8      CelebAMask-HQ label ids (given or parsed)
     skin : (H, W)              soft skin mask
     highlight, shadow : (H, W) ``I_h`` and ``I_s``
     retouched : (H, W, 3)      ``I_r``
@@ -148,6 +148,9 @@ class Vectorizer:
     progress : callable, optional
         ``progress(stage_name, fraction)`` after every stage, ``fraction`` in
         (0, 1]; for long dataset runs.
+    face_model, face_detector : path, optional
+        Face-parsing ONNX and YuNet detector ONNX for
+        :func:`~pvgcl.vectorization.parsing.parse_face` (both optional).
 
     Attributes
     ----------
@@ -169,9 +172,12 @@ class Vectorizer:
     ['compensate', 'curves', 'dc_mask']
     """
 
-    def __init__(self, device=None, edge_model=None, progress=None):
+    def __init__(self, device=None, edge_model=None, progress=None, face_model=None,
+                 face_detector=None):
         self.ctx = get_context(device)
         self.edge_model = edge_model
+        self.face_model = face_model
+        self.face_detector = face_detector
         if progress is not None and not callable(progress):
             raise InputError("progress must be a callable progress(stage_name, fraction)")
         self.progress = progress
@@ -200,7 +206,7 @@ class Vectorizer:
             FFHQR retouch); default: :func:`auto_retouch`.
         parsing : path or array_like, optional
             CelebAMask-HQ face-parsing label map (any size, resized with
-            nearest neighbour); default: the coarse built-in parser.
+            nearest neighbour); default: :func:`~.parsing.parse_face`.
         return_intermediates : bool
             Also return the :class:`Intermediates`.
 
@@ -246,8 +252,9 @@ class Vectorizer:
         from . import dcmask, edges as edges_mod
         retouch, compensate = _preprocessing()
         if labels is None:
-            from .parsing import coarse_parse
-            labels = self._stage("parsing", coarse_parse, img)
+            from .parsing import parse_face
+            labels = self._stage("parsing", parse_face, img, model=self.face_model,
+                                 detector=self.face_detector)
         else:
             self.timings["parsing"] = 0.0
         inter.labels = labels = np.asarray(labels)
@@ -319,7 +326,7 @@ class Vectorizer:
             "eps": float(inter.eps),
             "dc_pixel_ratio": float(inter.dirichlet.mean()),
             "retouched": "given" if retouched is not None else "auto",
-            "parsing": "given" if parsing is not None else "coarse",
+            "parsing": "given" if parsing is not None else ("model" if self.face_model else "built-in"),
             "edge_model": self.edge_model is not None,
             "device": ctx.name,
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},

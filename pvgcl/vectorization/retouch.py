@@ -188,7 +188,7 @@ def skin_mask(image, parsing=None) -> np.ndarray:
         CelebAMask-HQ label map (any size; resized nearest-neighbour).  Skin
         is labels 1 (skin), 2 (nose), 8/9 (ears), 17 (neck), kept a few face
         units away from eyes, brows, lips, mouth and glasses.  Without it the
-        built-in coarse parser (:func:`pvgcl.vectorization.parsing.coarse_parse`)
+        built-in face parser (:func:`pvgcl.vectorization.parsing.parse_face`)
         provides the labels — the same skin the vectorizer uses.
 
     Returns
@@ -199,8 +199,8 @@ def skin_mask(image, parsing=None) -> np.ndarray:
     """
     rgb = read_image(image)
     if parsing is None:
-        from .parsing import coarse_parse
-        return _mask_from_parsing(coarse_parse(rgb))
+        from .parsing import parse_face
+        return _mask_from_parsing(parse_face(rgb))
     return _mask_from_parsing(read_label_map(parsing, rgb.shape))
 
 

@@ -1,0 +1,307 @@
+"""The built-in face parser: landmark-anchored priors refined by GrabCut.
+
+No weights.  A face locator gives five landmarks (eyes, nose tip, mouth
+corners; :func:`pvgcl.vectorization.parsing.locate_face`).  They fix a face
+frame: origin between the eyes, unit the interocular distance ``d``, ``U``
+along the eye line and ``V`` down the face.  In that frame human faces are
+alike (anthropometric proportions), so the frame carries geometric priors:
+
+1. **Person vs background** — GrabCut seeded by the priors: the face core
+   is certain person; a head ellipse (where hair can be) and the torso below
+   the chin are probable person; the frame far from the head is certain
+   background.  GrabCut learns both colour models (GMMs) from the image.
+2. **Skin vs hair** on the person — a second GrabCut: the cheeks and the
+   centre of the face are certain skin, the crown above the hairline is
+   certain "not skin"; the rest of the face ellipse is probable skin.  Each
+   image's own skin and hair colours decide, so red or blonde hair that is
+   close to skin in a generic gamut is still split from the face.
+3. **Parts** — skin inside the face outline (which ends at the jaw) is face,
+   skin below the jaw is neck, skin beside the face at eye-to-mouth height
+   is ear; the rest of the person is hair above the chin and, below it,
+   hair or cloth by the nearer colour model.  Eyes, brows, nose and lips are
+   ellipses and polygons placed by the landmarks on the face.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+#: Long side of the working copy (GrabCut cost grows with the pixel count).
+WORK_SIDE = 256
+#: Face outline in the face frame: half-width, centre row, top row and the
+#: chin row as ``CHIN_BASE + CHIN_PER_MOUTH · (mouth row)``; the lower half
+#: is a superellipse of exponent ``JAW_EXPONENT`` (a jaw, not an egg).
+FACE_HALF_WIDTH = 1.05
+FACE_CENTRE_V = 0.15
+FACE_TOP_V = -1.3
+CHIN_BASE, CHIN_PER_MOUTH = 0.95, 0.88
+JAW_EXPONENT = 2.4
+#: The face outline shifts towards the nose by this fraction of the nose's
+#: offset from the eye midline (a turned head).
+YAW_SHIFT = 0.5
+#: Where hair can be: an ellipse (centre row, half-width, half-height).
+HEAD_CENTRE_V, HEAD_HALF_WIDTH, HEAD_HALF_HEIGHT = -0.4, 1.8, 2.0
+#: Beyond this ellipse around the head (and above the shoulders), background.
+FAR_HALF_WIDTH, FAR_HALF_HEIGHT = 2.6, 2.8
+#: Row above which, on the person, pixels are certainly hair, not skin.
+CROWN_V = -1.85
+#: Mahalanobis distance (Lab) from the face's skin beyond which a pixel
+#: beside the face seeds the hair model.
+HAIR_SEED_DISTANCE = 4.0
+#: Just above the hairline, a strip that is person (hair, or a bald scalp)
+#: in any portrait: rows and half-width.
+SCALP_V, SCALP_HALF_WIDTH = (-1.75, -1.45), 0.5
+GRABCUT_ITERATIONS = 4
+#: Ears lie within this distance of the face's centre line.
+EAR_OUTER_U = 1.4
+#: Part shapes in the face frame (units of d).
+EYE_HALF = (0.21, 0.08)
+BROW_OFFSET, BROW_HALF = (0.02, -0.25), (0.38, 0.095)
+LIP_DROP, LIP_HALF_HEIGHT = 0.06, 0.17
+#: Inside the lips, teeth (bright, grey) and the dark mouth cavity: Lab
+#: chroma and lightness bounds.
+TEETH_MAX_CHROMA, TEETH_MIN_L, CAVITY_MAX_L = 14.0, 55.0, 22.0
+#: CelebAMask-HQ ids used here.
+BG, SKIN, NOSE, L_EYE, R_EYE, L_BROW, R_BROW, L_EAR, R_EAR = 0, 1, 2, 4, 5, 6, 7, 8, 9
+MOUTH, U_LIP, L_LIP, HAIR, NECK, CLOTH = 10, 11, 12, 13, 17, 18
+
+
+class FaceFrame:
+    """Face coordinates ``(U, V)`` of every pixel, from five landmarks.
+
+    Parameters
+    ----------
+    landmarks : (5, 2) float array
+        ``(x, y)`` pixels: right eye (image left), left eye, nose tip, right
+        and left mouth corner (YuNet's order).
+    shape : (int, int)
+        ``(H, W)`` of the grid.
+    """
+
+    def __init__(self, landmarks, shape):
+        lm = np.asarray(landmarks, np.float64)
+        self.landmarks = lm
+        self.eye_mid = (lm[0] + lm[1]) / 2
+        axis = lm[1] - lm[0]
+        self.d = max(float(np.linalg.norm(axis)), 1e-3)
+        self.u = axis / self.d
+        self.v = np.array([-self.u[1], self.u[0]])
+        yy, xx = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float64)
+        rel = np.stack([xx - self.eye_mid[0], yy - self.eye_mid[1]], axis=-1)
+        self.U = rel @ self.u / self.d
+        self.V = rel @ self.v / self.d
+        mouth = (lm[3] + lm[4]) / 2
+        self.mouth_v = max(0.7, float((mouth - self.eye_mid) @ self.v / self.d))
+        self.mouth_u = float((mouth - self.eye_mid) @ self.u / self.d)
+        self.centre_u = YAW_SHIFT * float((lm[2] - self.eye_mid) @ self.u / self.d)
+        self.chin_v = CHIN_BASE + CHIN_PER_MOUTH * self.mouth_v
+
+    def coords(self, point):
+        """``(U, V)`` of one image point."""
+        rel = np.asarray(point, np.float64) - self.eye_mid
+        return float(rel @ self.u / self.d), float(rel @ self.v / self.d)
+
+    def face_radius(self, scale=1.0):
+        """Normalised radius of the face outline (< 1 inside), grown by ``scale``."""
+        du = np.abs(self.U - self.centre_u) / (FACE_HALF_WIDTH * scale)
+        dv = self.V - FACE_CENTRE_V
+        upper = du ** 2 + (dv / ((FACE_CENTRE_V - FACE_TOP_V) * scale)) ** 2
+        lower_height = (self.chin_v - FACE_CENTRE_V) * scale
+        lower = (du ** JAW_EXPONENT + np.abs(dv / lower_height) ** JAW_EXPONENT) ** (2 / JAW_EXPONENT)
+        return np.sqrt(np.where(dv < 0, upper, lower))
+
+    def ellipse(self, centre_uv, half_uv, rows=None):
+        """Pixels inside an axis-aligned ellipse of the face frame."""
+        cu, cv = centre_uv
+        return ((self.U - cu) / half_uv[0]) ** 2 + ((self.V - cv) / half_uv[1]) ** 2 < 1.0
+
+
+def parse_portrait(image, landmarks) -> np.ndarray:
+    """CelebAMask-HQ label map of a portrait, from its face's landmarks.
+
+    Parameters
+    ----------
+    image : (H, W, 3) float32 array
+        RGB in [0, 1].
+    landmarks : (5, 2) array
+        Landmarks in pixels of ``image`` (see :class:`FaceFrame`).
+
+    Returns
+    -------
+    (H, W) uint8
+        Ids 0 background, 1 skin, 2 nose, 4/5 eyes, 6/7 brows, 8/9 ears,
+        10 mouth, 11/12 lips, 13 hair, 17 neck, 18 cloth.
+    """
+    h, w = image.shape[:2]
+    scale = min(1.0, WORK_SIDE / max(h, w))
+    size = (max(2, round(w * scale)), max(2, round(h * scale)))
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA) if scale < 1 else image
+    frame = FaceFrame(np.asarray(landmarks, np.float64) * scale, small.shape[:2])
+    bgr = (np.clip(small[:, :, ::-1], 0, 1) * 255).astype(np.uint8)
+    person = _person(bgr, frame)
+    skin = _skin(bgr, frame, person)
+    labels = _assign_parts(small, frame, person, skin)
+    _draw_features(labels, small, frame)
+    if (labels.shape[0], labels.shape[1]) != (h, w):
+        labels = upsample_labels(labels, (h, w))
+    return labels
+
+
+def _grabcut(bgr, mask) -> np.ndarray:
+    """Foreground of GrabCut from a trimap (cv2.GC_* values), deterministic."""
+    if not np.isin(mask, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
+        return np.ones(mask.shape, bool)
+    if not np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD)).any():
+        return np.zeros(mask.shape, bool)
+    cv2.setRNGSeed(0)
+    bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
+    work = mask.copy()
+    try:
+        cv2.grabCut(bgr, work, None, bgd, fgd, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
+    except cv2.error:
+        return np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD))
+    return np.isin(work, (cv2.GC_FGD, cv2.GC_PR_FGD))
+
+
+def _person(bgr, frame: FaceFrame) -> np.ndarray:
+    U, V = frame.U - frame.centre_u, frame.V
+    head = ((U / HEAD_HALF_WIDTH) ** 2 + ((V - HEAD_CENTRE_V) / HEAD_HALF_HEIGHT) ** 2) < 1
+    far = ((U / FAR_HALF_WIDTH) ** 2 + ((V - HEAD_CENTRE_V) / FAR_HALF_HEIGHT) ** 2) > 1
+    torso = (V > frame.chin_v - 0.3) & (np.abs(U) < 1.1 + 1.2 * np.maximum(V - frame.chin_v, 0))
+    falling = (V > HEAD_CENTRE_V) & (np.abs(U) < HEAD_HALF_WIDTH * 0.9)
+    mask = np.full(V.shape, cv2.GC_PR_BGD, np.uint8)
+    mask[head | torso | falling] = cv2.GC_PR_FGD
+    mask[far & (V < frame.chin_v)] = cv2.GC_BGD
+    mask[frame.face_radius(0.8) < 1] = cv2.GC_FGD
+    mask[(V > SCALP_V[0]) & (V < SCALP_V[1]) & (np.abs(U) < SCALP_HALF_WIDTH)] = cv2.GC_FGD
+    person = _grabcut(bgr, mask)
+    return _component_with(person, frame.face_radius(0.5) < 1)
+
+
+def _skin(bgr, frame: FaceFrame, person) -> np.ndarray:
+    U, V = frame.U - frame.centre_u, frame.V
+    r = frame.face_radius()
+    mask = np.full(V.shape, cv2.GC_PR_BGD, np.uint8)
+    mask[(r < 1.0) | ((V > frame.chin_v - 0.2) & (np.abs(U) < 0.7))] = cv2.GC_PR_FGD
+    cheeks = (V > 0.25) & (V < 0.85 * frame.mouth_v) & (np.abs(U) > 0.2) & (np.abs(U) < 0.7)
+    centre = (V > -0.7) & (V < frame.mouth_v + 0.2) & (np.abs(U) < 0.55)
+    seeds = (cheeks | centre) & (r < 0.85)
+    mask[seeds] = cv2.GC_FGD
+    # Hair seeds: person around the face, above the mouth, unlike this
+    # face's skin; they teach GrabCut the hair colour even when it is near a
+    # generic skin colour (blonde, red).
+    unlike = _skin_distance(bgr, seeds) > HAIR_SEED_DISTANCE
+    around = (r > 1.12) & (V < 0.5 * frame.mouth_v) & (np.abs(U) < HEAD_HALF_WIDTH)
+    mask[(V < CROWN_V) | ~person | (person & around & unlike)] = cv2.GC_BGD
+    return _grabcut(bgr, mask) & person
+
+
+def _skin_distance(bgr, seeds) -> np.ndarray:
+    """Mahalanobis distance in Lab to the colours of the skin seeds."""
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)
+    pix = lab[seeds]
+    if len(pix) < 10:
+        return np.zeros(lab.shape[:2])
+    mean = np.median(pix, axis=0)
+    cov = np.cov((pix - mean).T) + np.diag([4.0, 1.0, 1.0])
+    diff = lab - mean
+    return np.sqrt(np.einsum("...i,ij,...j->...", diff, np.linalg.inv(cov), diff))
+
+
+def _assign_parts(small, frame: FaceFrame, person, skin) -> np.ndarray:
+    U, V = frame.U - frame.centre_u, frame.V
+    r = frame.face_radius()
+    labels = np.full(V.shape, BG, np.uint8)
+    labels[person] = HAIR
+    below = V > frame.chin_v - 0.1
+    # Skin on the face outline is face; the lower face is face whatever its
+    # colour (beards are skin in CelebAMask-HQ), unless background.
+    face = (skin & (r < 1.08)) | (person & (r < 0.9) & (V > 0.3))
+    face = _fill_holes(_component_with(face, r < 0.5))
+    labels[skin & ~face] = SKIN
+    ear_zone = ((np.abs(U) > 0.8) & (np.abs(U) < EAR_OUTER_U) & (V > -0.3)
+                & (V < frame.mouth_v) & ~face)
+    labels[skin & ear_zone & (U < 0)] = R_EAR
+    labels[skin & ear_zone & (U > 0)] = L_EAR
+    labels[skin & ~face & ~ear_zone & (V > frame.mouth_v)] = NECK
+    labels[face] = SKIN
+    rest = person & ~skin & ~face & below
+    if rest.any():
+        # Below the chin, long hair falls beside the neck: hair-coloured
+        # (nearer the crown's colour than the clothes') and under the head.
+        hair_like = _nearer_to(small, rest, (labels == HAIR) & (V < 0),
+                               rest & (np.abs(U) < 1.0) & (V > frame.chin_v + 0.6))
+        labels[rest & ~(hair_like & (np.abs(U) < HEAD_HALF_WIDTH))] = CLOTH
+    return labels
+
+
+def _nearer_to(image, where, first, second) -> np.ndarray:
+    """Pixels of ``where`` whose Lab colour is nearer the mean of ``first``."""
+    if first.sum() < 10 or second.sum() < 10:
+        return np.ones(where.shape, bool)
+    lab = cv2.cvtColor(np.clip(image, 0, 1).astype(np.float32), cv2.COLOR_RGB2Lab)
+    m1, m2 = np.median(lab[first], axis=0), np.median(lab[second], axis=0)
+    d1 = np.linalg.norm(lab - m1, axis=-1)
+    d2 = np.linalg.norm(lab - m2, axis=-1)
+    near = cv2.GaussianBlur((d1 < d2).astype(np.float32), (0, 0), 1.5) > 0.5
+    return near & where
+
+
+def _draw_features(labels, small, frame: FaceFrame) -> None:
+    """Eyes, brows, nose and lips, placed by the landmarks, on the face only."""
+    face = labels == SKIN
+    lm = [frame.coords(p) for p in frame.landmarks]
+    parts = []
+    for (eu, ev), eye_id, brow_id, side in ((lm[0], R_EYE, R_BROW, -1), (lm[1], L_EYE, L_BROW, 1)):
+        parts.append((brow_id, frame.ellipse((eu + side * BROW_OFFSET[0], ev + BROW_OFFSET[1]),
+                                             BROW_HALF)))
+        parts.append((eye_id, frame.ellipse((eu, ev), EYE_HALF)))
+    nu, nv = lm[2]
+    top_v, bottom_v = 0.5 * (lm[0][1] + lm[1][1]), nv + 0.22
+    t = np.clip((frame.V - top_v) / max(bottom_v - top_v, 1e-3), 0, 1)
+    nose = ((frame.V > top_v) & (frame.V < bottom_v)
+            & (np.abs(frame.U - (frame.centre_u * 0.3 + nu * (0.3 + 0.7 * t))) < 0.1 + 0.2 * t))
+    parts.append((NOSE, nose))
+    (ru, rv), (lu, lv) = lm[3], lm[4]
+    mouth_c = ((ru + lu) / 2, (rv + lv) / 2 + LIP_DROP)
+    half_w = max(abs(lu - ru) / 2 + 0.04, 0.2)
+    lips = frame.ellipse(mouth_c, (half_w, LIP_HALF_HEIGHT))
+    line_v = rv + (lv - rv) * (frame.U - ru) / (lu - ru if abs(lu - ru) > 1e-3 else 1e-3)
+    parts.append((U_LIP, lips & (frame.V < line_v)))
+    parts.append((L_LIP, lips & (frame.V >= line_v)))
+    lab = cv2.cvtColor(np.clip(small, 0, 1).astype(np.float32), cv2.COLOR_RGB2Lab)
+    chroma = np.hypot(lab[:, :, 1], lab[:, :, 2])
+    inner = frame.ellipse(mouth_c, (half_w * 0.8, LIP_HALF_HEIGHT * 1.2))
+    mouth = inner & (((chroma < TEETH_MAX_CHROMA) & (lab[:, :, 0] > TEETH_MIN_L))
+                     | (lab[:, :, 0] < CAVITY_MAX_L))
+    mouth = cv2.morphologyEx(mouth.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    parts.append((MOUTH, mouth.astype(bool)))
+    for part_id, region in parts:
+        labels[region & face] = part_id
+
+
+def _component_with(mask, anchor) -> np.ndarray:
+    """The connected parts of ``mask`` that touch ``anchor``."""
+    n, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    keep = np.unique(comp[anchor & (comp > 0)])
+    return np.isin(comp, keep) if len(keep) else mask.astype(bool)
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    flood = np.pad(1 - mask.astype(np.uint8), 1, constant_values=1)
+    ff = np.zeros((flood.shape[0] + 2, flood.shape[1] + 2), np.uint8)
+    cv2.floodFill(flood, ff, (0, 0), 2)
+    return flood[1:-1, 1:-1] != 2
+
+
+def upsample_labels(labels: np.ndarray, shape) -> np.ndarray:
+    """Resize a label map with smooth boundaries: per-label bilinear votes."""
+    h, w = shape
+    best = np.full((h, w), -1.0, np.float32)
+    out = np.zeros((h, w), np.uint8)
+    for i in np.unique(labels):
+        vote = cv2.resize((labels == i).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        better = vote > best
+        out[better] = i
+        best[better] = vote[better]
+    return out

@@ -1,0 +1,115 @@
+"""The face parser: built-in (with and without YuNet), the ONNX model path."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pvgcl.errors import InputError
+from pvgcl.vectorization import parsing
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+YUNET = DATA.parent / "models" / "face_detection_yunet_2026may.onnx"
+FACE_IDS = (1, 2, 4, 5, 6, 7, 10, 11, 12)
+
+
+def _astronaut():
+    from skimage import data
+    return data.astronaut().astype(np.float32) / 255
+
+
+@pytest.mark.parametrize("with_detector", [False, True])
+def test_parse_face_of_the_astronaut(with_detector):
+    if with_detector and not YUNET.is_file():
+        pytest.skip(f"YuNet model {YUNET} is absent (only in the development workspace)")
+    img = _astronaut()
+    lab = parsing.parse_face(img, detector=YUNET if with_detector else None)
+    assert lab.shape == img.shape[:2] and lab.dtype == np.uint8
+    assert set(np.unique(lab)) <= set(parsing.LABELS)
+    assert lab[125, 200] == 1 and lab[120, 245] == 1   # her cheeks
+    assert lab[45, 220] == 13                     # her blonde hair is hair, not skin
+    assert lab[30, 60] == 0                       # the flag
+    assert lab[450, 200] == 18                    # the suit
+
+
+def test_parse_face_without_a_face_warns_and_labels_background():
+    rng = np.random.default_rng(0)
+    img = np.clip(rng.normal(0.5, 0.02, (96, 96, 3)), 0, 1).astype(np.float32)
+    with pytest.warns(UserWarning, match="no face found"):
+        lab = parsing.parse_face(img)
+    assert (lab == 0).all()
+
+
+def test_parse_face_rejects_bad_images():
+    with pytest.raises(InputError, match=r"image must be an H×W×3 RGB array, got shape \(4, 4\)"):
+        parsing.parse_face(np.zeros((4, 4)))
+    bad = np.zeros((8, 8, 3), np.float32)
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(InputError, match="NaN or infinite"):
+        parsing.parse_face(bad)
+
+
+def _iou(a, b):
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+def test_parse_face_on_the_shared_label_maps():
+    if not (DATA / "parsing").is_dir():
+        pytest.skip(f"shared data folder {DATA} is absent (only in the development workspace)")
+    from pvgcl.io.images import read_image, read_label_map
+    hair, face = [], []
+    for path in sorted((DATA / "parsing").glob("*_gt.png"))[:2]:
+        name = path.stem.rsplit("_", 1)[0]
+        img = read_image(DATA / "portraits" / f"{name}.jpg")
+        img = img[::2, ::2].copy()
+        truth = read_label_map(path, img.shape[:2])
+        lab = parsing.parse_face(img, detector=YUNET if YUNET.is_file() else None)
+        hair.append(_iou(truth == 13, lab == 13))
+        face.append(_iou(np.isin(truth, FACE_IDS), np.isin(lab, FACE_IDS)))
+    # Loose floors (bench/parsing.py measures the targets on all maps).
+    assert min(hair) > 0.6 and min(face) > 0.75
+
+
+def _tiny_model(path, in_shape=(1, 3, 64, 64), classes=19, bias_class=13):
+    """A 1×1 convolution net: class scores are a fixed function of RGB."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    weight = np.zeros((classes, in_shape[1], 1, 1), np.float32)
+    bias = np.zeros(classes, np.float32)
+    if classes > bias_class:
+        weight[bias_class, 0, 0, 0] = 1.0        # class 13 wins where red is high
+        bias[1] = 0.5                            # class 1 elsewhere
+    graph = helper.make_graph(
+        [helper.make_node("Conv", ["x", "w", "b"], ["y"])], "tiny",
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, list(in_shape))],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT,
+                                       [in_shape[0], classes, in_shape[2], in_shape[3]])],
+        [numpy_helper.from_array(weight, "w"), numpy_helper.from_array(bias, "b")])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, str(path))
+    return path
+
+
+def test_parsing_model_path(tmp_path):
+    model = _tiny_model(tmp_path / "tiny.onnx")
+    img = np.zeros((80, 120, 3), np.float32)
+    img[:, 60:, 0] = 1.0                          # right half red
+    lab = parsing.parse_face(img, model=model)
+    assert lab.shape == (80, 120) and lab.dtype == np.uint8
+    # Normalised red: (1 - 0.485) / 0.229 = 2.25 > 0.5 → hair; (0 - 0.485)/0.229 < 0.5 → skin.
+    assert (lab[:, :55] == 1).all() and (lab[:, 65:] == 13).all()
+
+
+def test_parsing_model_of_the_wrong_shape(tmp_path):
+    model = _tiny_model(tmp_path / "bad.onnx", classes=5)
+    msg = ("face-parsing model must take one N×3×H×W image and return N×19×H×W class scores; "
+           "it takes [(1, 3, 64, 64)] and returns [(1, 5, 64, 64)]")
+    with pytest.raises(InputError) as err:
+        parsing.parse_face(np.zeros((32, 32, 3), np.float32), model=model)
+    assert str(err.value) == msg
+
+
+def test_parsing_model_missing_file(tmp_path):
+    with pytest.raises(InputError, match="face-parsing model .* does not exist"):
+        parsing.parse_face(np.zeros((32, 32, 3), np.float32), model=tmp_path / "none.onnx")

@@ -217,7 +217,7 @@ def _assign_parts(small, frame: FaceFrame, person, skin) -> np.ndarray:
     # Skin on the face outline is face; the lower face is face whatever its
     # colour (beards are skin in CelebAMask-HQ), unless background.
     face = (skin & (r < 1.08)) | (person & (r < 0.9) & (V > 0.3))
-    face = _fill_holes(_component_with(face, r < 0.5))
+    face = fill_holes(_component_with(face, r < 0.5))
     labels[skin & ~face] = SKIN
     ear_zone = ((np.abs(U) > 0.8) & (np.abs(U) < EAR_OUTER_U) & (V > -0.3)
                 & (V < frame.mouth_v) & ~face)
@@ -287,7 +287,7 @@ def _component_with(mask, anchor) -> np.ndarray:
     return np.isin(comp, keep) if len(keep) else mask.astype(bool)
 
 
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
+def fill_holes(mask: np.ndarray) -> np.ndarray:
     flood = np.pad(1 - mask.astype(np.uint8), 1, constant_values=1)
     ff = np.zeros((flood.shape[0] + 2, flood.shape[1] + 2), np.uint8)
     cv2.floodFill(flood, ff, (0, 0), 2)

@@ -44,12 +44,24 @@ HAAR_LANDMARKS = np.array([[0.323, 0.391], [0.687, 0.392], [0.515, 0.613],
                            [0.337, 0.763], [0.661, 0.767]])
 #: Long side the Haar cascade runs at, and its smallest face (fraction of it).
 HAAR_SIDE, HAAR_MIN_FACE = 320, 0.12
+#: A face's eye band is at most this fraction as bright as its cheeks.
+EYE_BAND_CONTRAST = 0.95
 #: The face-parsing network: input side when the model leaves it open, and
 #: the per-channel normalisation of RGB in [0, 1] (ImageNet's, as BiSeNet).
 MODEL_SIDE = 512
 MODEL_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
 MODEL_STD = np.array([0.229, 0.224, 0.225], np.float32)
 MODEL_CLASSES = 19
+#: Last resort of the locator: a skin-coloured blob near the image centre
+#: (generic skin gamut in CIE Lab), at least this fraction of the image.
+SKIN_HUE_DEG = (15.0, 85.0)
+SKIN_CHROMA = (8.0, 45.0)
+SKIN_MIN_L = 15.0
+SKIN_BLOB_MIN_AREA = 0.02
+#: Landmarks as fractions of the face's bounding box (forehead to chin),
+#: from the face frame of :mod:`.face_parts`.
+BOX_LANDMARKS = np.array([[0.262, 0.413], [0.738, 0.413], [0.5, 0.61],
+                          [0.395, 0.746], [0.605, 0.746]])
 
 
 def curve_label(ids) -> str:
@@ -117,11 +129,89 @@ def _haar_face(image):
     side = max(12, int(HAAR_MIN_FACE * max(gray.shape)))
     for neighbours in (5, 3):
         faces = cascade.detectMultiScale(gray, 1.1, neighbours, minSize=(side, side))
-        if len(faces):
-            x, y, bw, bh = faces[np.argmax(faces[:, 2] * faces[:, 3])] / scale
-            landmarks = np.array([x, y]) + HAAR_LANDMARKS * np.array([bw, bh])
-            return {"box": np.array([x, y, bw, bh]), "landmarks": landmarks}
+        for fx, fy, fw, fh in sorted(faces, key=lambda f: -f[2] * f[3]):
+            if _has_eyes(gray, fx, fy, fw):
+                landmarks = np.array([fx, fy]) + HAAR_LANDMARKS * fw
+                landmarks = _fit_to_eyes(landmarks, _haar_eyes(gray, fx, fy, fw))
+                return {"box": np.array([fx, fy, fw, fh], np.float64) / scale,
+                        "landmarks": landmarks / scale}
     return None
+
+
+@lru_cache(maxsize=1)
+def _eye_cascade():
+    cascade = cv2.CascadeClassifier(os.path.join(cv2.data.haarcascades, "haarcascade_eye.xml"))
+    return None if cascade.empty() else cascade
+
+
+def _haar_eyes(gray, x, y, side):
+    """The two eye centres (image left first) the eye cascade finds in the
+    upper face box, or None unless they look like a pair."""
+    cascade = _eye_cascade()
+    if cascade is None:
+        return None
+    top = gray[y:y + int(0.55 * side), x:x + side]
+    eyes = cascade.detectMultiScale(top, 1.1, 3, minSize=(max(4, side // 10),) * 2)
+    if len(eyes) < 2:
+        return None
+    centres = sorted((ex + ew / 2 + x, ey + eh / 2 + y) for ex, ey, ew, eh in eyes)
+    left, right = np.array(centres[0]), np.array(centres[-1])
+    gap = right - left
+    if not (0.25 * side < gap[0] < 0.55 * side and abs(gap[1]) < 0.15 * side):
+        return None
+    return left, right
+
+
+def _fit_to_eyes(landmarks, eyes):
+    """Move template landmarks by the similarity that puts its eyes on ``eyes``."""
+    if eyes is None:
+        return landmarks
+    src = landmarks[1] - landmarks[0]
+    dst = eyes[1] - eyes[0]
+    zs, zd = complex(*src), complex(*dst)
+    rot = zd / zs
+    rel = (landmarks[:, 0] - landmarks[0, 0]) + 1j * (landmarks[:, 1] - landmarks[0, 1])
+    moved = rel * rot + complex(*eyes[0])
+    return np.stack([moved.real, moved.imag], axis=1)
+
+
+def _has_eyes(gray, x, y, side) -> bool:
+    """Whether the eye band of a face box is darker than the cheeks below it
+    (rejects the cascade's hits on plain blobs)."""
+    def band(top, bottom):
+        r0, r1 = int(y + top * side), max(int(y + bottom * side), int(y + top * side) + 1)
+        return float(gray[r0:r1, int(x + 0.2 * side):int(x + 0.8 * side) + 1].mean())
+    return band(0.34, 0.44) < EYE_BAND_CONTRAST * band(0.50, 0.60)
+
+
+def _skin_blob_face(image):
+    """A face guessed from the skin-coloured blob nearest the centre, or None."""
+    h, w = image.shape[:2]
+    scale = min(1.0, HAAR_SIDE / max(h, w))
+    small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) \
+        if scale < 1 else image
+    lab = cv2.cvtColor(np.clip(small, 0, 1).astype(np.float32), cv2.COLOR_RGB2Lab)
+    hue = np.degrees(np.arctan2(lab[:, :, 2], lab[:, :, 1]))
+    chroma = np.hypot(lab[:, :, 1], lab[:, :, 2])
+    cand = ((hue >= SKIN_HUE_DEG[0]) & (hue <= SKIN_HUE_DEG[1]) & (chroma >= SKIN_CHROMA[0])
+            & (chroma <= SKIN_CHROMA[1]) & (lab[:, :, 0] >= SKIN_MIN_L))
+    n, comp, stats, centroids = cv2.connectedComponentsWithStats(cand.astype(np.uint8), 8)
+    sh, sw = cand.shape
+    best, best_score = None, 0.0
+    for i in range(1, n):
+        if stats[i, cv2.CC_STAT_AREA] < SKIN_BLOB_MIN_AREA * sh * sw:
+            continue
+        off = np.hypot((centroids[i, 0] - sw / 2) / sw, (centroids[i, 1] - sh * 0.45) / sh)
+        score = stats[i, cv2.CC_STAT_AREA] * np.exp(-8 * off ** 2)
+        if score > best_score:
+            best, best_score = i, score
+    if best is None:
+        return None
+    x, y, bw, bh = stats[best, :4] / scale
+    blob = cv2.resize((comp == best).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
+    return {"box": np.array([x, y, bw, bh], np.float64),
+            "landmarks": np.array([x, y]) + BOX_LANDMARKS * np.array([bw, bh]),
+            "blob": blob.astype(bool)}
 
 
 def locate_face(image, detector=None):
@@ -134,21 +224,27 @@ def locate_face(image, detector=None):
     detector : path, optional
         YuNet ONNX model (``cv2.FaceDetectorYN``); without it, or when it
         finds nothing, OpenCV's bundled Haar frontal-face cascade, whose box
-        places the landmarks by :data:`HAAR_LANDMARKS`.
+        places the landmarks by :data:`HAAR_LANDMARKS`; failing both, the
+        skin-coloured blob nearest the centre (landmarks by
+        :data:`BOX_LANDMARKS`, and ``blob``, its H×W mask).
 
     Returns
     -------
     dict or None
         ``box`` (x, y, w, h), ``landmarks`` (5×2 ``(x, y)``: right eye, left
         eye, nose tip, right and left mouth corner) in pixels of ``image``,
-        and ``source`` (``"yunet"`` or ``"haar"``); None without a face.
+        and ``source`` (``"yunet"``, ``"haar"`` or ``"skin"``); None without
+        a face.
     """
     if detector is not None:
         face = detect_face(image, detector)
         if face is not None:
             return dict(face, source="yunet")
     face = _haar_face(image)
-    return None if face is None else dict(face, source="haar")
+    if face is not None:
+        return dict(face, source="haar")
+    face = _skin_blob_face(image)
+    return None if face is None else dict(face, source="skin")
 
 
 def _check_image(image) -> np.ndarray:
@@ -180,7 +276,8 @@ def parse_face(image, model=None, detector=None) -> np.ndarray:
     (H, W) uint8
         CelebAMask-HQ ids (:data:`LABELS`).  The built-in parser writes 0
         background, 1 skin, 2 nose, 4/5 eyes, 6/7 brows, 8/9 ears, 11/12
-        lips, 13 hair, 17 neck, 18 cloth; where no face is found, all 0 (with
+        lips, 13 hair, 17 neck, 18 cloth.  Where only a skin-coloured blob
+        stands for the face, 1 on the blob; where not even that, all 0 (with
         a warning).
 
     Raises
@@ -197,7 +294,10 @@ def parse_face(image, model=None, detector=None) -> np.ndarray:
         warnings.warn("no face found in the image: every pixel is labelled background",
                       stacklevel=2)
         return np.zeros(img.shape[:2], np.uint8)
-    from .face_parts import parse_portrait
+    from .face_parts import fill_holes, parse_portrait
+    if face["source"] == "skin":
+        # No landmarks to anchor priors or parts on: the blob is the skin.
+        return np.where(fill_holes(face["blob"]), 1, 0).astype(np.uint8)
     return parse_portrait(img, face["landmarks"])
 
 

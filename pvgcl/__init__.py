@@ -27,6 +27,12 @@ def __getattr__(name):
     if name == "vectorize":
         from .vectorization import vectorize
         return vectorize
+    if name == "parse_face":
+        from .vectorization.parsing import parse_face
+        return parse_face
+    if name in ("transfer_colors", "recolor"):
+        from . import edit
+        return getattr(edit, name)
     if name == "metrics":
         import importlib
         return importlib.import_module(".metrics", __name__)
@@ -35,5 +41,5 @@ def __getattr__(name):
 
 __all__ = ["HierarchicalPVG", "Curve", "Region", "Field", "rasterize", "DiscreteSystem",
            "parse_levels", "render", "Renderer", "save", "load", "export_svg", "vectorize",
-           "read_image", "write_image",
+           "read_image", "write_image", "parse_face", "transfer_colors", "recolor",
            "metrics", "PVGError", "PVGFormatError", "InputError", "DeviceError"]

@@ -7,7 +7,9 @@
     pvgcl render in.pvg -o out.png [--levels base+top] [--scale 2] [--device 0:0]
     pvgcl info in.pvg                       size, primitive counts, DC pixel ratio
     pvgcl svg in.pvg -o out.svg             base curves and middle regions as SVG
-    pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / SSIM / KL / Hellinger
+    pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / IS-FLIP-ct / SSIM / KL / Hellinger
+    pvgcl transfer in.pvg ref.(pvg|png) -o out.pvg   semantic colour transfer
+    pvgcl recolor in.pvg --part hair --color C -o out.pvg   recolour one part
     pvgcl devices                           OpenCL platforms and devices
 
 Errors print one line (``pvgcl: error: …``) and exit with status 2.
@@ -156,6 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_vectorize_parser(sub)
     from .metrics.cli import add_metric_parser
     add_metric_parser(sub)
+    from .edit.cli import add_recolor_parser, add_transfer_parser
+    add_transfer_parser(sub)
+    add_recolor_parser(sub)
     return parser
 
 

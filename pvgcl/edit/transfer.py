@@ -1,0 +1,348 @@
+"""Semantic colour transfer of diffusion-curve boundary colours (paper §7).
+
+For each semantic part present in both portraits (hair to hair, skin to skin,
+…), the boundary colours of the curve sides that border the part move by an
+optimal-mass-transport (OMT) map from the source's colour distribution to
+the reference's (Fu et al. 2019's boundary-colour transfer, which the paper
+adopts).  The middle and top levels are kept as they are: the renderer adds
+the top level's curve-pixel offsets to the new curve colours, so the photo's
+detail on the curves and its light (regions, fields) survive the transfer.
+
+Choices:
+
+* **Colour space**: CIE L*a*b* (D65), where Euclidean distance is close to
+  perceived difference, so the squared-distance cost moves colours to
+  perceptually near ones.
+* **Parts**: the curve side labels, with the skin's labels (skin, nose,
+  ears, neck) and the mouth's (lips, mouth) each moved as one part, so no
+  seam opens where they meet (:data:`PART_GROUPS`).
+* **Distributions**: every vertex colour of every side of the part, weighted
+  by the curve length it stands for (half of each adjacent segment).  Curves
+  in the paper's DC mask I_m (illumination-free) define the distribution when
+  the part has any; all of the part's curve sides move.
+* **Plan**: exact earth mover's distance (``ot.emd`` of POT) between the two
+  distributions, each reduced to at most :data:`MAX_CLUSTERS` weighted
+  samples by a Lab grid quantisation (the plan is exact for those; an
+  entropic plan would blur the map for no gain at this size).
+* **Membership**: a side's label comes from a parser's majority vote, so
+  a colour moves (and counts in the distribution) by how much it belongs
+  to the part's robust colour model (:class:`PartColours`): the outer side
+  of a hair outline mislabelled "hair" keeps its wall colour.
+* **Map**: the plan's barycentric projection moves each source cluster to
+  the weighted mean of the reference colours it is sent to; a colour moves
+  by the Gaussian-weighted mean of the nearby clusters' displacements
+  (:data:`MAP_SIGMA` of the cluster spacing), a smooth map, so colours that
+  are close stay close (no bands along a curve).
+"""
+from __future__ import annotations
+
+import warnings
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..model import HierarchicalPVG
+
+#: Most weighted samples per distribution given to the exact OT solver.
+MAX_CLUSTERS = 256
+#: Samples whose weight (length × membership) is below this share of the
+#: largest are left out of a distribution.
+MIN_MEMBER_WEIGHT = 1e-3
+#: First Lab grid step of the quantisation (doubled until few enough cells).
+QUANT_STEP = 2.0
+#: Width of the map's Gaussian weights, in units of the median distance from
+#: a cluster to its nearest neighbour (at least :data:`MIN_SIGMA` Lab units).
+MAP_SIGMA = 0.75
+MIN_SIGMA = 1.0
+#: Robust colour model of a part: MAD → σ, the smallest σ per Lab channel,
+#: and the membership radius and fall-off (in σ; see :class:`PartColours`).
+MAD_TO_SIGMA = 1.4826
+MIN_SPREAD = np.array([5.0, 4.0, 4.0])
+MEMBER_RADIUS, MEMBER_FALLOFF = 3.5, 1.5
+#: The part that every portrait's PVG has when it has a face.
+FACE_PART = "skin"
+#: Curve labels of one material move by one map, so that where they meet
+#: (jaw and neck, nose and cheek) no seam appears; other labels are parts of
+#: their own.
+PART_GROUPS = {"skin": ("skin", "nose", "ear", "neck"), "lip": ("lip", "mouth")}
+_GROUP_OF = {label: group for group, labels in PART_GROUPS.items() for label in labels}
+
+
+def part_of(label: str) -> str:
+    """The transfer part of a curve side label (:data:`PART_GROUPS`)."""
+    return _GROUP_OF.get(label, label)
+
+
+def copy_pvg(pvg: HierarchicalPVG) -> HierarchicalPVG:
+    """An independent copy of a PVG (``pvg.copy()`` where the model has it)."""
+    if hasattr(pvg, "copy"):
+        return pvg.copy()
+    import copy
+    return copy.deepcopy(pvg)
+
+
+def rgb_to_lab(rgb) -> np.ndarray:
+    """(…, 3) sRGB in [0, 1] → CIE L*a*b* (float64)."""
+    arr = np.asarray(rgb, np.float32)
+    lab = cv2.cvtColor(np.clip(arr, 0, 1).reshape(-1, 1, 3), cv2.COLOR_RGB2Lab)
+    return lab.reshape(arr.shape).astype(np.float64)
+
+
+def lab_to_rgb(lab) -> np.ndarray:
+    """(…, 3) CIE L*a*b* → sRGB clipped to [0, 1] (float64)."""
+    arr = np.asarray(lab, np.float32)
+    rgb = cv2.cvtColor(arr.reshape(-1, 1, 3), cv2.COLOR_Lab2RGB)
+    return np.clip(rgb.reshape(arr.shape), 0, 1).astype(np.float64)
+
+
+def vertex_weights(points) -> np.ndarray:
+    """Curve length each vertex stands for: half of each adjacent segment (px)."""
+    seg = np.hypot(*np.diff(np.asarray(points, np.float64), axis=0).T)
+    w = np.zeros(len(seg) + 1)
+    w[:-1] += seg / 2
+    w[1:] += seg / 2
+    return w
+
+
+def part_sides(pvg: HierarchicalPVG) -> dict:
+    """``part → [(curve index, side), …]``, side 0 left, 1 right (parts by
+    :func:`part_of`)."""
+    sides: dict = {}
+    for i, curve in enumerate(pvg.curves):
+        for side, label in enumerate(curve.side_labels):
+            if label is not None:
+                sides.setdefault(part_of(label), []).append((i, side))
+    return sides
+
+
+def part_distribution(pvg: HierarchicalPVG, sides) -> tuple:
+    """Lab colours and curve-length weights of a part's sides.
+
+    The sides of curves in the DC mask I_m stand for the part when there
+    are any (their colours are free of illumination), else all sides.
+    """
+    curves = pvg.curves
+    chosen = [(i, s) for i, s in sides if curves[i].in_mask] or list(sides)
+    colours, weights = [], []
+    for i, s in chosen:
+        c = curves[i]
+        colours.append(c.left if s == 0 else c.right)
+        weights.append(vertex_weights(c.points))
+    lab = rgb_to_lab(np.concatenate(colours))
+    w = np.concatenate(weights)
+    keep = w > 0
+    return lab[keep], w[keep]
+
+
+def weighted_median(values, weights) -> np.ndarray:
+    """Per-column weighted median of an (N, K) array."""
+    out = np.empty(values.shape[1])
+    for k in range(values.shape[1]):
+        order = np.argsort(values[:, k])
+        cum = np.cumsum(weights[order])
+        out[k] = values[order[np.searchsorted(cum, 0.5 * cum[-1])], k]
+    return out
+
+
+class PartColours:
+    """A part's robust colour model: weighted median and spread in Lab.
+
+    Parsers label a curve side by the majority of its points, so a long
+    outline can carry the part's label on a side that is in fact outside
+    the part (a hair outline whose outer side is the wall).  Its colours are
+    far from the part's, and :meth:`membership` tells how much a colour
+    belongs to the part; edits move a colour by that share, so such a side
+    barely moves and nothing leaks over the outline.
+    """
+
+    def __init__(self, lab, weights):
+        self.centre = weighted_median(lab, weights)
+        spread = weighted_median(np.abs(lab - self.centre), weights) * MAD_TO_SIGMA
+        self.sigma = np.maximum(spread, MIN_SPREAD)
+
+    def membership(self, lab) -> np.ndarray:
+        """Share in [0, 1] of each (N, 3) Lab colour that belongs to the part:
+        1 within :data:`MEMBER_RADIUS` robust σ, a Gaussian fall-off beyond."""
+        z = np.sqrt((((lab - self.centre) / self.sigma) ** 2).sum(axis=-1))
+        return np.exp(-0.5 * (np.maximum(z - MEMBER_RADIUS, 0.0) / MEMBER_FALLOFF) ** 2)
+
+
+def quantise(lab, weights, max_clusters=MAX_CLUSTERS) -> tuple:
+    """Weighted samples reduced to at most ``max_clusters``: the weighted
+    means and total weights of the occupied cells of a Lab grid, the coarsest
+    step needed being found by doubling :data:`QUANT_STEP`."""
+    step = QUANT_STEP
+    while True:
+        cells = np.floor(lab / step).astype(np.int64)
+        _, inverse = np.unique(cells, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        n = int(inverse.max()) + 1
+        if n <= max_clusters:
+            break
+        step *= 2
+    total = np.bincount(inverse, weights=weights, minlength=n)
+    centres = np.stack([np.bincount(inverse, weights=weights * lab[:, k], minlength=n)
+                        for k in range(3)], axis=1) / total[:, None]
+    return centres, total
+
+
+def omt_displacements(src, src_w, ref, ref_w) -> np.ndarray:
+    """Exact OMT plan (squared Lab distance) from one weighted point set to
+    another, as the barycentric displacement of every source point."""
+    import ot
+
+    a = src_w / src_w.sum()
+    b = ref_w / ref_w.sum()
+    cost = ot.dist(src, ref, metric="sqeuclidean")
+    plan = ot.emd(a, b, cost, numItermax=1_000_000)
+    return plan @ ref / a[:, None] - src
+
+
+def smooth_map(centres, displacement, weights):
+    """The colour map ``c ↦ c + Δ(c)``: Gaussian-weighted cluster displacements."""
+    if len(centres) > 1:
+        d2 = ((centres[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+        np.fill_diagonal(d2, np.inf)
+        spacing = float(np.median(np.sqrt(d2.min(axis=1))))
+    else:
+        spacing = 0.0
+    sigma = max(MIN_SIGMA, MAP_SIGMA * spacing)
+
+    def apply(lab):
+        d2 = ((lab[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+        logits = np.log(weights)[None, :] - d2 / (2 * sigma ** 2)
+        logits -= logits.max(axis=1, keepdims=True)
+        g = np.exp(logits)
+        return lab + (g @ displacement) / g.sum(axis=1, keepdims=True)
+
+    return apply
+
+
+def _as_reference(reference, vectorizer) -> HierarchicalPVG:
+    if isinstance(reference, HierarchicalPVG):
+        return reference
+    from ..io.images import read_image
+    from ..vectorization.parsing import locate_face
+
+    image = read_image(reference)
+    if locate_face(image) is None:
+        raise InputError("the reference image has no face: no face was found in it")
+    if vectorizer is None:
+        from ..vectorization import Vectorizer
+        vectorizer = Vectorizer()
+    return vectorizer.run(image)
+
+
+def _check_strength(strength) -> float:
+    try:
+        value = float(strength)
+    except (TypeError, ValueError):
+        raise InputError(f"strength must be a number in [0, 1], got {strength!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise InputError(f"strength must be a number in [0, 1], got {strength!r}")
+    return value
+
+
+def _chosen_parts(parts, source_sides, reference_sides) -> list:
+    if parts is None:
+        wanted = list(source_sides)
+    elif isinstance(parts, str):
+        wanted = [p.strip() for p in parts.split(",") if p.strip()]
+    else:
+        wanted = [str(p) for p in parts]
+    chosen = []
+    for part in dict.fromkeys(part_of(p) for p in wanted):
+        missing = [name for name, sides in (("the input", source_sides),
+                                            ("the reference", reference_sides))
+                   if part not in sides]
+        if missing:
+            warnings.warn(f"part {part!r} is absent from {' and '.join(missing)}; skipped",
+                          stacklevel=3)
+        else:
+            chosen.append(part)
+    return chosen
+
+
+def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
+                    vectorizer=None) -> HierarchicalPVG:
+    """Semantic colour transfer from a reference portrait (see the module).
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+        The portrait to recolour; left untouched.
+    reference : HierarchicalPVG, path or (H, W, 3) array
+        The colour reference: a PVG, or an image, which is vectorized first
+        (with ``vectorizer``, default a new :class:`~pvgcl.vectorization.Vectorizer`
+        with default settings, as ``pvgcl vectorize`` uses).
+    parts : iterable of str or comma-separated str, optional
+        The semantic parts (curve side labels: ``"hair"``, ``"skin"``,
+        ``"lip"``, ``"eye"``, ``"brow"``, ``"background"``, …) to transfer;
+        default every part of ``pvg``.  ``"skin"`` covers nose, ears and
+        neck and ``"lip"`` the mouth (:data:`PART_GROUPS`; naming a member
+        names its group).  A part absent from either PVG is skipped with a
+        warning.
+    strength : float in [0, 1]
+        Blend of each boundary colour from the original (0, exactly) to the
+        transferred colour (1), linearly in RGB.
+    vectorizer : Vectorizer, optional
+        Used only when ``reference`` is an image.
+
+    Returns
+    -------
+    HierarchicalPVG
+        A copy with new curve colours; regions and fields are the input's.
+
+    Raises
+    ------
+    InputError
+        If ``strength`` is not in [0, 1], or the reference has no face (an
+        image in which no face is found, or a PVG none of whose curves
+        borders skin).
+    """
+    strength = _check_strength(strength)
+    ref = _as_reference(reference, vectorizer)
+    source_sides, reference_sides = part_sides(pvg), part_sides(ref)
+    if FACE_PART not in reference_sides:
+        raise InputError("the reference has no face: none of its curves borders skin")
+    out = copy_pvg(pvg)
+    if strength == 0.0:
+        return out
+    curves = out.curves
+    for part in _chosen_parts(parts, source_sides, reference_sides):
+        src, src_w, model = member_distribution(pvg, source_sides[part])
+        dst, dst_w, _ = member_distribution(ref, reference_sides[part])
+        src, src_w = quantise(src, src_w)
+        dst, dst_w = quantise(dst, dst_w)
+        colour_map = smooth_map(src, omt_displacements(src, src_w, dst, dst_w), src_w)
+        move_sides(curves, source_sides[part], colour_map, model, strength)
+    return out
+
+
+def member_distribution(pvg, sides) -> tuple:
+    """A part's Lab colours, their weights (curve length × membership) and
+    its :class:`PartColours`."""
+    lab, w = part_distribution(pvg, sides)
+    model = PartColours(lab, w)
+    w = w * model.membership(lab)
+    keep = w > MIN_MEMBER_WEIGHT * w.max()
+    return lab[keep], w[keep], model
+
+
+def move_sides(curves, sides, colour_map, model, strength=1.0) -> None:
+    """Apply a Lab colour map to curve sides, each colour by its membership
+    of the part (``model``, :class:`PartColours`) times ``strength``."""
+    by_curve: dict = {}
+    for i, side in sides:
+        by_curve.setdefault(i, []).append(side)
+    for i, which in by_curve.items():
+        curve = curves[i]
+        new = {}
+        for side in which:
+            old = curve.left if side == 0 else curve.right
+            lab = rgb_to_lab(old)
+            mapped = lab_to_rgb(colour_map(lab))
+            share = strength * model.membership(lab)[:, None]
+            new["left" if side == 0 else "right"] = np.clip(old + share * (mapped - old), 0, 1)
+        curve.set_colors(**new)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import as_ppd, check_not_input
 from ..errors import InputError
 
 METRICS = ("flip", "isflip", "isflip-ct", "ssim", "kl", "hellinger")
@@ -56,6 +57,8 @@ def metric_command(args) -> int:
     from .histogram import histogram_hellinger, histogram_kl, rgbuv_histogram
 
     names = _parse_metrics(args.metric)
+    ppd = as_ppd(DEFAULT_PPD if args.ppd is None else args.ppd)
+    check_not_input(args.map, [args.reference, args.test], "--map")
     reference = _read(args.reference)
     test = _read(args.test)
     if reference.shape != test.shape and any(m in names for m in ("flip", "isflip", "isflip-ct",
@@ -63,6 +66,7 @@ def metric_command(args) -> int:
         raise InputError(f"{args.reference} is {reference.shape[1]}×{reference.shape[0]} but "
                          f"{args.test} is {test.shape[1]}×{test.shape[0]}; the images must have "
                          "the same size")
+<<<<<<< HEAD
     colour_reference = None
     if "isflip-ct" in names:
         if args.colour_reference is None:
@@ -75,6 +79,8 @@ def metric_command(args) -> int:
         if not mask.any():
             raise InputError(f"the label map {args.mask} has no face (ids {FACE_IDS})")
     ppd = DEFAULT_PPD if args.ppd is None else args.ppd
+=======
+>>>>>>> main
     error_map = None
     histograms = None
     for name in names:

@@ -162,14 +162,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_vectorize_parser(sub)
     from .metrics.cli import add_metric_parser
     add_metric_parser(sub)
-<<<<<<< HEAD
+    from .benchmark.cli import add_bench_parser
+    add_bench_parser(sub)
     from .edit.cli import add_recolor_parser, add_transfer_parser
     add_transfer_parser(sub)
     add_recolor_parser(sub)
-=======
-    from .benchmark.cli import add_bench_parser
-    add_bench_parser(sub)
->>>>>>> main
     return parser
 
 

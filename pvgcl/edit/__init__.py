@@ -3,12 +3,7 @@
 Each edit takes a :class:`~pvgcl.model.HierarchicalPVG` and returns a new one;
 the input is left untouched.
 """
-<<<<<<< HEAD
-from .transfer import transfer_colors
-from .recolor import recolor, parse_color
-
-__all__ = ["transfer_colors", "recolor", "parse_color"]
-=======
 from .deform import deform, generate_residual
 from .geometry import transform
->>>>>>> main
+from .transfer import transfer_colors
+from .recolor import recolor, parse_color

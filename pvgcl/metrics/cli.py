@@ -66,7 +66,6 @@ def metric_command(args) -> int:
         raise InputError(f"{args.reference} is {reference.shape[1]}×{reference.shape[0]} but "
                          f"{args.test} is {test.shape[1]}×{test.shape[0]}; the images must have "
                          "the same size")
-<<<<<<< HEAD
     colour_reference = None
     if "isflip-ct" in names:
         if args.colour_reference is None:
@@ -78,9 +77,6 @@ def metric_command(args) -> int:
         mask = face_mask(read_label_map(args.mask, reference.shape[:2]))
         if not mask.any():
             raise InputError(f"the label map {args.mask} has no face (ids {FACE_IDS})")
-    ppd = DEFAULT_PPD if args.ppd is None else args.ppd
-=======
->>>>>>> main
     error_map = None
     histograms = None
     for name in names:

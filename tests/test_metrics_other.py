@@ -270,11 +270,44 @@ def test_metric_command(tmp_path, pair, capsys):
     bad = parser.parse_args(["metric", str(ref), str(test), "--metric", "flip,psnr"])
     with pytest.raises(InputError) as info:
         bad.func(bad)
-    assert str(info.value) == "unknown metric 'psnr'; choose from flip, isflip, ssim, kl, hellinger"
+    assert str(info.value) == ("unknown metric 'psnr'; choose from flip, isflip, isflip-ct, ssim, "
+                               "kl, hellinger")
     nomap = parser.parse_args(["metric", str(ref), str(test), "--metric", "kl", "--map", str(out)])
     with pytest.raises(InputError) as info:
         nomap.func(nomap)
-    assert str(info.value) == "--map needs a metric with a per-pixel map (flip, isflip or ssim)"
+    assert str(info.value) == ("--map needs a metric with a per-pixel map (flip, isflip, "
+                               "isflip-ct or ssim)")
+
+
+def test_metric_command_isflip_ct_with_a_face_mask(tmp_path, pair, capsys):
+    import argparse
+    from skimage import io
+    from pvgcl.metrics import flip, is_flip_ct
+    from pvgcl.metrics.cli import FACE_IDS, add_metric_parser
+    a, b = (np.rint(np.clip(x, 0, 1) * 255).astype(np.uint8) for x in pair)
+    ref, test, colour, labels = (tmp_path / n for n in ("i.png", "j.png", "r.png", "l.png"))
+    io.imsave(ref, a, check_contrast=False)
+    io.imsave(test, b, check_contrast=False)
+    io.imsave(colour, np.ascontiguousarray(a[::-1, ::-1]), check_contrast=False)
+    lab = np.zeros(a.shape[:2], np.uint8)
+    lab[8:40, 10:50] = 1
+    lab[20:30, 20:30] = 13                      # hair inside the box: not face
+    io.imsave(labels, lab, check_contrast=False)
+    parser = argparse.ArgumentParser(prog="pvgcl")
+    add_metric_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["metric", str(ref), str(test), "--metric", "isflip-ct,flip",
+                              "--reference", str(colour), "--mask", str(labels)])
+    assert args.func(args) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    a8, b8, r8 = io.imread(ref), io.imread(test), io.imread(colour)
+    mask = np.isin(lab, FACE_IDS)
+    assert float(lines[0].split()[1]) == pytest.approx(is_flip_ct(a8, b8, r8, mask=mask)[1], abs=1e-6)
+    emap, _ = flip(a8, b8)
+    assert float(lines[1].split()[1]) == pytest.approx(float(emap[mask].mean()), abs=1e-6)
+    noref = parser.parse_args(["metric", str(ref), str(test), "--metric", "isflip-ct"])
+    with pytest.raises(InputError) as info:
+        noref.func(noref)
+    assert str(info.value) == "--metric isflip-ct needs --reference R (the colour reference)"
 
 
 def test_metric_command_through_main(tmp_path, pair, capsys):

@@ -436,11 +436,17 @@ class Field(_Primitive):
     coefficient : float
         Global multiplier (Table 1: "multiplying the Laplacians of all fPRs by
         a global coefficient").
+    potential : (H, W, 3) float32, read-only, or None
+        Optional: an image whose 5-point Laplacian is ``laplacian`` (e.g. the
+        photo or ``I_rh`` the field was made from).  Only the ``.pvg`` writer
+        uses it (it stores what the field is the Laplacian of, checked against
+        ``laplacian``); it is dropped when the Laplacian changes.
     """
 
     level = "top"
 
-    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0):
+    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0,
+                 potential=None):
         super().__init__()
         self.name = _choice(name, FIELD_NAMES, "field name")
         self._laplacian = self._check(laplacian)
@@ -450,10 +456,14 @@ class Field(_Primitive):
                              f"its laplacian {self._laplacian.shape}")
         self._enabled = bool(enabled)
         self._coefficient = self._check_coefficient(coefficient)
+        self._potential = None if potential is None else self._check(potential, "potential")
+        if self._potential is not None and self._potential.shape != self._laplacian.shape:
+            raise InputError(f"field potential shape {self._potential.shape} differs from "
+                             f"its laplacian {self._laplacian.shape}")
 
     @staticmethod
     def _check(array, part="laplacian"):
-        what = "Laplacian values" if part == "laplacian" else "colour offsets"
+        what = {"laplacian": "Laplacian values", "boundary": "colour offsets"}.get(part, "colours")
         try:
             arr = np.asarray(array, dtype=np.float32)
         except (TypeError, ValueError):
@@ -476,6 +486,7 @@ class Field(_Primitive):
 
     laplacian = property(lambda self: self._laplacian)
     boundary = property(lambda self: self._boundary)
+    potential = property(lambda self: self._potential)
 
     @property
     def enabled(self) -> bool:
@@ -500,6 +511,7 @@ class Field(_Primitive):
         if arr.shape != self._laplacian.shape:
             raise InputError(f"field shape {arr.shape} differs from {self._laplacian.shape}")
         self._laplacian = arr
+        self._potential = None
         self._changed()
 
     def __repr__(self):
@@ -611,14 +623,17 @@ class HierarchicalPVG:
         raise InputError(f"{primitive!r} is not part of this PVG")
 
     # -- top ---------------------------------------------------------------
-    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0) -> Field:
+    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0,
+                  potential=None) -> Field:
         """Set a top-level field (``"fine"`` = fPR, ``"residual"`` = rPR).
 
         ``laplacian`` is H×W×3 on this PVG's grid, in the renderer's 5-point
         convention; ``boundary`` (optional, H×W×3) the colour offsets on the
-        curve pixels (see :class:`Field`).
+        curve pixels; ``potential`` (optional, H×W×3) an image whose Laplacian
+        is ``laplacian``, which makes the saved file compact (see :class:`Field`).
         """
-        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient)
+        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient,
+                      potential=potential)
         if field.laplacian.shape[:2] != self.shape:
             raise InputError(f"field {name!r} has shape {field.laplacian.shape[:2]}, "
                              f"the PVG is {self.height}×{self.width}")

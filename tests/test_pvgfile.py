@@ -11,6 +11,7 @@ import pvgcl
 from pvgcl import HierarchicalPVG, PVGFormatError
 from pvgcl.io.pvgfile import (FIELD_STEP, decode_field, dequantize, encode_field, field_potential,
                                load, save)
+from pvgcl.io.fieldcodec import FINE_STEP
 from pvgcl.laplacian import laplacian_numpy
 
 
@@ -118,9 +119,12 @@ def _set(key, value):
     return edit
 
 
+GRID_MEMBER = "fields/residual_boundary.npy"  # sample_pvg's boundary follows no rule
+
+
 def _field_member(array):
     def edit(m, members):
-        members["fields/residual.npy"] = _npy(array)
+        members[GRID_MEMBER] = _npy(array)
     return edit
 
 
@@ -142,8 +146,20 @@ MALFORMED = {
         "curve 1: left colours must be float RGB in [0, 1]"),
     "region bad kind": (lambda tmp: _manifest(tmp, lambda m, _: m["regions"][1].__setitem__("kind", "x")),
                         "region 1: kind must be one of"),
-    "missing field member": (lambda tmp: _manifest(tmp, lambda m, members: members.pop("fields/fine.npy")),
-                             "has no fields/fine.npy member"),
+    "missing field member": (lambda tmp: _manifest(tmp, lambda m, members: members.pop("fields/sum.img")),
+                             "has no fields/sum.img member"),
+    "field image not an image": (
+        lambda tmp: _manifest(tmp, lambda m, members: members.__setitem__("fields/split.img", b"RIFFjunk")),
+        "not a readable WebP"),
+    "field image of another size": (
+        lambda tmp: _manifest(tmp, lambda m, members: members.__setitem__("fields/split.img", _webp(40, 30))),
+        "a field image is 30×40 RGB, the manifest says 64×48 RGB"),
+    "unknown codec": (lambda tmp: _manifest(tmp, lambda m, _: m["top"]["sum"].__setitem__("codec", "gif")),
+                      "unknown image codec 'gif'"),
+    "unknown boundary rule": (
+        lambda tmp: _manifest(tmp, lambda m, _: m["fields"]["fine"].__setitem__(
+            "boundary", {"rule": "magic", "constant": [0, 0, 0]})),
+        "unknown boundary rule 'magic'"),
     "pickled object array": (lambda tmp: _manifest(tmp, _field_member(np.array([{"a": 1}] * 9216, dtype=object)
                                                                       .reshape(48, 64, 3))),
                              "holds Python objects (a pickle)"),
@@ -177,17 +193,24 @@ def test_truncated_file_is_a_format_error(tmp_path):
             load(tmp_path / "t.pvg")
 
 
+def _webp(h, w):
+    from PIL import Image
+    buffer = io.BytesIO()
+    Image.fromarray(np.zeros((h, w, 3), np.uint8)).save(buffer, "WEBP", lossless=True)
+    return buffer.getvalue()
+
+
 def test_truncated_array_member(tmp_path):
     path = _manifest(tmp_path, lambda m, members: members.__setitem__(
-        "fields/residual.npy", members["fields/residual.npy"][:-100]))
-    with pytest.raises(PVGFormatError, match="fields/residual.npy is truncated"):
+        GRID_MEMBER, members[GRID_MEMBER][:-100]))
+    with pytest.raises(PVGFormatError, match=f"{GRID_MEMBER} is truncated"):
         load(path)
 
 
 def test_declared_huge_member_is_refused_before_reading(tmp_path):
     # A zip bomb: a tiny compressed member that inflates to far more than a field of this size.
     path = _manifest(tmp_path, lambda m, members: members.__setitem__(
-        "fields/residual.npy", _npy(np.zeros((48, 64, 3), np.int16)) + bytes(50_000_000)))
+        GRID_MEMBER, _npy(np.zeros((48, 64, 3), np.int16)) + bytes(50_000_000)))
     with pytest.raises(PVGFormatError, match="too many for a"):
         load(path)
 
@@ -199,11 +222,8 @@ def test_missing_file_and_folder(tmp_path):
         load(tmp_path)
 
 
-def test_save_load_render_within_half_a_level(tmp_path):
-    """Issue #2: a round trip renders within 0.5/255 (bound: 0.156/255 for two fields)."""
-    from pvgcl.solver import reference_solve
+def _synthetic_photo_pvg():
     from pvgcl.solver.synthetic import synthetic_pvg
-
     rng = np.random.default_rng(5)
     pvg = synthetic_pvg(160, 128, seed=3, n_regions=4)
     photo = np.clip(np.cumsum(np.cumsum(rng.normal(0, 0.004, (128, 160, 3)), 0), 1) + 0.5
@@ -211,15 +231,117 @@ def test_save_load_render_within_half_a_level(tmp_path):
     detail = rng.normal(0, 0.03, (128, 160, 3))
     pvg.set_field("residual", laplacian_numpy(photo), boundary=photo - 0.5)
     pvg.set_field("fine", laplacian_numpy(detail), boundary=detail)
-    save(pvg, tmp_path / "r.pvg")
+    return pvg
+
+
+def _solve(pvg, levels):
+    from pvgcl.solver import reference_solve
+    system = pvgcl.rasterize(pvg, levels)
+    return reference_solve(system.mask, system.values, system.laplacian)
+
+
+def test_save_load_render_within_the_documented_bounds(tmp_path):
+    """Base + top and all levels: within FINE_STEP/2 (the sum image's step); the
+    fine/residual split within its own step at quality 100 (checked with a direct solve)."""
+    pvg = _synthetic_photo_pvg()
+    save(pvg, tmp_path / "r.pvg", quality=100)
     back = load(tmp_path / "r.pvg")
-    for levels in (None, "base+top", "dc,rpr", "base+middle"):
-        a, b = rasterize_pair(pvg, back, levels)
-        ua = reference_solve(a.mask, a.values, a.laplacian)
-        ub = reference_solve(b.mask, b.values, b.laplacian)
-        assert np.abs(ua - ub).max() <= 0.15625 / 255 + 1e-6, levels
+    with zipfile.ZipFile(tmp_path / "r.pvg") as zf:
+        top = json.loads(zf.read("manifest.json"))["top"]
+    assert top["sum"]["codec"] == "png16"  # DCT potentials are not on the 8-bit grid
+    sum_bound = FINE_STEP / 2 + 5e-6  # and float32 rounding
+    for levels in (None, "base+top", "base+middle"):
+        assert np.abs(_solve(pvg, levels) - _solve(back, levels)).max() <= sum_bound, levels
+    split_bound = top["split"]["step"] / 2 + sum_bound
+    assert np.abs(_solve(pvg, "dc,rpr") - _solve(back, "dc,rpr")).max() <= split_bound
     # and through the OpenCL renderer, clamped, as a user sees it
     assert np.abs(pvgcl.render(pvg) - pvgcl.render(back)).max() <= 0.5 / 255
+
+
+def test_photo_fields_are_stored_as_the_photo_bit_for_bit(tmp_path):
+    """Fields with their potentials (as the vectorizer sets them) on the 8-bit grid:
+    the sum image is the photo, WebP lossless, and base + top renders it exactly."""
+    pvg, photo, _ = _photo_pvg()
+    save(pvg, tmp_path / "p.pvg")
+    with zipfile.ZipFile(tmp_path / "p.pvg") as zf:
+        manifest = json.loads(zf.read("manifest.json"))
+        assert manifest["version"] == 2 and manifest["top"]["sum"]["codec"] == "webp"
+        assert {f["boundary"]["rule"] for f in manifest["fields"].values()} == {"potential", "nearest"}
+        stored = np.asarray(Image_open(zf.read("fields/sum.img")))
+    offset = np.asarray(manifest["top"]["sum"]["offset"])
+    assert np.array_equal(stored, np.rint(photo * 255 + offset))
+    back = load(tmp_path / "p.pvg")
+    assert np.abs(_solve(back, "base+top") - photo).max() <= 1e-4
+    assert np.abs(_solve(back, "base+top") - _solve(pvg, "base+top")).max() <= 1e-4
+    # a loaded file saves to the same images again (its potentials are kept)
+    save(back, tmp_path / "again.pvg")
+    with zipfile.ZipFile(tmp_path / "p.pvg") as a, zipfile.ZipFile(tmp_path / "again.pvg") as b:
+        assert a.read("fields/sum.img") == b.read("fields/sum.img")
+
+
+def _photo_pvg(smooth_retouch=False):
+    """A PVG with the vectorizer's top fields of an 8-bit 'photo'."""
+    import cv2
+    from pvgcl.rasterize import rasterize_base
+    from pvgcl.solver.synthetic import synthetic_pvg
+    from pvgcl.vectorization.fields import top_fields
+    rng = np.random.default_rng(2)
+    pvg = synthetic_pvg(96, 80, seed=1, n_regions=2)
+    smooth = cv2.GaussianBlur(rng.random((80, 96, 3)).astype(np.float32), (0, 0), 6)
+    photo = np.rint(255 * (smooth if smooth_retouch else rng.random((80, 96, 3)))) / 255
+    photo = photo.astype(np.float32)
+    image_rh = photo * 0.9 + 0.05 if smooth_retouch else cv2.GaussianBlur(photo, (0, 0), 2)
+    mask, values = rasterize_base(pvg)
+    top_fields(photo, image_rh, mask, values).add_to(pvg)
+    return pvg, photo, image_rh
+
+
+def Image_open(data):
+    from PIL import Image
+    return Image.open(io.BytesIO(data)).convert("RGB")
+
+
+V1_SAMPLE = os.path.join(os.path.dirname(__file__), "data", "sample_v1.pvg")
+
+
+def test_version_1_files_still_load_and_agree(tmp_path):
+    """tests/data/sample_v1.pvg was written by the version-1 writer from sample_pvg()."""
+    pvg, back = sample_pvg(), load(V1_SAMPLE)
+    for a, b in zip(pvg.curves, back.curves):
+        assert np.array_equal(a.points, b.points) and np.array_equal(a.left, b.left)
+    for name in ("fine", "residual"):
+        # v1 bound: the Laplacian of a potential within step/2 (8 neighbours' worth)
+        err = np.abs(back.fields[name].laplacian - pvg.fields[name].laplacian).max()
+        assert err <= 8 * FIELD_STEP / 2 + 1e-5, name
+    assert back.fields["fine"].coefficient == 0.5 and back.fields["fine"].enabled is False
+    # v1 -> v2 -> load renders the same
+    save(back, tmp_path / "v2.pvg")
+    again = load(tmp_path / "v2.pvg")
+    with zipfile.ZipFile(tmp_path / "v2.pvg") as zf:
+        split = json.loads(zf.read("manifest.json"))["top"]["split"]
+    assert "lossy_rms" not in split  # white-noise fields: a lossy split would be too far off
+    # fine is disabled, so these show the split; boundaries stored as grids: the
+    # maximum principle doubles the potentials' error
+    for levels in ("base+top", "dc,rpr"):
+        err = np.abs(_solve(back, levels) - _solve(again, levels)).max()
+        assert err <= FINE_STEP + split["step"] + 1e-5, levels
+
+
+def test_lossy_split_of_a_photo_detail_keeps_base_plus_top_exact(tmp_path):
+    """A smooth retouch difference is coded lossy; its RMS error is as recorded
+    and within SPLIT_RMS_LIMIT; base + top does not change at all."""
+    from pvgcl.io.fieldcodec import SPLIT_RMS_LIMIT
+    pvg, photo, image_rh = _photo_pvg(smooth_retouch=True)
+    save(pvg, tmp_path / "q.pvg")
+    with zipfile.ZipFile(tmp_path / "q.pvg") as zf:
+        split = json.loads(zf.read("manifest.json"))["top"]["split"]
+    back = load(tmp_path / "q.pvg")
+    assert 0 < split["lossy_rms"] <= SPLIT_RMS_LIMIT
+    err = back.fields["fine"].potential - (photo - image_rh)
+    assert abs(np.sqrt(np.mean(err.astype(np.float64) ** 2)) - split["lossy_rms"]) < 1e-6
+    assert np.abs(_solve(back, "base+top") - photo).max() <= 1e-4
+    rms = np.sqrt(np.mean((_solve(back, "dc,rpr") - _solve(pvg, "dc,rpr")) ** 2))
+    assert rms <= 2 * SPLIT_RMS_LIMIT
 
 
 def rasterize_pair(a, b, levels):

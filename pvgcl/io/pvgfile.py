@@ -48,11 +48,19 @@ from scipy import fft
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
 from ..model import FIELD_NAMES, HierarchicalPVG, check_size
+from . import fieldcodec
 from .atomic import atomic_write
 
 FORMAT_NAME = "pvgcl.pvg"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions :func:`load` reads.
+READABLE_VERSIONS = (1, 2)
 MANIFEST = "manifest.json"
+#: Deflate level of the manifest (curves and regions as JSON).
+MANIFEST_COMPRESSION = 6
+#: Version 2 members of the top level (see :mod:`.fieldcodec`).
+SUM_MEMBER = "fields/sum.img"
+FINE_MEMBER = "fields/split.img"
 #: Quantization step of the field potentials, in colour units (see module doc).
 FIELD_STEP = 1.0 / 4080.0
 #: Quantization step of the fields' colour offsets on curve pixels.
@@ -127,9 +135,16 @@ def _colors_json(colors: np.ndarray):
     return colors.tolist()
 
 
-def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
+def _numbers(array: np.ndarray) -> list:
+    """``array.tolist()``, whole numbers written without ``.0`` (reads back the same)."""
+    if np.all(np.mod(array, 1) == 0) and np.abs(array).max(initial=0) < 2 ** 53:
+        return array.astype(np.int64).tolist()
+    return array.tolist()
+
+
+def _manifest(pvg: HierarchicalPVG, arrays: dict, quality: int) -> dict:
     curves = [{
-        "points": c.points.tolist(),
+        "points": _numbers(c.points),
         "left": _colors_json(c.left),
         "right": _colors_json(c.right),
         "label": c.label,
@@ -154,18 +169,7 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
             "label": r.label,
             "origin": origin,
         })
-    fields = {}
-    for name, field in pvg.fields.items():
-        q, mean = encode_field(field.laplacian)
-        member = f"fields/{name}.npy"
-        arrays[member] = q
-        fields[name] = {"array": member, "encoding": "potential-rowdiff", "step": FIELD_STEP,
-                        "mean": mean.tolist(), "enabled": field.enabled,
-                        "coefficient": field.coefficient, "boundary": None}
-        if field.boundary is not None:
-            member = f"fields/{name}_boundary.npy"
-            arrays[member] = quantize(field.boundary, BOUNDARY_STEP)
-            fields[name]["boundary"] = {"array": member, "step": BOUNDARY_STEP}
+    fields, top = _top_level(pvg, arrays, quality)
     return {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -174,11 +178,48 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
         "curves": curves,
         "regions": regions,
         "fields": fields,
+        "top": top,
         "metadata": pvg.metadata,
     }
 
 
-def save(pvg: HierarchicalPVG, path) -> None:
+def _top_level(pvg: HierarchicalPVG, members: dict, quality: int):
+    """The manifest's ``fields`` and ``top`` entries; coded images go into ``members``."""
+    names = [n for n in FIELD_NAMES if n in pvg.fields]
+    fields, potentials = {}, {}
+    for name in names:
+        field = pvg.fields[name]
+        potentials[name], mean = fieldcodec.potential_of(field, field_potential)
+        fields[name] = {"mean": mean.tolist(), "enabled": field.enabled,
+                        "coefficient": field.coefficient, "boundary": None}
+    if not names:
+        return fields, None
+    top = {"order": names}
+    spec, members[SUM_MEMBER] = fieldcodec.encode_plane(sum(potentials.values()), lossless=True)
+    top["sum"] = dict(spec, member=SUM_MEMBER)
+    if len(names) == 2:
+        spec, members[FINE_MEMBER] = fieldcodec.encode_plane(
+            potentials[names[0]], lossless=quality >= 100, quality=quality)
+        top["split"] = dict(spec, member=FINE_MEMBER)
+    base = None
+    for name in names:
+        boundary = pvg.fields[name].boundary
+        if boundary is None:
+            continue
+        if base is None:
+            from ..rasterize import rasterize_base
+            base = rasterize_base(pvg)
+        from ..vectorization.fields import nearest_fill
+        rule = fieldcodec.boundary_rule(boundary, potentials[name], *base, nearest_fill)
+        if rule is None:
+            member = f"fields/{name}_boundary.npy"
+            members[member] = quantize(boundary, BOUNDARY_STEP)
+            rule = {"array": member, "step": BOUNDARY_STEP}
+        fields[name]["boundary"] = rule
+    return fields, top
+
+
+def save(pvg: HierarchicalPVG, path, *, quality: int = fieldcodec.DEFAULT_QUALITY) -> None:
     """Write ``pvg`` to ``path`` atomically (temporary file, then rename).
 
     Parameters
@@ -187,12 +228,19 @@ def save(pvg: HierarchicalPVG, path) -> None:
     path : str or path-like
         Destination; an existing file is replaced only once the new one is
         complete.
+    quality : int, 1..100
+        WebP quality of the split between the fine and residual fields
+        (100: lossless at 8 bits).  It changes neither the base + top render
+        nor the render of all levels, which are lossless (module docstring).
     """
     if not isinstance(pvg, HierarchicalPVG):
         raise InputError(f"save() needs a HierarchicalPVG, got {type(pvg).__name__}")
+    if isinstance(quality, bool) or not isinstance(quality, (int, np.integer)) or not 1 <= quality <= 100:
+        raise InputError(f"quality must be an integer from 1 to 100, got {quality!r}")
     arrays: dict = {}
     try:
-        text = json.dumps(_manifest(pvg, arrays), allow_nan=False)
+        text = json.dumps(_manifest(pvg, arrays, int(quality)), allow_nan=False,
+                          separators=(",", ":"))
     except (TypeError, ValueError) as exc:
         raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
     atomic_write(path, lambda handle: _write_zip(handle, text, arrays))
@@ -200,8 +248,11 @@ def save(pvg: HierarchicalPVG, path) -> None:
 
 def _write_zip(handle, manifest_text: str, arrays: dict):
     with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
-        zf.writestr(MANIFEST, manifest_text)
+        zf.writestr(MANIFEST, manifest_text, compresslevel=MANIFEST_COMPRESSION)
         for member, array in arrays.items():
+            if isinstance(array, bytes):  # an image codec's output: already compressed
+                zf.writestr(member, array, compress_type=zipfile.ZIP_STORED)
+                continue
             buffer = io.BytesIO()
             np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
             zf.writestr(member, buffer.getvalue())
@@ -263,8 +314,9 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
     if manifest.get("format") != FORMAT_NAME:
         raise PVGFormatError(f"not a pvgcl file: format is {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
     version = manifest.get("version")
-    if version != FORMAT_VERSION:
-        raise PVGFormatError(f"unsupported .pvg version {version!r}; this pvgcl reads version {FORMAT_VERSION}")
+    if version not in READABLE_VERSIONS or isinstance(version, bool):
+        raise PVGFormatError(f"unsupported .pvg version {version!r}; this pvgcl reads versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}")
     try:
         width, height = check_size(manifest.get("width"), manifest.get("height"))
     except InputError as exc:
@@ -288,29 +340,91 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
             pvg.add_region(r["polygon"], r["laplacian"], kind=r["kind"], blend=r.get("blend"),
                            opacity=r.get("opacity", 1.0), holes=r.get("holes") or None,
                            delta=r.get("delta"), label=r.get("label"), origin=r.get("origin"))
-    for name, spec in fields.items():
+    for name in fields:
         if name not in FIELD_NAMES:
             raise PVGFormatError(f"unknown field {name!r}; fields are {', '.join(FIELD_NAMES)}")
+    if version == 1:
+        _load_fields_v1(zf, pvg, fields)
+    else:
+        _load_fields_v2(zf, pvg, fields, manifest.get("top"))
+    return pvg
+
+
+def _load_fields_v1(zf, pvg, fields):
+    height, width = pvg.shape
+    for name, spec in fields.items():
         with _context(f"field {name!r}"):
             _require_keys(spec, ("array", "step", "mean"))
             q = _read_field_array(zf, spec["array"], (height, width, 3))
-            step, mean = spec["step"], spec["mean"]
+            step, mean = spec["step"], _mean(spec["mean"])
             if not isinstance(step, (int, float)) or not 0 < step < 1:
                 raise PVGFormatError(f"invalid quantization step {step!r}")
-            mean = np.asarray(mean, dtype=np.float64) if isinstance(mean, list) else None
-            if mean is None or mean.shape != (3,) or not np.all(np.isfinite(mean)):
-                raise PVGFormatError("'mean' must be three finite numbers")
             boundary = spec.get("boundary")
             if boundary is not None:
-                _require_keys(boundary, ("array", "step"))
-                b_step = boundary["step"]
-                if not isinstance(b_step, (int, float)) or not 0 < b_step < 1:
-                    raise PVGFormatError(f"invalid boundary quantization step {b_step!r}")
-                b = _read_field_array(zf, boundary["array"], (height, width, 3))
-                boundary = dequantize(b, b_step).astype(np.float32)
+                boundary = _grid_boundary(zf, boundary, (height, width, 3))
             pvg.set_field(name, decode_field(q, mean, step), boundary=boundary,
                           enabled=spec.get("enabled", True), coefficient=spec.get("coefficient", 1.0))
-    return pvg
+
+
+def _mean(value):
+    mean = np.asarray(value, dtype=np.float64) if isinstance(value, list) else None
+    if mean is None or mean.shape != (3,) or not np.all(np.isfinite(mean)):
+        raise PVGFormatError("'mean' must be three finite numbers")
+    return mean
+
+
+def _grid_boundary(zf, spec, shape):
+    _require_keys(spec, ("array", "step"))
+    b_step = spec["step"]
+    if not isinstance(b_step, (int, float)) or not 0 < b_step < 1:
+        raise PVGFormatError(f"invalid boundary quantization step {b_step!r}")
+    return dequantize(_read_field_array(zf, spec["array"], shape), b_step).astype(np.float32)
+
+
+def _plane(zf, spec, shape):
+    _require_keys(spec, ("member", "codec", "step", "offset"))
+    if not isinstance(spec["member"], str):
+        raise PVGFormatError("'member' must name a member of the file")
+    data = _member(zf, spec["member"], int(np.prod(shape)) * 8 + 4096)
+    return fieldcodec.decode_plane(spec, data, shape)
+
+
+def _load_fields_v2(zf, pvg, fields, top):
+    if not fields:
+        return
+    shape = pvg.shape + (3,)
+    with _context("top level"):
+        _require_keys(top, ("order", "sum"))
+        order = top["order"]
+        if not isinstance(order, list) or sorted(order) != sorted(fields) or len(order) > 2:
+            raise PVGFormatError(f"'order' {order!r} does not list the fields {sorted(fields)}")
+        potentials = {order[-1]: _plane(zf, top["sum"], shape)}
+        if len(order) == 2:
+            _require_keys(top, ("split",))
+            potentials[order[0]] = _plane(zf, top["split"], shape)
+            potentials[order[1]] -= potentials[order[0]]
+    base = []
+
+    def curves_base():
+        if not base:
+            from ..rasterize import rasterize_base
+            base.extend(rasterize_base(pvg))
+        return base
+
+    for name in order:
+        spec = fields[name]
+        with _context(f"field {name!r}"):
+            _require_keys(spec, ("mean",))
+            p = potentials[name]
+            f = fieldcodec.laplacian(p) + _mean(spec["mean"])
+            boundary = spec.get("boundary")
+            if isinstance(boundary, dict) and "rule" in boundary:
+                from ..vectorization.fields import nearest_fill
+                boundary = fieldcodec.apply_rule(boundary, p, curves_base, nearest_fill)
+            elif boundary is not None:
+                boundary = _grid_boundary(zf, boundary, shape)
+            pvg.set_field(name, f, boundary=boundary, potential=p,
+                          enabled=spec.get("enabled", True), coefficient=spec.get("coefficient", 1.0))
 
 
 class _context:

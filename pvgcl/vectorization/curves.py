@@ -1055,11 +1055,17 @@ def anchor_curve(image_rh) -> CurveSpec:
                      ("background", "background"))
 
 
+#: Curve colours are rounded to this many decimals (5e-5, 0.013/255: invisible, and
+#: base + top does not depend on them); it keeps the ``.pvg`` manifest short.
+COLOUR_DECIMALS = 4
+
+
 def add_curves(pvg, specs):
     """Add :class:`CurveSpec` curves to a PVG's base level; returns the new curves."""
     out = []
     for spec in specs:
-        out.append(pvg.add_curve(spec.points, np.clip(spec.left, 0, 1), np.clip(spec.right, 0, 1),
+        left, right = (np.round(np.clip(c, 0, 1), COLOUR_DECIMALS) for c in (spec.left, spec.right))
+        out.append(pvg.add_curve(spec.points, left, right,
                                  label=spec.label, in_mask=spec.in_mask,
                                  side_labels=spec.side_labels))
     return out

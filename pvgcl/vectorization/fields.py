@@ -39,11 +39,18 @@ class TopFields:
     fine_boundary: np.ndarray
     residual: np.ndarray
     residual_boundary: np.ndarray
+    image_rh: np.ndarray = None
 
     def add_to(self, pvg):
-        """Set them as the PVG's ``"fine"`` and ``"residual"`` fields."""
-        pvg.set_field("fine", self.fine, boundary=self.fine_boundary)
-        pvg.set_field("residual", self.residual, boundary=self.residual_boundary)
+        """Set them as the PVG's ``"fine"`` and ``"residual"`` fields.
+
+        Each field keeps the image it is the Laplacian of (``I − I_rh`` and
+        ``I_rh``) as its potential, so that the ``.pvg`` stores those images.
+        """
+        pvg.set_field("fine", self.fine, boundary=self.fine_boundary,
+                      potential=self.fine_boundary)
+        pvg.set_field("residual", self.residual, boundary=self.residual_boundary,
+                      potential=self.image_rh)
 
 
 def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -108,4 +115,5 @@ def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:
     fine = cv2.subtract(lap[:, :, :3], residual)
     return TopFields(fine=fine, fine_boundary=cv2.subtract(image, image_rh), residual=residual,
                      residual_boundary=nearest_fill(
-                         cv2.subtract(image_rh, np.asarray(values, np.float32)), m))
+                         cv2.subtract(image_rh, np.asarray(values, np.float32)), m),
+                     image_rh=image_rh)

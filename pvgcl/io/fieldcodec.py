@@ -1,0 +1,237 @@
+"""The top level's storage in ``.pvg`` version 2: what the fields are Laplacians of.
+
+A field's Laplacian ``f`` is stored through a *potential* ``p`` with
+``Δp = f − mean(f)`` (the Neumann 5-point Δ).  The vectorizer knows it
+exactly (:attr:`pvgcl.model.Field.potential`: ``I − I_rh`` for fPR and
+``I_rh`` for rPR, checked against ``f``); for any other field it is solved
+with a DCT (:func:`pvgcl.io.pvgfile.field_potential`).  Two images are coded:
+
+``sum``   ``Σ p`` over the fields (for a portrait: the photo ``I``), *lossless*.
+          When it lies on the 8-bit grid (a photo from an 8-bit file), as
+          8-bit WebP lossless (libwebp's predictors and entropy coder, about
+          0.75× the photo's PNG); otherwise as 16-bit PNG with step
+          :data:`FINE_STEP`.
+``fine``  ``p_fine`` (only when both fields are present), scaled into 8 bits
+          (step ≤ 1/255) and coded as lossy WebP at ``quality``; when its RMS
+          error exceeds :data:`SPLIT_RMS_LIMIT` (fields that are not a
+          photo's detail), or at ``quality`` 100, as WebP lossless (error at
+          most half a step).  ``p_residual = sum − p_fine``.
+
+Each field's colour offsets on the curve pixels (``boundary``) are stored as
+a *rule* when the save finds it holds: ``"potential"`` (``b = p + c``, the
+vectorizer's fPR offsets ``I − I_rh``) or ``"nearest"`` (``b`` is the curve
+pixels' ``p + c − values`` extended to the grid by the nearest curve pixel,
+the vectorizer's rPR offsets); else as a quantized grid like version 1.
+
+Error.  Decoded with the rules, the render at the fields' stored
+coefficients 1 (base + top, and all levels) depends on the ``sum`` image
+only: it is the original render up to the ``sum`` error, which is float
+rounding on the 8-bit grid (a portrait's base + top is the photo, bit for
+bit before the solver's tolerance) and at most ``FINE_STEP / 2`` otherwise.
+The split between the two fields, which DC + rPR and a fine coefficient
+≠ 1 show, carries the ``fine`` image's coding error (on portraits, WebP at
+quality 90: RMS 0.4–0.7/255, at most :data:`SPLIT_RMS_LIMIT`; see the README
+for measured FLIP).
+"""
+from __future__ import annotations
+
+import io
+
+import cv2
+import numpy as np
+
+from ..errors import InputError, PVGFormatError
+
+#: Step of the lossless 16-bit ``sum`` image when it is not on the 8-bit grid.
+FINE_STEP = 1.0 / 4080.0
+#: A potential within this (in 8-bit steps) of the 8-bit grid is stored as 8 bits.
+GRID_TOLERANCE = 0.02
+#: Largest ``|Δp − f|`` for a field's given potential to be used.
+POTENTIAL_TOLERANCE = 2e-5
+#: Largest error for a boundary rule to be used instead of a stored grid.
+RULE_TOLERANCE = 2e-5
+#: Default WebP quality of the ``fine`` image (100 = lossless).
+DEFAULT_QUALITY = 90
+#: A lossy ``fine`` image whose RMS error exceeds this is stored lossless instead.
+SPLIT_RMS_LIMIT = 1.0 / 255.0
+#: The ``fine`` image is scaled by at most this into its 8 bits.
+MAX_FINE_SCALE = 4.0
+_LAPLACIAN_KERNEL = np.array([[0, 1, 0], [1, -4, 1], [0, 1, 0]], dtype=np.float64)
+
+
+def laplacian(p: np.ndarray) -> np.ndarray:
+    """Neumann 5-point Laplacian of ``p`` (H×W×C), in ``p``'s float dtype.
+
+    Replicating the border makes each outside neighbour equal to the pixel
+    itself, which drops it from the stencil: the renderer's convention.
+    """
+    return cv2.filter2D(p, -1, _LAPLACIAN_KERNEL.astype(p.dtype), borderType=cv2.BORDER_REPLICATE)
+
+
+# ------------------------------------------------------------------ planes
+def _channel_range(p: np.ndarray):
+    """Per-channel minimum and maximum of an H×W×3 image (float64 (3,) each)."""
+    ranges = [cv2.minMaxLoc(np.ascontiguousarray(p[:, :, k]))[:2] for k in range(p.shape[2])]
+    return np.array([r[0] for r in ranges]), np.array([r[1] for r in ranges])
+
+
+def _grid_offset(values: np.ndarray) -> np.ndarray:
+    """Per-channel shift (in steps) that puts ``values`` (in steps) nearest to integers."""
+    angle = 2 * np.pi * values[::7, ::7].reshape(-1, values.shape[2])
+    phase = np.arctan2(np.sin(angle).mean(0), np.cos(angle).mean(0)) / (2 * np.pi)
+    return -phase
+
+
+def _webp(image: np.ndarray, quality: int) -> bytes:
+    from PIL import Image
+    buffer = io.BytesIO()
+    if quality >= 100:
+        Image.fromarray(image).save(buffer, "WEBP", lossless=True, method=0, quality=0, exact=True)
+    else:
+        Image.fromarray(image).save(buffer, "WEBP", quality=int(quality), method=0)
+    return buffer.getvalue()
+
+
+def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=None):
+    """Code an H×W×3 image ``p`` (colour units); returns ``(spec, bytes)``.
+
+    ``spec`` holds the codec, step and per-channel offset such that the
+    decoded image is ``(stored − offset)·step``.
+    """
+    p = np.asarray(p, dtype=np.float32)
+    if lossless:
+        units = p * np.float32(255.0)
+        offset = _grid_offset(units)
+        low = np.rint(_channel_range(units)[0] + offset)
+        offset = (offset - low).astype(np.float32)  # the smallest value becomes 0
+        shifted = units + offset
+        q = np.rint(shifted)
+        if cv2.norm(shifted, q, cv2.NORM_INF) <= GRID_TOLERANCE and q.max() <= 255:
+            spec = {"codec": "webp", "step": 1 / 255, "offset": offset.tolist()}
+            return spec, _webp(q.astype(np.uint8), 100)
+        return _png16(p.astype(np.float64), FINE_STEP)
+    low, high = _channel_range(p)
+    center = (low + high) / 2 if center is None else np.asarray(center, np.float64)
+    spread = max(np.abs(high - center).max(), np.abs(low - center).max()) * 255.0
+    scale = MAX_FINE_SCALE if spread == 0 else min(MAX_FINE_SCALE, 127.0 / spread)
+    if scale < 1:  # not a colour-sized image: keep it lossless at the fine step
+        return _png16(p.astype(np.float64), FINE_STEP)
+    step = 1.0 / (255.0 * scale)
+    offset = 128.0 - center / step
+    q = np.clip(np.rint(p * np.float32(1 / step) + offset.astype(np.float32)), 0, 255).astype(np.uint8)
+    spec = {"codec": "webp", "step": step, "offset": offset.tolist()}
+    if quality < 100:
+        data = _webp(q, quality)
+        decoded = decode_plane(spec, data, p.shape)
+        rms = float(np.sqrt(np.mean(np.square(cv2.subtract(decoded, p), dtype=np.float64))))
+        if rms <= SPLIT_RMS_LIMIT:  # else (not a photo's detail): lossless after all
+            return dict(spec, lossy_rms=rms), data
+    return spec, _webp(q, 100)
+
+
+def _png16(p: np.ndarray, step: float):
+    low = np.floor(_channel_range(p)[0] / step)
+    q = np.rint(p / step - low)
+    if q.max() > 65535:
+        raise InputError("a field is too large to store; it is not made of colours or "
+                         "their Laplacians")
+    ok, data = cv2.imencode(".png", q.astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    return {"codec": "png16", "step": step, "offset": (-low).tolist()}, data.tobytes()
+
+
+def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
+    """Inverse of :func:`encode_plane`: the H×W×3 float32 image."""
+    codec, step, offset = spec.get("codec"), spec.get("step"), spec.get("offset")
+    if not isinstance(step, (int, float)) or not 0 < step < 1:
+        raise PVGFormatError(f"invalid step {step!r}")
+    offset = np.asarray(offset, dtype=np.float64) if isinstance(offset, list) else None
+    if offset is None or offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise PVGFormatError("'offset' must be three finite numbers")
+    if codec == "webp":
+        stored = _read_webp(data, shape)
+    elif codec == "png16":
+        stored = _read_png16(data, shape)
+    else:
+        raise PVGFormatError(f"unknown image codec {codec!r}")
+    if codec == "png16":  # fine steps: keep the precision
+        return ((stored.astype(np.float64) - offset) * step).astype(np.float32)
+    return (stored.astype(np.float32) - offset.astype(np.float32)) * np.float32(step)
+
+
+def _read_webp(data: bytes, shape) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+    try:
+        image = Image.open(io.BytesIO(data), formats=["WEBP"])
+        # the header is read, the pixels not yet: check before decoding
+        if image.size != (shape[1], shape[0]) or image.mode != "RGB":
+            raise PVGFormatError(f"a field image is {image.size[0]}×{image.size[1]} {image.mode}, "
+                                 f"the manifest says {shape[1]}×{shape[0]} RGB")
+        return np.asarray(image.convert("RGB"))
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise PVGFormatError(f"a field image is not a readable WebP: {exc}") from None
+
+
+def _read_png16(data: bytes, shape) -> np.ndarray:
+    # IHDR: 8-byte signature, length, "IHDR", width, height, bit depth, colour type
+    if len(data) < 33 or data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
+        raise PVGFormatError("a field image is not a PNG")
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if (height, width) != tuple(shape[:2]) or data[24] != 16 or data[25] != 2:
+        raise PVGFormatError(f"a field PNG is {width}×{height} ({data[24]}-bit, type {data[25]}), "
+                             f"expected {shape[1]}×{shape[0]} 16-bit RGB")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None or image.shape != tuple(shape) or image.dtype != np.uint16:
+        raise PVGFormatError("a field PNG is damaged")
+    return image
+
+
+# -------------------------------------------------------------- potentials
+def potential_of(field, field_potential):
+    """``(p, mean)``: the field's potential and ``mean(f)``, ``Δp = f − mean``.
+
+    Uses ``field.potential`` when its Laplacian matches ``field.laplacian``
+    within :data:`POTENTIAL_TOLERANCE`, else solves with ``field_potential``.
+    """
+    f = field.laplacian
+    if field.potential is not None:
+        p = field.potential
+        if cv2.norm(laplacian(p), f, cv2.NORM_INF) <= POTENTIAL_TOLERANCE:
+            return p, np.zeros(3)
+    p, mean = field_potential(f)
+    return p.astype(np.float32), mean
+
+
+def boundary_rule(boundary, p, mask, values, nearest_fill):
+    """The rule that rebuilds ``boundary`` from the potential, or None.
+
+    Returns ``(spec, predicted)`` with ``spec = {"rule": "potential" |
+    "nearest", "constant": c}`` for the first rule within
+    :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
+    """
+    b = np.asarray(boundary, dtype=np.float32)
+    difference = cv2.subtract(b, p)
+    c = np.asarray(cv2.mean(difference)[:3])
+    if cv2.norm(difference - c.astype(np.float32), cv2.NORM_INF) <= RULE_TOLERANCE:
+        return {"rule": "potential", "constant": c.tolist()}
+    if mask.any():
+        source = cv2.subtract(p, values)
+        on = (b[mask] - source[mask]).astype(np.float64).mean(0)
+        rebuilt = nearest_fill(source + on.astype(np.float32), mask)
+        if cv2.norm(rebuilt, b, cv2.NORM_INF) <= RULE_TOLERANCE:
+            return {"rule": "nearest", "constant": on.tolist()}
+    return None
+
+
+def apply_rule(spec: dict, p: np.ndarray, base, nearest_fill) -> np.ndarray:
+    """Rebuild a boundary from its rule (``base()`` gives the curves' mask and values)."""
+    c = spec.get("constant")
+    c = np.asarray(c, dtype=np.float64) if isinstance(c, list) else None
+    if c is None or c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise PVGFormatError("a boundary rule's 'constant' must be three finite numbers")
+    c = c.astype(np.float32)
+    if spec.get("rule") == "potential":
+        return p + c
+    if spec.get("rule") == "nearest":
+        mask, values = base()
+        return nearest_fill(cv2.subtract(p, values) + c, mask)
+    raise PVGFormatError(f"unknown boundary rule {spec.get('rule')!r}")

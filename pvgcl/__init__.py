@@ -24,9 +24,9 @@ def __getattr__(name):
     if name in ("read_image", "write_image"):
         from .io import images
         return getattr(images, name)
-    if name == "vectorize":
-        from .vectorization import vectorize
-        return vectorize
+    if name in ("vectorize", "Vectorizer"):
+        from . import vectorization
+        return getattr(vectorization, name)
     if name == "metrics":
         import importlib
         return importlib.import_module(".metrics", __name__)
@@ -35,5 +35,6 @@ def __getattr__(name):
 
 __all__ = ["HierarchicalPVG", "Curve", "Region", "Field", "rasterize", "DiscreteSystem",
            "parse_levels", "render", "Renderer", "save", "load", "export_svg", "vectorize",
+           "Vectorizer",
            "read_image", "write_image",
            "metrics", "PVGError", "PVGFormatError", "InputError", "DeviceError"]

@@ -4,6 +4,7 @@
 
     pvgcl demo [-o OUT_DIR]                 vectorize the built-in astronaut portrait
     pvgcl vectorize in.png -o out.pvg [...] photo -> .pvg (see --help)
+    pvgcl batch INPUT... -o OUTDIR [...]    many photos -> .pvg files (resumable, parallel)
     pvgcl render in.pvg -o out.png [--levels base+top] [--scale 2] [--device 0:0]
     pvgcl info in.pvg                       size, primitive counts, DC pixel ratio
     pvgcl svg in.pvg -o out.svg             base curves and middle regions as SVG
@@ -156,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_vectorize_parser(sub)
     from .metrics.cli import add_metric_parser
     add_metric_parser(sub)
+    from .dataset.cli import add_batch_parser
+    add_batch_parser(sub)
     return parser
 
 

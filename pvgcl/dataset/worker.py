@@ -1,0 +1,136 @@
+"""One image of a dataset run, as a worker process (local or Dask) runs it.
+
+Each worker process builds one :class:`~pvgcl.vectorization.Vectorizer`
+(its OpenCL context and kernels) on its first task and keeps it; tasks carry
+paths, and the worker reads the images itself.  :func:`process` never
+raises for a bad image: it returns a report record with ``status`` ``"ok"``,
+``"exists"`` (a whole output is already there) or ``"failed"``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+import zipfile
+import zlib
+from pathlib import Path
+
+from ..errors import PVGError
+
+#: Environment variables that set the thread count of the libraries a worker uses.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "NUMEXPR_NUM_THREADS", "POCL_MAX_PTHREAD_COUNT")
+
+_STATE: dict = {}
+_LOCK = threading.Lock()
+
+
+def thread_environment(threads: int) -> dict:
+    """The environment entries that give a worker ``threads`` threads per library."""
+    return {name: str(int(threads)) for name in THREAD_VARIABLES}
+
+
+def init_process(settings: dict) -> None:
+    """Initializer of a local worker process.
+
+    The parent handles Ctrl-C (it lets running images finish), so workers
+    ignore SIGINT; on Linux a worker is killed when its parent dies (``kill
+    -9`` of the run leaves no orphan still writing).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    _limit_threads(settings.get("threads"))
+
+
+def _limit_threads(threads):
+    if not threads:
+        return
+    import cv2
+    cv2.setNumThreads(int(threads))
+
+
+def vectorizer(settings: dict):
+    """This process's Vectorizer for ``settings`` (built on first use)."""
+    key = (settings.get("device"), settings.get("edge_model"))
+    if _STATE.get("key") != key:
+        from ..vectorization import Vectorizer
+        _limit_threads(settings.get("threads"))
+        _STATE["vectorizer"] = Vectorizer(device=settings.get("device"),
+                                          edge_model=settings.get("edge_model"))
+        _STATE["key"] = key
+    return _STATE["vectorizer"]
+
+
+def is_complete(path) -> bool:
+    """Whether ``path`` is a whole ``.pvg``: a zip whose every member's CRC matches,
+    with a pvgcl manifest of a readable version.  (Cheaper than decoding it; writes
+    are atomic, so a file that is there was written whole.)"""
+    from ..io.pvgfile import FORMAT_NAME, MANIFEST, READABLE_VERSIONS
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if zf.testzip() is not None:
+                return False
+            manifest = json.loads(zf.read(MANIFEST))
+    except (OSError, zipfile.BadZipFile, zlib.error, KeyError, ValueError, EOFError):
+        return False
+    return (isinstance(manifest, dict) and manifest.get("format") == FORMAT_NAME
+            and manifest.get("version") in READABLE_VERSIONS)
+
+
+def _message(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if isinstance(exc, (PVGError, OSError)):
+        return text or type(exc).__name__
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def process(task, settings: dict) -> dict:
+    """Vectorize one task's image and save its ``.pvg``; returns its report record."""
+    record = {"input": task.input, "output": task.output, "status": "failed", "error": None,
+              "worker": f"{os.uname().nodename}:{os.getpid()}"}
+    start = time.perf_counter()
+    try:
+        if not settings.get("overwrite") and os.path.exists(task.output) \
+                and is_complete(task.output):
+            record["status"] = "exists"
+            return record
+        with _LOCK:  # one Vectorizer per process, one image at a time
+            record.update(_vectorize(task, settings))
+        record["status"] = "ok"
+    except Exception as exc:  # noqa: BLE001 - a bad image is one report line, never an abort
+        record["error"] = _message(exc)
+    record["seconds"] = round(time.perf_counter() - start, 4)
+    return record
+
+
+def _vectorize(task, settings: dict) -> dict:
+    from ..io.pvgfile import save
+    vec = vectorizer(settings)
+    Path(task.output).parent.mkdir(parents=True, exist_ok=True)
+    pvg = vec.run(task.input, retouched=task.retouched, parsing=task.parsing)
+    timings = {k: round(v, 4) for k, v in vec.timings.items()}
+    t = time.perf_counter()
+    save(pvg, task.output, quality=settings.get("quality", 90))
+    timings["save"] = round(time.perf_counter() - t, 4)
+    levels = settings.get("render")
+    if levels:
+        from ..io.images import write_image
+        from ..renderer import render
+        t = time.perf_counter()
+        write_image(task.extras["render"], render(pvg, levels=levels, device=vec.ctx))
+        timings["render"] = round(time.perf_counter() - t, 4)
+    counts = pvg.counts()
+    return {
+        "width": pvg.width, "height": pvg.height, "timings": timings,
+        "dc_pct": round(100 * pvg.metadata["vectorizer"]["dc_pixel_ratio"], 3),
+        "curves": counts["dc"], "regions": {"hpr": counts["hpr"], "spr": counts["spr"]},
+        "bytes": os.path.getsize(task.output), "device": vec.ctx.name,
+        "retouched": "given" if task.retouched else "auto",
+        "parsing": "given" if task.parsing else "coarse",
+    }

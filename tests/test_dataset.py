@@ -1,0 +1,172 @@
+"""Dataset runs (`pvgcl batch`, pvgcl.dataset): bad files, resume after kill -9, Dask."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+import pvgcl
+from pvgcl.dataset import vectorize_dataset
+from pvgcl.dataset.inputs import assign_outputs, expand_inputs, find_companion
+
+ROOT = Path(__file__).resolve().parents[1]
+SIDE = 64  # small portraits keep each run to seconds
+
+
+def _portrait(seed):
+    image = cv2.resize(data.astronaut(), (SIDE, SIDE), interpolation=cv2.INTER_AREA)
+    return np.roll(image, 3 * seed, axis=1)  # distinct images
+
+
+def _folder(tmp_path, n=2, bad=True):
+    folder = tmp_path / "photos"
+    (folder / "sub").mkdir(parents=True)
+    names = []
+    for i in range(n):
+        name = f"p{i}.png" if i % 2 == 0 else f"sub/p{i}.png"
+        cv2.imwrite(str(folder / name), _portrait(i)[:, :, ::-1])
+        names.append(name)
+    if bad:
+        ok, jpeg = cv2.imencode(".jpg", _portrait(9))
+        (folder / "broken.jpg").write_bytes(jpeg.tobytes()[:400])   # corrupt
+        (folder / "fake.png").write_text("not an image")             # a text file named .png
+        (folder / "notes.txt").write_text("dataset notes")           # not an image suffix
+    return folder, names
+
+
+def _records(out):
+    lines = (out / "report.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines]
+
+
+def _base_top_error(pvg_path, image):
+    pvg = pvgcl.load(pvg_path)
+    return np.abs(pvgcl.render(pvg, levels="base+top") - image / 255.0).max()
+
+
+def test_batch_records_bad_files_and_vectorizes_the_rest(tmp_path, capsys):
+    from pvgcl.cli import main
+    folder, names = _folder(tmp_path)
+    out = tmp_path / "out"
+    status = main(["batch", str(folder), "-o", str(out), "--workers", "1", "--quiet"])
+    assert status == 1  # some failed
+    rows = {Path(r["input"]).name: r for r in _records(out) if "input" in r}
+    assert rows["broken.jpg"]["status"] == "failed" and "truncated or corrupt" in rows["broken.jpg"]["error"]
+    assert rows["fake.png"]["status"] == "failed" and "not a readable image" in rows["fake.png"]["error"]
+    assert rows["notes.txt"]["status"] == "skipped"
+    for i, name in enumerate(names):
+        row = rows[Path(name).name]
+        assert row["status"] == "ok" and row["error"] is None
+        assert row["output"] == str(out / Path(name).with_suffix(".pvg"))  # mirrored
+        assert row["bytes"] == os.path.getsize(row["output"]) and row["curves"] > 0
+        assert set(row["timings"]) >= {"read", "curves", "fields", "save", "total"}
+        assert 0 < row["dc_pct"] < 100 and row["device"]
+        # the output is the photo: base + top renders it
+        assert _base_top_error(row["output"], _portrait(i)) <= 1 / 255
+    summary = _records(out)[-1]["summary"]
+    assert summary["counts"] == {"ok": 2, "exists": 0, "failed": 2, "skipped": 1}
+    assert sorted(g["count"] for g in summary["errors"]) == [1, 1]
+    assert not (out / "broken.pvg").exists() and not (out / "fake.pvg").exists()
+
+
+def _temporary_files(folder):
+    return [p for p in Path(folder).rglob(".*.tmp")]
+
+
+def test_a_killed_run_resumes_and_redoes_only_the_rest(tmp_path):
+    folder, names = _folder(tmp_path, n=5, bad=False)
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    run = subprocess.Popen([sys.executable, "-m", "pvgcl", "batch", str(folder), "-o", str(out),
+                            "--workers", "1", "--quiet"], env=env, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # kill -9 once two images are done
+        if (out / "report.jsonl").exists() and (out / "report.jsonl").read_text().count('"ok"') >= 2:
+            break
+        time.sleep(0.05)
+    run.send_signal(signal.SIGKILL)
+    run.wait()
+    done = sorted(out.rglob("*.pvg"))
+    assert 2 <= len(done) < 5
+    before = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in done}
+    # a write the kill cut short leaves its temporary file; plant one for certain
+    (out / "sub").mkdir(exist_ok=True)
+    (out / "sub" / ".p3.pvg.k1ll3d.tmp").write_bytes(b"half a file")
+    summary = vectorize_dataset([folder], out, workers=1, progress=False)
+    assert summary["counts"]["exists"] == len(done)
+    assert summary["counts"]["ok"] == 5 - len(done) and summary["counts"]["failed"] == 0
+    assert summary["removed_temporary_files"] >= 1
+    assert _temporary_files(out) == []
+    for path, (mtime, content) in before.items():  # not redone
+        assert path.stat().st_mtime_ns == mtime and path.read_bytes() == content
+    for i, name in enumerate(names):  # every output whole
+        assert _base_top_error(out / Path(name).with_suffix(".pvg"), _portrait(i)) <= 1 / 255
+
+
+def test_dask_local_cluster_gives_the_same_outputs_as_local_workers(tmp_path):
+    """Two Dask workers as threads of this process (processes=False, to keep the test
+    quick; `--scheduler local` starts worker processes)."""
+    from dask.distributed import Client, LocalCluster
+    folder, names = _folder(tmp_path, n=3, bad=False)
+    vectorize_dataset([folder], tmp_path / "local", workers=1, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        summary = vectorize_dataset([folder], tmp_path / "dask", client=client, progress=False)
+    assert summary["counts"]["ok"] == 3 and summary["runner"] == "dask"
+    for name in names:
+        rel = Path(name).with_suffix(".pvg")
+        a, b = pvgcl.load(tmp_path / "local" / rel), pvgcl.load(tmp_path / "dask" / rel)
+        assert len(a.curves) == len(b.curves) and len(a.regions) == len(b.regions)
+        for ca, cb in zip(a.curves, b.curves):
+            assert np.array_equal(ca.points, cb.points) and np.array_equal(ca.left, cb.left)
+        for field in ("fine", "residual"):
+            assert np.array_equal(a.fields[field].laplacian, b.fields[field].laplacian)
+
+
+def test_inputs_folders_globs_lists_and_parallel_folders(tmp_path, monkeypatch):
+    folder, names = _folder(tmp_path, n=2)
+    (folder / "p0.jpg").write_bytes(b"x")  # p0.png and p0.jpg: both keep their suffix
+    retouched = tmp_path / "retouched"
+    (retouched / "sub").mkdir(parents=True)
+    (retouched / "sub" / "p1.jpg").write_bytes(b"x")  # same stem, other suffix
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "list.txt").write_text("# the dataset\nphotos/p0.png\n\nphotos/sub/p1.png\nmissing.png\n")
+    tasks, problems = expand_inputs(["@list.txt"])
+    assert [t.rel for t in tasks] == ["p0.png", "sub/p1.png"]
+    assert problems == [{"input": "missing.png", "status": "failed", "error": "no such file or folder"}]
+    tasks, problems = expand_inputs(["photos/**/*.png"])
+    assert sorted(t.rel for t in tasks) == ["fake.png", "p0.png", "sub/p1.png"]
+    tasks, problems = expand_inputs([folder, folder / "p0.png"], exclude=folder / "sub")
+    assert sorted(t.rel for t in tasks) == ["broken.jpg", "fake.png", "p0.jpg", "p0.png"]
+    assert [p["status"] for p in problems] == ["skipped"]
+    assert assign_outputs(tasks, tmp_path / "out") == []
+    outputs = sorted(Path(t.output).name for t in tasks)
+    assert outputs == ["broken.pvg", "fake.pvg", "p0.jpg.pvg", "p0.png.pvg"]
+    assert find_companion(retouched, "sub/p1.png") == str(retouched / "sub" / "p1.jpg")
+    assert find_companion(retouched, "p0.png") is None
+
+
+def test_one_run_per_output_folder(tmp_path):
+    import fcntl
+    out = tmp_path / "out"
+    out.mkdir()
+    fd = os.open(out / ".pvgcl-batch.lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        with pytest.raises(pvgcl.InputError, match="another pvgcl batch is writing to"):
+            vectorize_dataset([tmp_path], out, workers=1, progress=False)
+    finally:
+        os.close(fd)
+
+
+def test_vectorizer_is_exported():
+    from pvgcl.vectorization import Vectorizer
+    assert pvgcl.Vectorizer is Vectorizer

@@ -36,7 +36,6 @@ after; compare medians, not single runs.
 from __future__ import annotations
 
 import argparse
-import collections
 import json
 import os
 import statistics
@@ -49,7 +48,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pyopencl as cl  # noqa: E402
-import pyopencl.array as cla  # noqa: E402
 
 from pvgcl.device import DeviceContext, get_context  # noqa: E402
 from pvgcl.io.pvgfile import load as pvgcl_load  # noqa: E402
@@ -61,21 +59,6 @@ from pvgcl.solver.synthetic import add_random_region, synthetic_pvg  # noqa: E40
 
 #: Size of the buffer copied to measure the device's bandwidth.
 COPY_BYTES = 256 << 20
-#: Arguments each kernel writes (index into its argument list); every other
-#: buffer argument is read.  Read-and-written buffers are in both sets.
-WRITES = {
-    "mg_residual": {1}, "mg_restrict": {4}, "mg_smooth_pre": {1}, "mg_coarsest": {1},
-    "mg_prolong_red": {2}, "mg_sweep": {2}, "mg_sweep_dot": {2}, "mg_cg_direction": {2, 3, 4},
-    "mg_cg_update": {2, 3}, "mg_cg_beta": set(), "mg_cg_alpha": set(),
-    "mg_reduce_partials": {3},
-    # the small levels' V-cycle (4 slots of r, e, t, sd; unused slots repeat
-    # the last level, counted once): a lower bound, as it passes over each
-    # level several times
-    "mg_tail": {0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14},
-}
-ALSO_READ = {"mg_cg_direction": {4}, "mg_coarsest": {1}}
-
-
 #: Minimum of every timed quantity, next to the median: the machine is
 #: shared, and the minimum is the run least disturbed by other processes.
 MINIMA = {}
@@ -111,57 +94,33 @@ def copy_bandwidth(ctx, nbytes=COPY_BYTES):
     return 2 * nbytes / statistics.median(times) / 1e9
 
 
-def device_footprint(solver):
-    """Bytes of the solver's device arrays (each counted once)."""
-    arrays = {id(a): a for a in vars(solver).values() if isinstance(a, cla.Array)}
-    arrays.update((id(a), a) for lv in solver.levels for a in vars(lv).values()
-                  if isinstance(a, cla.Array))
-    arrays.update((id(a), a) for r2, ps, qv in solver._cg_vectors.values() for a in (r2, *ps, qv))
-    return sum(a.nbytes for a in arrays.values())
-
-
 def profile_solve(ctx, mask, values, f, repeats, initial="coarse"):
     """Per-kernel device times of a cold solve and the modelled bytes moved.
 
     The per-iteration figures are meaningful for ``initial="pullpush"``, where
     every loop kernel belongs to the finest level's PCG (the nested cold start
-    adds half-resolution PCG iterations to the loop kernels).
+    adds half-resolution PCG iterations to the loop kernels).  The loop
+    kernels are those of the iteration plans; the traffic model is the
+    kernels' declared reads and writes (:mod:`pvgcl.solver.contract`).
     """
     q = cl.CommandQueue(ctx.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
     pctx = DeviceContext(ctx.device, ctx.context, q)
     solver = MultigridSolver(pctx, mask.shape)
     solver.set_mask(mask, values)
-    log = []
-
-    def enqueue(name, kern, grid, local, args):
-        log.append((name, args, cl.enqueue_nd_range_kernel(q, kern, grid, local)))
-
-    solver._enqueue = enqueue
     best = None
     for _ in range(repeats):
-        log.clear()
-        res = solver.solve(f, initial=initial)
+        with solver.trace() as trace:
+            res = solver.solve(f, initial=initial)
         q.finish()
-        per = collections.defaultdict(float)
-        loop_time = loop_bytes = 0.0
-        for name, args, ev in log:
-            dt = (ev.profile.end - ev.profile.start) * 1e-9
-            per[name] += dt
-            if name in WRITES:
-                nbytes = 0
-                seen = set()
-                for i, a in enumerate(args):
-                    if isinstance(a, cl.Buffer) and a.int_ptr not in seen:
-                        seen.add(a.int_ptr)
-                        nbytes += a.size * ((i in WRITES[name]) + (i not in WRITES[name]
-                                                                    or i in ALSO_READ.get(name, ())))
-                loop_time += dt
-                loop_bytes += nbytes
+        per = trace.kernel_times()
+        loop_names = {rec.name for rec in trace.records if rec.planned}
+        loop = [rec for rec in trace.records if rec.name in loop_names]
         total = sum(per.values())
         if best is None or total < best["kernel_total_s"]:
-            best = {"kernel_total_s": total, "per_kernel_s": dict(per),
+            best = {"kernel_total_s": total, "per_kernel_s": per,
                     "iterations": res.iterations, "vcycles": res.vcycles,
-                    "loop_time_s": loop_time, "loop_bytes": loop_bytes}
+                    "loop_time_s": sum(rec.seconds for rec in loop),
+                    "loop_bytes": sum(rec.bytes_moved for rec in loop)}
     # The loop kernels run once per V-cycle (the last V-cycle only confirms
     # convergence, the CG kernels after it return at once: count V-cycles).
     best["bytes_per_iteration"] = best["loop_bytes"] / max(best["vcycles"], 1)
@@ -283,7 +242,7 @@ def bench_pvg(pvg, label, args, ctx):
         MINIMA["warm_light"] = min(light_t)
         row["warm_light_iterations"] = statistics.median(light_it)
 
-    row["footprint_bytes"] = device_footprint(solver)
+    row["footprint_bytes"] = solver.device_bytes()
     row["profile"] = profile_solve(ctx, mask, values, f, args.repeats)
     row["profile_pullpush"] = profile_solve(ctx, mask, values, f, args.repeats, "pullpush")
 

@@ -32,19 +32,22 @@
  * set: the host may enqueue more iterations than needed and only look at the
  * flag every few iterations.
  *
- * Build options: -DVW=4|8|16, -DRED_WG=.. (size of the 1-D reduction and
- * coarsest-level work-groups).
+ * Build options (pvgcl/solver/contract.py, the one declaration of the
+ * layout and of the kernels' argument lists): the layout constants NCH,
+ * PADT, NPART, PART_MAX, TAIL_LEVELS, CG_* (the CG scalar block `cg`) and
+ * CTL_* (the control block `ctl`); -DVW=4|8|16; -DRED_WG=.. (size of the
+ * 1-D reduction and coarsest-level work-groups).
  */
 
-#define NCH 3
-
-#ifndef VW
-#define VW 8
+#if !defined(NCH) || !defined(PADT) || !defined(NPART) || !defined(PART_MAX) \
+    || !defined(TAIL_LEVELS) || !defined(CG_SIZE) || !defined(CTL_SIZE) || !defined(VW) \
+    || !defined(RED_WG)
+#error "build with the options of pvgcl.solver.contract.build_options"
+#endif
+#if TAIL_LEVELS != 4
+#error "mg_tail takes four level slots"
 #endif
 #define PADL VW
-#ifndef RED_WG
-#define RED_WG 256
-#endif
 
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
@@ -114,27 +117,7 @@ typedef HF __attribute__((aligned(4))) HF_ANY;
 #define TOF(v) CAT(convert_float, VW)(v)
 #endif
 
-/* Layout of the CG scalar block `cg` (floats). */
-#define CG_RZ 0      /* r.z of the current iteration, per channel        */
-#define CG_ALPHA 3   /* step length, per channel                          */
-#define CG_BETA 6    /* direction update factor, per channel              */
-#define CG_ERR 9     /* max |z| per channel = multigrid error estimate     */
-#define CG_PQ 12     /* p.Ap, per channel                                  */
-#define CG_SIZE 16
-
-/* Layout of the control block `ctl` (ints). */
-#define CTL_DONE 0       /* 1 once converged or out of iterations         */
-#define CTL_ITER 1       /* CG iterations done (x updates)                 */
-#define CTL_CONVERGED 2  /* 1 if the stop was by tolerance                 */
-#define CTL_VCYCLES 3    /* V-cycles run                                   */
-#define CTL_SIZE 4
-
-/* Partial values per work-item: NPART floats (3 sums, pad, 3 maxima, pad). */
-#define NPART 8
-#define PART_MAX 4
-
-/* Zero padding rows above and below each plane. */
-#define PADT 1
+/* Pixel (x, y) of a padded plane of pitch P, and a plane's size. */
 #define IDX(x, y, P) (((y) + PADT) * (P) + PADL + (x))
 #define PLANE(H, P) ((P) * ((H) + 2 * PADT))
 
@@ -746,15 +729,6 @@ __kernel void mg_prolong_red(__global const float *restrict r, __global const fl
     prolong_red_at(x0, y, r, ec, e, sd, W, H, P, Wc, Hc, Pc);
 }
 
-__kernel void mg_coarsest(__global const float *restrict r, __global float *restrict e,
-                          __global const float *restrict sd, int W, int H, int P, int sweeps,
-                          __global const int *restrict ctl)
-{
-    if (ctl[CTL_DONE])
-        return;
-    coarsest_sweeps(r, e, sd, W, H, P, sweeps);
-}
-
 /* The last (red) half-sweep at the finest level, with the CG partial sums
  * r.z and max |z| per channel. */
 __kernel void mg_sweep_dot(__global const float *restrict r, __global const float *restrict e_in,
@@ -788,7 +762,6 @@ __kernel void mg_sweep_dot(__global const float *restrict r, __global const floa
  * separate kernels (CPU drivers), or too few work-items to fill a GPU.
  * Level k's buffers are r, e, t (half-sweep / residual scratch) and sd of
  * slot k, its size (w[k], h[k], p[k]). */
-#define TAIL_LEVELS 4
 #define FOR_VECTORS(W, H)                                                           \
     for (int i = get_local_id(0), nvx = ((W) + VW - 1) / VW; i < nvx * (H); i += RED_WG)
 #define FOR_HALF_VECTORS(W, H)                                                      \

@@ -5,7 +5,7 @@ import pytest
 from pvgcl.errors import InputError
 from pvgcl.solver import (MultigridSolver, SolveResult, build_system, reference_solve,
                           pin_islands, solve)
-from pvgcl.solver.multigrid import coarsen_dirichlet, level_shapes
+from pvgcl.solver.hierarchy import coarsen_dirichlet, level_shapes
 from pvgcl.solver.synthetic import curve_system
 
 #: The accuracy target: half an 8-bit step.
@@ -297,7 +297,7 @@ def test_values_of_the_mask_pixels_alone_are_the_same_problem():
 
 
 def test_device_level_setup_matches_host_rules():
-    from pvgcl.solver.multigrid import free_over_degree
+    from pvgcl.solver.hierarchy import free_over_degree
     mask, values, _ = curve_system((75, 130), seed=2)
     s = MultigridSolver(None, mask.shape)
     s.set_mask(mask, values)
@@ -351,7 +351,7 @@ def test_two_stage_reduction_matches_one_stage(system512, solver512):
 
 
 def test_warm_correction_runs_its_fixed_iterations(system512, solver512):
-    from pvgcl.solver.multigrid import WARM_CORRECTION_ITERATIONS
+    from pvgcl.solver.strategies import WARM_CORRECTION_ITERATIONS
     mask, values, f, ref = system512
     state = solver512.new_state()
     solver512.solve(f * 0.5, out=state)
@@ -363,6 +363,7 @@ def test_warm_correction_runs_its_fixed_iterations(system512, solver512):
 def test_window_solve_after_a_local_change_of_f(system512, solver512):
     """changed=box: a window around the box is solved first, then the whole
     grid; the result is the exact solve of the new f all the same."""
+    from pvgcl.solver.strategies import window_box
     mask, values, _, _ = system512
     state, f2 = solved_state_and_local_edit(system512, solver512, slice(300, 360),
                                             slice(200, 300), 4e-3)
@@ -373,8 +374,8 @@ def test_window_solve_after_a_local_change_of_f(system512, solver512):
     assert np.abs(res.u - reference_solve(mask, values, f2)).max() <= TARGET
     # nothing changed or no box: no window
     assert solver512.solve(f2, x0=state, out=state, changed=None).window is None
-    assert solver512._window((0, 0, 5, 5)) is None
-    assert solver512._window((0, 512, 0, 512)) is None        # would cover the image
+    assert window_box((0, 0, 5, 5), solver512.shape) is None
+    assert window_box((0, 512, 0, 512), solver512.shape) is None        # would cover the image
 
 
 def test_reshape_reuses_the_buffers_for_a_smaller_grid():
@@ -388,3 +389,55 @@ def test_reshape_reuses_the_buffers_for_a_smaller_grid():
         assert np.abs(res.u - reference_solve(mask, values, f)).max() <= TARGET
     with pytest.raises(InputError, match=r"shape \(300, 10\) exceeds the solver's capacity \(256, 192\)"):
         big.reshape((300, 10))
+
+
+def test_kernel_signatures_match_the_kernel_source():
+    """The host's one declaration of the kernels' argument lists
+    (pvgcl.solver.contract) names every kernel of multigrid.cl and every
+    argument in the source's order."""
+    import re
+    from pathlib import Path
+
+    from pvgcl.solver.contract import SIGNATURES
+    source = (Path(__file__).resolve().parents[1] / "kernels" / "multigrid.cl").read_text()
+    found = {}
+    for name, params in re.findall(r"__kernel void (\w+)\((.*?)\)\s*\{", source, re.S):
+        found[name] = tuple(re.split(r"[\s*]+", p.strip())[-1] for p in params.split(","))
+    assert set(found) == set(SIGNATURES)
+    for name, args in found.items():
+        assert SIGNATURES[name].names == args, name
+
+
+def test_bind_by_name_rejects_missing_and_unknown_arguments():
+    from pvgcl.solver.contract import SIGNATURES
+    with pytest.raises(TypeError, match=r"mg_setup_sd: missing arguments \['P'\], unknown \['Q'\]"):
+        SIGNATURES["mg_setup_sd"].bind({"dm": None, "sd": None, "W": 1, "H": 1, "Q": 1})
+
+
+def test_trace_reports_kernel_times_and_traffic():
+    """solver.trace(): every launch by name with its device time; the
+    traffic model counts mg_unpack's solution read and image written."""
+    import pyopencl as cl
+
+    from pvgcl.device import DeviceContext, get_context
+    from pvgcl.errors import DeviceError
+    from pvgcl.solver.contract import SIGNATURES
+    mask, values, f = curve_system((64, 80), seed=4)
+    ctx = get_context(None)
+    with pytest.raises(DeviceError, match="tracing needs a queue with profiling enabled"):
+        with MultigridSolver(ctx, mask.shape).trace():
+            pass
+    q = cl.CommandQueue(ctx.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
+    s = MultigridSolver(DeviceContext(ctx.device, ctx.context, q), mask.shape)
+    s.set_mask(mask, values)
+    with s.trace() as trace:
+        res = s.solve(f)
+    q.finish()
+    times = trace.kernel_times()
+    assert set(times) <= set(SIGNATURES) and {"mg_cg_beta", "mg_tail", "mg_unpack"} <= set(times)
+    assert all(t >= 0 for t in times.values())
+    planned_beta = [r for r in trace.records if r.name == "mg_cg_beta" and r.planned]
+    assert len(planned_beta) >= res.vcycles         # enqueued, some past convergence
+    unpack = [r for r in trace.records if r.name == "mg_unpack"][-1]
+    assert unpack.bytes_moved == s.x.nbytes + res.u.nbytes
+    assert np.abs(res.u - reference_solve(mask, values, f)).max() <= TARGET

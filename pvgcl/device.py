@@ -11,6 +11,7 @@ context and per set of build options, then reused.
 from __future__ import annotations
 
 import os
+import re
 import threading
 from dataclasses import dataclass, field
 from importlib import resources
@@ -27,6 +28,15 @@ except Exception as exc:  # pragma: no cover - exercised only on broken installs
     _IMPORT_ERROR = exc
 else:
     _IMPORT_ERROR = None
+
+#: Environment variable: set to ``1`` to take the GPU code paths on every
+#: device (vector widths, no ``-DINLINE_VECTOR_OPS``, the generic median
+#: filter), so that a CPU device such as PoCL tests them.
+GPU_PATHS_ENV = "PVGCL_GPU_PATHS"
+#: Environment variable: an upper bound on the work-group sizes pvgcl uses
+#: (reductions, 2-D kernels, FLIP), as GPUs and their per-kernel limits
+#: impose; tests run the kernels with small work-groups on PoCL through it.
+MAX_WORK_GROUP_ENV = "PVGCL_MAX_WORK_GROUP"
 
 NO_PLATFORM_MESSAGE = (
     "no OpenCL platform found: install a CPU OpenCL driver with "
@@ -76,6 +86,25 @@ def describe(dev) -> str:
             f"{dev.max_compute_units} compute units, {dev.global_mem_size >> 20} MiB")
 
 
+def _parse_index(text: str):
+    """``"P:D"`` (or ``"P"``, device 0 of platform P) as the canonical ``"P:D"``;
+    None when ``text`` is a name.
+
+    Raises
+    ------
+    DeviceError
+        For text with a colon that is not two non-negative indices (``a:b``,
+        ``:``, ``0:0:0``, ``-1:-1``).
+    """
+    match = re.fullmatch(r"(\d{1,4})(?::(\d{1,4}))?", text)
+    if match is not None:
+        return f"{int(match.group(1))}:{int(match.group(2) or 0)}"
+    if ":" in text or text.lstrip("-").isdigit():
+        raise DeviceError(f"device {text!r} is not 'P:D' (a platform and a device index "
+                          "from `pvgcl devices`), 'gpu', 'cpu' or part of a device name")
+    return None
+
+
 def _select(spec):
     """Resolve a device specification to a ``cl.Device``."""
     rows = list_devices()
@@ -98,13 +127,13 @@ def _select(spec):
                 return dev
         raise DeviceError(f"no OpenCL {lowered.upper()} device; available: "
                           + "; ".join(f"{i} {describe(d)}" for i, _, d in rows))
-    if ":" in text or text.isdigit():
-        p_text, _, d_text = text.partition(":")
-        p_index = int(p_text) if p_text.isdigit() else 0
-        d_index = int(d_text) if d_text.isdigit() else 0
+    index_spec = _parse_index(text)
+    if index_spec is not None:
         for index, _, dev in rows:
-            if index == f"{p_index}:{d_index}":
+            if index == index_spec:
                 return dev
+        raise DeviceError(f"no OpenCL device {index_spec}; available: "
+                          + "; ".join(f"{i} {describe(d)}" for i, _, d in rows))
     for _, _, dev in rows:
         if lowered in dev.name.lower():
             return dev
@@ -154,7 +183,27 @@ class DeviceContext:
 
     @property
     def is_gpu(self) -> bool:
-        return bool(self.device.type & cl.device_type.GPU)
+        """Whether pvgcl takes its GPU code paths here: the device is a GPU,
+        or ``PVGCL_GPU_PATHS=1`` (:data:`GPU_PATHS_ENV`) asks for them."""
+        return bool(self.device.type & cl.device_type.GPU) \
+            or os.environ.get(GPU_PATHS_ENV, "").strip() not in ("", "0")
+
+    @property
+    def max_work_group_size(self) -> int:
+        """The device's work-group size limit, lowered to
+        ``PVGCL_MAX_WORK_GROUP`` (:data:`MAX_WORK_GROUP_ENV`) when that is set."""
+        limit = int(self.device.max_work_group_size)
+        text = os.environ.get(MAX_WORK_GROUP_ENV, "").strip()
+        if text:
+            try:
+                cap = int(text)
+            except ValueError:
+                raise DeviceError(f"{MAX_WORK_GROUP_ENV} must be a positive integer, "
+                                  f"got {text!r}") from None
+            if cap < 1:
+                raise DeviceError(f"{MAX_WORK_GROUP_ENV} must be a positive integer, got {cap}")
+            limit = min(limit, cap)
+        return limit
 
     def program(self, name: str, options: tuple = (), inline_vector_ops: bool | None = None):
         """The built program for ``kernels/<name>.cl``, compiled once per options.

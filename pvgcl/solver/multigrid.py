@@ -9,7 +9,7 @@ convergence test run on the device.  The parts:
   the kernels;
 - :mod:`.hierarchy`: the grid levels and the V-cycle over them;
 - :mod:`.plan`: launches bound by name, recorded into per-iteration plans,
-  traced for profiling;
+  observed by profilers (:meth:`MultigridSolver.observe_launches`);
 - :mod:`.pcg`: the PCG iteration and its stop;
 - :mod:`.strategies`: how a solve starts (nested iteration, pull-push,
   warm start with a two-grid correction, window solve after a local change).
@@ -26,7 +26,7 @@ import numpy as np
 from ..device import get_context
 from ..errors import InputError
 from .contract import NCH, build_options
-from .hierarchy import allocate_levels, build_masks, relaid_levels, roundup
+from .hierarchy import WG_SIZE, allocate_levels, build_masks, relaid_levels, roundup
 from .pcg import PCG, Stop
 from .plan import Launcher
 from .reference import ISLAND_PIN_VALUE, check_inputs, pin_islands
@@ -122,8 +122,9 @@ class MultigridSolver:
         if H < 1 or W < 1:
             raise InputError(f"shape must be positive, got {(H, W)}")
         self.shape = self.capacity = (H, W)    # capacity: the shape allocated for
-        red_wg = int(min(256, self.ctx.device.max_work_group_size))
+        red_wg = int(min(256, self.ctx.max_work_group_size))
         self.red_wg = 1 << (red_wg.bit_length() - 1)  # a power of two
+        self.wg = min(WG_SIZE, self.red_wg)
         if vector_width is None:
             vector_width = GPU_VECTOR_WIDTH if self.ctx.is_gpu else CPU_VECTOR_WIDTH
         if vector_width not in (4, 8, 16):
@@ -132,7 +133,8 @@ class MultigridSolver:
         program = self.ctx.program("multigrid", build_options(self.vw, self.red_wg),
                                    inline_vector_ops=inline_vector_ops)
         self.launcher = Launcher(self.ctx.queue, program)
-        self.levels = self._allocated_levels = allocate_levels(self.ctx, self.shape, self.vw)
+        self.levels = self._allocated_levels = allocate_levels(self.ctx, self.shape, self.vw,
+                                                              self.wg)
         self.pcg = PCG(self.ctx, self.launcher, self.levels, self.red_wg)
         fine, half = self.levels[0], self.levels[1]
         self._own_x = self.x = self.ctx.zeros(NCH * fine.plane, np.float32)
@@ -184,8 +186,8 @@ class MultigridSolver:
                 self.pcg.plan(top, parity, x)
 
     def device_bytes(self) -> int:
-        """Bytes of the solver's own device buffers (a window solver's not
-        included)."""
+        """Bytes of the solver's own device buffers, each counted once (a
+        window solver's not included)."""
         arrays = [self.x, self.interleaved, self.xc, self.fc, self.values, self.dirichlet_index,
                   self.pcg.part, self.pcg.part2, self.pcg.cg, self.pcg.ctl]
         arrays += [buf for lv in self._allocated_levels for buf in (lv.sd, lv.r, lv.e, lv.e2,
@@ -194,12 +196,22 @@ class MultigridSolver:
         unique = {id(a): a for a in arrays if a is not None}
         return sum(a.nbytes for a in unique.values())
 
-    def trace(self):
-        """A context manager recording every kernel launch inside it into a
-        :class:`~.plan.Trace` (names, arguments, events; per-kernel device
-        times by :meth:`~.plan.Trace.kernel_times`).  The solver's queue
-        must have profiling enabled."""
-        return self.launcher.trace()
+    def observe_launches(self, observer):
+        """Report every kernel launch of this solver to ``observer``.
+
+        Parameters
+        ----------
+        observer : callable or None
+            Called as ``observer(name, args, event)`` after each launch:
+            the kernel's name, its arguments in the kernel's order (buffers
+            as ``pyopencl.Buffer``; names in
+            :data:`pvgcl.solver.contract.SIGNATURES`) and the launch's
+            ``pyopencl.Event`` (with profiling information when the
+            context's queue has profiling enabled).  ``None`` stops the
+            reports.  Used by :mod:`pvgcl.benchmark` for per-kernel times
+            and traffic.
+        """
+        self.launcher.observer = observer
 
     # ------------------------------------------------------------------ mask
     def set_mask(self, mask, values):

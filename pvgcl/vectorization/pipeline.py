@@ -48,7 +48,8 @@ import numpy as np
 from ..device import get_context
 from ..errors import InputError
 from ..illumination import highlights_and_shadows
-from ..io.images import read_image, read_label_map
+from .._validate import VECTORIZE_BYTES_PER_PIXEL, check_job_memory
+from ..io.images import image_shape, read_image, read_label_map
 from ..model import HierarchicalPVG
 from ..rasterize import rasterize_base
 from . import compensate, curves, dcmask, edges, retouch
@@ -316,6 +317,7 @@ class Vectorizer:
 def _read_inputs(image, retouched, parsing) -> Intermediates:
     """The validated inputs: the portrait, the given retouch and label map
     (None when not given) and an empty PVG of the portrait's size."""
+    check_job_memory(image_shape(image), VECTORIZE_BYTES_PER_PIXEL, "vectorizing")
     img = read_image(image)
     ret = None
     if retouched is not None:

@@ -190,7 +190,7 @@ def _decompose_rgb(rgb: np.ndarray, with_diffuse: bool) -> Decomposition:
                          mean_min)
 
 
-def highlights(image, ctx=None) -> np.ndarray:
+def highlights(image) -> np.ndarray:
     """Specular highlight image ``I_h`` (Shen & Zheng 2013).
 
     Parameters
@@ -198,20 +198,16 @@ def highlights(image, ctx=None) -> np.ndarray:
     image : array_like or path
         ``H×W×3`` RGB in [0, 1] (anything :func:`pvgcl.io.images.read_image`
         accepts).
-    ctx : optional
-        Accepted for API symmetry with the OpenCL stages; the extraction runs
-        on the host (see the module notes).
 
     Returns
     -------
     numpy.ndarray
         ``H×W`` float32 specular component ``S`` in [0, 1].
     """
-    del ctx
     return _decompose_rgb(read_image(image), with_diffuse=False).specular
 
 
-def shadows(image, ctx=None) -> np.ndarray:
+def shadows(image) -> np.ndarray:
     """Shadow image ``I_s``: :func:`highlights` of the inverted image ``1 − I``.
 
     Returns
@@ -220,19 +216,16 @@ def shadows(image, ctx=None) -> np.ndarray:
         ``H×W`` float32 in [0, 1]; large where the image is dark and
         achromatic relative to its material's colour.
     """
-    del ctx
     return _decompose_rgb(1.0 - read_image(image), with_diffuse=False).specular
 
 
-def highlights_and_shadows(image, ctx=None):
+def highlights_and_shadows(image):
     """``(highlights(image), shadows(image))``, validating the image once."""
-    del ctx
     rgb = read_image(image)
     return (_decompose_rgb(rgb, with_diffuse=False).specular,
             _decompose_rgb(1.0 - rgb, with_diffuse=False).specular)
 
 
-def diffuse(image, ctx=None) -> np.ndarray:
+def diffuse(image) -> np.ndarray:
     """Highlight-free image ``clip(I − I_h, 0, 1)``, ``H×W×3`` float32."""
-    del ctx
     return decompose(image).diffuse

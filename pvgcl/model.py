@@ -22,7 +22,6 @@ read-only views for the same reason.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -165,6 +164,12 @@ class Curve(_Primitive):
         self._changed()
 
     @property
+    def side_labels_as_given(self) -> tuple:
+        """``(left, right)`` as set, None where a side falls back to
+        :attr:`label` (what a file stores)."""
+        return tuple(self._side_labels)
+
+    @property
     def in_mask(self) -> bool:
         return self._in_mask
 
@@ -298,6 +303,12 @@ class Region(_Primitive):
         if self._delta is not None:
             return self._delta
         return default_delta(self._polygon)
+
+    @property
+    def delta_as_given(self):
+        """δ as set, or None when the default (:func:`default_delta`) applies
+        (what a file stores)."""
+        return self._delta
 
     @property
     def blend(self):
@@ -453,13 +464,6 @@ class Field(_Primitive):
 
     def __repr__(self):
         return f"Field({self.name!r}, enabled={self._enabled}, coefficient={self._coefficient:g})"
-
-
-@dataclass(frozen=True)
-class _Versions:
-    base: int = 0
-    middle: int = 0
-    top: int = 0
 
 
 class HierarchicalPVG:

@@ -175,7 +175,7 @@ def to_render_coords(points, scale: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------- base
-def _side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
+def side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
     """Mitred left normals ``(dy, −dx)`` at each vertex, length ≤ MAX_MITER."""
     seg = np.diff(pts, axis=0)
     seg /= np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
@@ -260,7 +260,7 @@ def _all_side_polylines(curves, scale: float):
     last = end[closed] - 1
     for rows in (pts, left, right):
         rows[:, last] = rows[:, start[closed]]
-    # mitred normals per vertex (as _side_normals): closed curves use their
+    # mitred normals per vertex (as side_normals): closed curves use their
     # vertices without the repeated last one and repeat normal 0 there
     idx = np.arange(len(cid))
     local = idx - start[cid]

@@ -3,7 +3,7 @@ import pytest
 from scipy import ndimage
 
 from pvgcl import HierarchicalPVG, InputError, parse_levels, rasterize
-from pvgcl.rasterize import (SAMPLE_STEP, SIDE_OFFSET, _side_normals, rasterize_base, region_pattern,
+from pvgcl.rasterize import (SAMPLE_STEP, SIDE_OFFSET, side_normals, rasterize_base, region_pattern,
                              scaled_shape, to_render_coords, top_laplacian)
 
 LEFT, RIGHT = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
@@ -189,10 +189,10 @@ def _curve_side_samples(curve, scale: float):
         pts = np.vstack([pts, pts[:1]])
         left = np.vstack([left, left[:1]])
         right = np.vstack([right, right[:1]])
-        normals = _side_normals(pts[:-1], closed=True)
+        normals = side_normals(pts[:-1], closed=True)
         normals = np.vstack([normals, normals[:1]])
     else:
-        normals = _side_normals(pts, closed=False)
+        normals = side_normals(pts, closed=False)
     out = []
     for sign, colors in ((1.0, left), (-1.0, right)):
         side = pts + sign * SIDE_OFFSET * normals

@@ -414,30 +414,25 @@ def test_bind_by_name_rejects_missing_and_unknown_arguments():
         SIGNATURES["mg_setup_sd"].bind({"dm": None, "sd": None, "W": 1, "H": 1, "Q": 1})
 
 
-def test_trace_reports_kernel_times_and_traffic():
-    """solver.trace(): every launch by name with its device time; the
-    traffic model counts mg_unpack's solution read and image written."""
+def test_observed_launches_are_the_kernels_by_name():
+    """observe_launches: every launch reported with its name, its arguments
+    in the declared order and its event; None stops the reports."""
     import pyopencl as cl
 
-    from pvgcl.device import DeviceContext, get_context
-    from pvgcl.errors import DeviceError
     from pvgcl.solver.contract import SIGNATURES
     mask, values, f = curve_system((64, 80), seed=4)
-    ctx = get_context(None)
-    with pytest.raises(DeviceError, match="tracing needs a queue with profiling enabled"):
-        with MultigridSolver(ctx, mask.shape).trace():
-            pass
-    q = cl.CommandQueue(ctx.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
-    s = MultigridSolver(DeviceContext(ctx.device, ctx.context, q), mask.shape)
+    s = MultigridSolver(None, mask.shape)
     s.set_mask(mask, values)
-    with s.trace() as trace:
-        res = s.solve(f)
-    q.finish()
-    times = trace.kernel_times()
-    assert set(times) <= set(SIGNATURES) and {"mg_cg_beta", "mg_tail", "mg_unpack"} <= set(times)
-    assert all(t >= 0 for t in times.values())
-    planned_beta = [r for r in trace.records if r.name == "mg_cg_beta" and r.planned]
-    assert len(planned_beta) >= res.vcycles         # enqueued, some past convergence
-    unpack = [r for r in trace.records if r.name == "mg_unpack"][-1]
-    assert unpack.bytes_moved == s.x.nbytes + res.u.nbytes
+    log = []
+    s.observe_launches(lambda name, args, event: log.append((name, list(args), event)))
+    res = s.solve(f)
+    s.observe_launches(None)
+    s.solve(f)
+    names = [name for name, _, _ in log]
+    assert set(names) <= set(SIGNATURES) and {"mg_cg_beta", "mg_tail", "mg_unpack"} <= set(names)
+    assert names.count("mg_cg_alpha") >= res.iterations
+    assert all(isinstance(e, cl.Event) for _, _, e in log)
+    _, args, _ = [entry for entry in log if entry[0] == "mg_unpack"][-1]
+    assert args[0].int_ptr == s.x.data.int_ptr and len(args) == len(SIGNATURES["mg_unpack"].args)
+    assert len(log) == len(names)                   # nothing after observe_launches(None)
     assert np.abs(res.u - reference_solve(mask, values, f)).max() <= TARGET

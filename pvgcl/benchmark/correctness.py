@@ -74,7 +74,7 @@ def check_render(ctx, render_fn=device_render) -> dict:
     try:
         image = np.asarray(render_fn(pvg, ctx), dtype=np.float64)
     except Exception as exc:  # a device that cannot render fails the check, with why
-        out["error"] = f"render failed: {_one_line(exc)}"
+        out["error"] = f"render failed: {one_line(exc)}"
         return out
     if image.shape != exact.shape or not np.all(np.isfinite(image)):
         out["error"] = (f"render returned {image.shape} with non-finite values" if image.shape
@@ -110,7 +110,7 @@ def check_flip(ctx, flip_fn=device_flip) -> dict:
         emap, mean = flip_fn(reference, test, ctx)
         emap = np.asarray(emap, dtype=np.float64)
     except Exception as exc:  # as for the render
-        out["error"] = f"FLIP failed: {_one_line(exc)}"
+        out["error"] = f"FLIP failed: {one_line(exc)}"
         return out
     if emap.shape != reference.shape[:2] or not np.all(np.isfinite(emap)):
         out["error"] = f"FLIP returned a map of shape {emap.shape} or with non-finite values"
@@ -143,6 +143,7 @@ def check_device(ctx, render_fn=device_render, flip_fn=device_flip) -> dict:
             "error": errors[0] if errors else None}
 
 
-def _one_line(exc) -> str:
+def one_line(exc) -> str:
+    """An exception as one line: its type and the first line of its message."""
     text = str(exc).strip()
     return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}".rstrip(": ")

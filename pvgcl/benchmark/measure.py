@@ -25,7 +25,7 @@ COPY_REPEATS = 5
 #: traffic of one iteration is theirs (the set-up, first-guess and
 #: download kernels run once per solve).
 LOOP_KERNELS = frozenset((
-    "mg_residual", "mg_restrict", "mg_smooth_pre", "mg_coarsest", "mg_prolong_red", "mg_sweep",
+    "mg_residual", "mg_restrict", "mg_smooth_pre", "mg_prolong_red", "mg_sweep",
     "mg_sweep_dot", "mg_cg_direction", "mg_cg_update", "mg_cg_beta", "mg_cg_alpha",
     "mg_reduce_partials", "mg_tail"))
 #: Arguments (by name, as in ``kernels/multigrid.cl``) that a kernel reads
@@ -33,7 +33,7 @@ LOOP_KERNELS = frozenset((
 #: once (read, or written); a buffer passed twice counts once, so the small
 #: levels' ``mg_tail`` (passing over each level several times) is a lower
 #: bound.
-IN_PLACE = {"mg_cg_direction": frozenset({"x"}), "mg_coarsest": frozenset({"e"})}
+IN_PLACE = {"mg_cg_direction": frozenset({"x"})}
 
 
 @dataclass
@@ -194,16 +194,7 @@ def profile_solve(ctx, mask, values, f, repeats: int, initial: str = "coarse") -
 
 def solver_footprint(solver) -> int:
     """Bytes of a solver's device arrays (each counted once)."""
-    import pyopencl.array as cla
-    arrays = {id(a): a for a in vars(solver).values() if isinstance(a, cla.Array)}
-    for level in solver.levels:
-        arrays.update((id(a), a) for a in vars(level).values() if isinstance(a, cla.Array))
-    for group in getattr(solver, "_cg_vectors", {}).values():
-        for item in group:
-            for a in (item if isinstance(item, (list, tuple)) else (item,)):
-                if isinstance(a, cla.Array):
-                    arrays[id(a)] = a
-    return sum(a.nbytes for a in arrays.values())
+    return solver.device_bytes()
 
 
 def render_timings(pvg, ctx, repeats: int, rng) -> dict:

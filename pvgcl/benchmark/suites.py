@@ -168,7 +168,7 @@ def run_device(spec, ctx, options: Options, peers: dict, progress, render_fn, fl
             try:
                 row[name][str(size)] = suites[name](ctx, size, options, peers, row)
             except Exception as exc:  # e.g. out of device memory at 2048²: noted, others go on
-                row[name][str(size)] = {"error": correctness._one_line(exc)}
+                row[name][str(size)] = {"error": correctness.one_line(exc)}
             progress.done()
     return row
 

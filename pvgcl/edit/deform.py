@@ -71,8 +71,8 @@ def deform(pvg, source_points, target_points, *, stiffness=0.0, radius=None, fin
                                radius=radius)
     session = None
     if residual_model is not None:
-        from ..vectorization.dcmask import _session
-        session = _session(residual_model, "residual model")
+        from ..vectorization.dcmask import onnx_session
+        session = onnx_session(residual_model, "residual model")
         _input_channels(session)            # a wrong model fails before any work
     moves = bool(np.any(disp.forward))
     out = remap_pvg(pvg, disp.map_points if moves else np.copy,
@@ -131,9 +131,9 @@ def generate_residual(pvg, model) -> np.ndarray:
     from ..model import HierarchicalPVG
     from ..rasterize import rasterize_base
     from ..renderer import render
-    from ..vectorization.dcmask import _session
+    from ..vectorization.dcmask import onnx_session
 
-    session = _session(model, "residual model")
+    session = onnx_session(model, "residual model")
     channels = _input_channels(session)
     h, w = pvg.shape
     declared = session.get_inputs()[0].shape

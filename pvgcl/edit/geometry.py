@@ -145,7 +145,7 @@ def _move_regions(pvg, out, map_points, length_scale):
             origin = {"polygon": next(moved), "holes": [next(moved) for _ in o["holes"]],
                       "laplacian": o["laplacian"], "opacity": o["opacity"],
                       "delta": None if o["delta"] is None else o["delta"] * length_scale}
-        explicit = r._delta is not None
+        explicit = r.delta_as_given is not None
         out.add_region(polygon, r.laplacian, kind=r.kind, blend=r.blend, opacity=r.opacity,
                        holes=holes, delta=r.delta * length_scale if explicit else None,
                        label=r.label, origin=origin)

@@ -135,7 +135,7 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
         "left": _colors_json(c.left),
         "right": _colors_json(c.right),
         "label": c.label,
-        "side_labels": list(c._side_labels),
+        "side_labels": list(c.side_labels_as_given),
         "in_mask": c.in_mask,
     } for c in pvg.curves]
     regions = []
@@ -152,7 +152,7 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
             "kind": r.kind,
             "blend": r.blend,
             "opacity": r.opacity,
-            "delta": r._delta,
+            "delta": r.delta_as_given,
             "label": r.label,
             "origin": origin,
         })

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import HierarchicalPVG
-from ..rasterize import _side_normals
+from ..rasterize import side_normals
 from .atomic import atomic_write
 
 #: Colour change (max over channels, in [0,1]) that starts a new polyline run.
@@ -57,7 +57,7 @@ def _curve_svg(curve) -> str:
     pts, left, right = pts[keep], curve.left[keep], curve.right[keep]
     if len(pts) < 2:
         return ""
-    normals = _side_normals(pts, closed=False)
+    normals = side_normals(pts, closed=False)
     parts = []
     for sign, colors in ((0.5, left), (-0.5, right)):
         side = pts + sign * STROKE_WIDTH * normals

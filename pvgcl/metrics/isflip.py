@@ -35,7 +35,7 @@ def _masked_mean(values: np.ndarray, mask) -> float:
     return float(values[mask].mean(dtype=np.float64))
 
 
-def illumination_difference(first, second, device=None) -> np.ndarray:
+def illumination_difference(first, second) -> np.ndarray:
     """δE_i: mean absolute difference of the highlight and shadow images.
 
     Parameters
@@ -51,12 +51,8 @@ def illumination_difference(first, second, device=None) -> np.ndarray:
     from ..illumination import highlights, shadows   # shared with the vectorizer
 
     first, second = as_pair(first, second, ("first", "second"))
-    ctx = None
-    if device is not None:
-        from ..device import get_context
-        ctx = get_context(device)
-    dh = np.abs(highlights(first, ctx) - highlights(second, ctx))
-    ds = np.abs(shadows(first, ctx) - shadows(second, ctx))
+    dh = np.abs(highlights(first) - highlights(second))
+    ds = np.abs(shadows(first) - shadows(second))
     return ((dh + ds) * np.float32(0.5)).astype(np.float32)
 
 
@@ -88,7 +84,7 @@ def is_flip(reference, test, ppd: float = DEFAULT_PPD, mask=None, device=None):
     mask = as_mask(mask, reference.shape)
     ppd = as_ppd(ppd)
     flip_map, _ = flip(reference, test, ppd=ppd, device=device)
-    delta_i = illumination_difference(reference, test, device=device)
+    delta_i = illumination_difference(reference, test)
     error_map = _combine(delta_i, flip_map)
     return error_map, _masked_mean(error_map, mask)
 
@@ -119,7 +115,7 @@ def is_flip_ct(input, result, reference, ppd: float = DEFAULT_PPD, mask=None, de
     ppd = as_ppd(ppd)
     matched = match_histograms(source, colour_reference)
     flip_map, _ = flip(matched, result, ppd=ppd, device=device)
-    delta_i = illumination_difference(source, result, device=device)
+    delta_i = illumination_difference(source, result)
     error_map = _combine(delta_i, flip_map)
     return error_map, _masked_mean(error_map, mask)
 

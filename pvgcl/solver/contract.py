@@ -57,46 +57,43 @@ def build_options(vector_width: int, reduce_work_group: int) -> tuple:
 
 
 def _tail_buffers() -> str:
-    return " ".join(f"r{k}<rw> e{k}<rw> t{k}<rw> sd{k}<r>" for k in range(TAIL_LEVELS))
+    return " ".join(f"r{k}* e{k}* t{k}* sd{k}*" for k in range(TAIL_LEVELS))
 
 
 #: Kernel arguments, in order: ``name`` is an int, ``name:float`` a float,
-#: ``name:int4`` four ints; ``name<r>``, ``<w>``, ``<rw>`` a buffer the
-#: kernel reads, writes, or both (for the traffic model of the benchmark).
+#: ``name:int4`` four ints, ``name*`` a buffer.
 SIGNATURES_TEXT = {
-    "mg_reduce_partials": "part<r> n nvalues part2<w> ctl<r>",
-    "mg_setup_sd": "dm<r> sd<w> W H P",
-    "mg_coarsen": "dm<r> W H dmc<w> Wc Hc",
-    "mg_load_guess": "x<w> guess<r> W H P",
-    "mg_scatter_dirichlet": "x<w> index<r> values<r> n W H P",
-    "mg_init_residual": "x<r> f<r> sd<r> r<w> W H P",
-    "mg_unpack": "x<r> out<w> W H P lo:float hi:float",
-    "mg_pull": "c_a<r> w_a<r> finest Wa Ha Pa c_b<w> w_b<w> Wb Hb Pb",
-    "mg_restrict_f": "f<r> W H fc<w> Wc Hc",
-    "mg_push": "c_a<rw> w_a<r> finest W H P c_b<r> Wc Hc Pc add",
-    "mg_smooth_pre": "r<r> e<w> sd<r> W H P ctl<r>",
-    "mg_sweep": "r<r> e_in<r> e_out<w> sd<r> W H P colour ctl<r>",
-    "mg_residual": "e<r> s<w> sd<r> W H P ctl<r>",
-    "mg_restrict": "s<r> W H P rc<w> sdc<r> Wc Hc Pc ctl<r>",
-    "mg_prolong_red": "r<r> ec<r> e<w> sd<r> W H P Wc Hc Pc ctl<r>",
-    "mg_sweep_dot": "r<r> e_in<r> e_out<w> sd<r> W H P part<w> ctl<r>",
-    "mg_tail": _tail_buffers() + " w:int4 h:int4 p:int4 nlev sweeps ctl<r>",
-    "mg_cg_direction": "z<r> p_in<r> p_out<w> q<w> x<rw> sd<r> W H P cg<r> part<w> ctl<r>",
-    "mg_cg_update": "r_in<r> q<r> r_out<w> z<w> sd<r> W H P cg<r> ctl<r>",
-    "mg_cg_finish": "x<rw> p0<r> p1<r> W H P cg<r> ctl<r>",
-    "mg_cg_beta": "part<r> ngroups cg<rw> ctl<rw> tol:float max_iter",
-    "mg_cg_alpha": "part<r> ngroups cg<rw> ctl<rw>",
+    "mg_reduce_partials": "part* n nvalues part2* ctl*",
+    "mg_setup_sd": "dm* sd* W H P",
+    "mg_coarsen": "dm* W H dmc* Wc Hc",
+    "mg_load_guess": "x* guess* W H P",
+    "mg_scatter_dirichlet": "x* index* values* n W H P",
+    "mg_init_residual": "x* f* sd* r* W H P",
+    "mg_unpack": "x* out* W H P lo:float hi:float",
+    "mg_pull": "c_a* w_a* finest Wa Ha Pa c_b* w_b* Wb Hb Pb",
+    "mg_restrict_f": "f* W H fc* Wc Hc",
+    "mg_push": "c_a* w_a* finest W H P c_b* Wc Hc Pc add",
+    "mg_smooth_pre": "r* e* sd* W H P ctl*",
+    "mg_sweep": "r* e_in* e_out* sd* W H P colour ctl*",
+    "mg_residual": "e* s* sd* W H P ctl*",
+    "mg_restrict": "s* W H P rc* sdc* Wc Hc Pc ctl*",
+    "mg_prolong_red": "r* ec* e* sd* W H P Wc Hc Pc ctl*",
+    "mg_sweep_dot": "r* e_in* e_out* sd* W H P part* ctl*",
+    "mg_tail": _tail_buffers() + " w:int4 h:int4 p:int4 nlev sweeps ctl*",
+    "mg_cg_direction": "z* p_in* p_out* q* x* sd* W H P cg* part* ctl*",
+    "mg_cg_update": "r_in* q* r_out* z* sd* W H P cg* ctl*",
+    "mg_cg_finish": "x* p0* p1* W H P cg* ctl*",
+    "mg_cg_beta": "part* ngroups cg* ctl* tol:float max_iter",
+    "mg_cg_alpha": "part* ngroups cg* ctl*",
 }
 
 
 @dataclass(frozen=True)
 class Arg:
-    """One kernel argument: ``kind`` is "int", "float", "int4" or "buffer";
-    ``access`` of a buffer is "r", "w" or "rw"."""
+    """One kernel argument: ``kind`` is "int", "float", "int4" or "buffer"."""
 
     name: str
     kind: str
-    access: str = ""
 
     def convert(self, value):
         """``value`` as the kernel takes it (device arrays give their buffer)."""
@@ -134,23 +131,10 @@ class Signature:
         i = self.position[name]
         return i, self.args[i].convert(value)
 
-    def bytes_moved(self, bound: list) -> int:
-        """Bytes a launch with the arguments ``bound`` moves: each distinct
-        buffer's size once per read and once per write (a model: it ignores
-        caches and the part of a buffer a kernel touches)."""
-        total, seen = 0, set()
-        for arg, value in zip(self.args, bound):
-            if arg.kind != "buffer" or value.int_ptr in seen:
-                continue
-            seen.add(value.int_ptr)
-            total += value.size * (("r" in arg.access) + ("w" in arg.access))
-        return total
-
 
 def _parse_arg(token: str) -> Arg:
-    if token.endswith(">"):
-        name, access = token[:-1].split("<")
-        return Arg(name, "buffer", access)
+    if token.endswith("*"):
+        return Arg(token[:-1], "buffer")
     name, _, kind = token.partition(":")
     return Arg(name, kind or "int")
 

@@ -95,6 +95,7 @@ class Level:
     e2: object = None        # float, NCH planes: half-sweep ping-pong
     w: object = None         # float plane: pull-push weights (coarse levels)
     dm: object = None        # uchar H*W: Dirichlet flags of the level
+    wg: int = WG_SIZE        # work-items per work-group of the 2-D kernels
 
     @property
     def P(self):
@@ -116,8 +117,8 @@ class Level:
         """(global, local) sizes of a kernel with ``per_item`` pixels per work-item along x
         (default the vector width) and one row per work-item."""
         items = -(-self.W // (per_item or self.vw))
-        lx = min(WG_SIZE, 1 << max(items - 1, 0).bit_length())
-        ly = WG_SIZE // lx
+        lx = min(self.wg, 1 << max(items - 1, 0).bit_length())
+        ly = self.wg // lx
         return (roundup(items, lx), roundup(self.H, ly)), (lx, ly)
 
     def index(self):
@@ -136,11 +137,12 @@ class Level:
                 (self.e, NCH * self.plane), (self.e2, NCH * self.plane))
 
 
-def allocate_levels(ctx, shape, vw) -> list:
-    """The levels of ``shape`` with zeroed device buffers."""
+def allocate_levels(ctx, shape, vw, wg=WG_SIZE) -> list:
+    """The levels of ``shape`` with zeroed device buffers (``vw`` pixels per
+    work-item, ``wg`` work-items per work-group)."""
     levels = []
     for h, w in level_shapes(shape):
-        lv = Level(h, w, vw)
+        lv = Level(h, w, vw, wg=wg)
         lv.sd = ctx.zeros(lv.plane, np.float32)
         lv.r = ctx.zeros(NCH * lv.plane, np.float32)
         lv.e = ctx.zeros(NCH * lv.plane, np.float32)
@@ -159,7 +161,7 @@ def relaid_levels(ctx, shape, allocated) -> list:
         raise InputError(f"shape {tuple(shape)} is too small to reshape to")
     levels = []
     for (h, w), old in zip(shapes, allocated):
-        lv = Level(h, w, old.vw, sd=old.sd, r=old.r, e=old.e, e2=old.e2, w=old.w, dm=old.dm)
+        lv = Level(h, w, old.vw, wg=old.wg, sd=old.sd, r=old.r, e=old.e, e2=old.e2, w=old.w, dm=old.dm)
         for buf, size in lv.buffers():
             ctx.fill(buf[:size], 0)
         levels.append(lv)

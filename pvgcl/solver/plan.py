@@ -1,4 +1,4 @@
-"""Kernel launches of the solver: bound by name, recorded into plans, traced.
+"""Kernel launches of the solver: bound by name, recorded into plans, observed.
 
 A PCG iteration launches some 30 kernels, most on small levels, where
 setting arguments from Python costs more than the launch.  So an iteration's
@@ -6,14 +6,12 @@ launches are recorded once into a plan (:meth:`Launcher.record`), each with
 a kernel object of its own holding its arguments; a solve re-sets only what
 changes (:meth:`Launch.set`) and enqueues the plan.  One-off launches share
 one kernel object per name (:meth:`Launcher.launch`).  Every launch goes
-through :meth:`Launcher.enqueue`, which a :class:`Trace` observes.
+through :meth:`Launcher.enqueue`, where an observer (a profiler) sees it.
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
 
-from ..errors import DeviceError
 from .contract import SIGNATURES
 
 try:
@@ -52,41 +50,6 @@ class Launch:
             self.args[i] = bound
 
 
-@dataclass
-class LaunchRecord:
-    """A launch seen by a :class:`Trace`: the kernel's name, its bound
-    arguments, whether it came from an iteration plan, and its event."""
-
-    name: str
-    args: list
-    planned: bool
-    event: object
-
-    @property
-    def seconds(self) -> float:
-        """Device time of the launch (the queue must have profiling on)."""
-        return (self.event.profile.end - self.event.profile.start) * 1e-9
-
-    @property
-    def bytes_moved(self) -> int:
-        """Modelled traffic (:meth:`~.contract.Signature.bytes_moved`)."""
-        return SIGNATURES[self.name].bytes_moved(self.args)
-
-
-class Trace:
-    """The launches of a stretch of solver work (see :meth:`Launcher.trace`)."""
-
-    def __init__(self):
-        self.records: list = []
-
-    def kernel_times(self) -> dict:
-        """Device seconds per kernel name, summed over its launches."""
-        out: dict = {}
-        for rec in self.records:
-            out[rec.name] = out.get(rec.name, 0.0) + rec.seconds
-        return out
-
-
 class Launcher:
     """Launches the kernels of one built program on one queue."""
 
@@ -96,14 +59,14 @@ class Launcher:
         self._shared = {name: cl.Kernel(program, name) for name in SIGNATURES}
         self._recorded: dict = {}   # name -> kernel objects of the plans, reused
         self._in_use: dict = {}     # name -> how many of them the current plans use
-        self._trace = None
+        self.observer = None        # observer(name, args, event) after each launch
 
     def launch(self, name, grid, local, **args):
         """Bind ``args`` by name to the shared kernel object and enqueue it."""
         bound = SIGNATURES[name].bind(args)
         kernel = self._shared[name]
         kernel.set_args(*bound)
-        self.enqueue(Launch(name, kernel, grid, local, bound), planned=False)
+        self.enqueue(Launch(name, kernel, grid, local, bound))
 
     def record(self, name, grid, local, **args) -> Launch:
         """A launch with a kernel object of its own, its arguments set, for a plan."""
@@ -121,26 +84,7 @@ class Launcher:
         """The recorded kernel objects are free for new plans."""
         self._in_use.clear()
 
-    def enqueue(self, launch: Launch, planned: bool = True):
+    def enqueue(self, launch: Launch):
         event = cl.enqueue_nd_range_kernel(self.queue, launch.kernel, launch.grid, launch.local)
-        if self._trace is not None:
-            self._trace.records.append(LaunchRecord(launch.name, list(launch.args), planned,
-                                                    event))
-
-    @contextmanager
-    def trace(self):
-        """Record every launch inside the ``with`` block into a :class:`Trace`.
-
-        Raises
-        ------
-        DeviceError
-            If the queue was made without profiling (no device times).
-        """
-        if not self.queue.properties & cl.command_queue_properties.PROFILING_ENABLE:
-            raise DeviceError("tracing needs a queue with profiling enabled (a DeviceContext "
-                              "on a cl.CommandQueue made with PROFILING_ENABLE)")
-        trace = self._trace = Trace()
-        try:
-            yield trace
-        finally:
-            self._trace = None
+        if self.observer is not None:
+            self.observer(launch.name, launch.args, event)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..device import get_context
 from ..errors import InputError
-from .edges import _check_rgb
+from .edges import check_rgb
 
 # -- smoothing (paper §4, edges.md) ------------------------------------------
 #: Gaussian σ (pixels) of the two smoothing steps; truncated at 3σ.
@@ -171,7 +171,7 @@ def _session_cached(path: str, mtime: float, what: str):
         raise InputError(f"{what} {path!r} is not a valid ONNX model ({exc})") from None
 
 
-def _session(model, what="edge model"):
+def onnx_session(model, what="edge model"):
     """An onnxruntime session from a path (cached per file) or a session as it is;
     ``what`` names the model in error messages."""
     if hasattr(model, "run") and hasattr(model, "get_inputs"):
@@ -224,8 +224,8 @@ def run_edge_model(model, image) -> np.ndarray:
         If the file is missing or not ONNX, or its inputs/outputs do not
         follow the conventions.
     """
-    img = _check_rgb(image)
-    session = _session(model)
+    img = check_rgb(image)
+    session = onnx_session(model)
     mh, mw = _model_side(session)
     h, w = img.shape[:2]
     bgr = cv2.resize(img[:, :, ::-1] * 255.0, (mw, mh), interpolation=cv2.INTER_LINEAR)
@@ -291,7 +291,7 @@ def label_boundaries(labels: np.ndarray) -> np.ndarray:
     return edge
 
 
-def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.ndarray:
+def material_edges(image_rh, highlight, shadow, parsing=None) -> np.ndarray:
     """Built-in probability of salient *material* edges (the default DC mask source).
 
     Parameters
@@ -304,9 +304,6 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         CelebAMask-HQ label ids; any size (nearest-neighbour resized).  Its
         label boundaries count as material edges wherever the image has a
         visible edge nearby.
-    ctx : optional
-        Accepted for API symmetry; the detector runs in cv2/numpy on a copy
-        of at most :data:`WORK_SIDE` pixels per side.
 
     Returns
     -------
@@ -314,8 +311,7 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         Probability in [0, 1] (high on material edges, low on shading,
         highlights and flat areas).
     """
-    del ctx
-    img = _check_rgb(image_rh, "image_rh")
+    img = check_rgb(image_rh, "image_rh")
     h, w = img.shape[:2]
     hl = _check_map(highlight, "highlight image")
     sh = _check_map(shadow, "shadow image")
@@ -383,5 +379,5 @@ def dc_mask(image_rh, highlight, shadow, parsing=None, edge_model=None, ctx=None
     if edge_model is not None:
         prob = run_edge_model(edge_model, image_rh)
     else:
-        prob = material_edges(image_rh, highlight, shadow, parsing=parsing, ctx=ctx)
+        prob = material_edges(image_rh, highlight, shadow, parsing=parsing)
     return smooth_mask(prob, ctx=ctx)

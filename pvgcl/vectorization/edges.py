@@ -87,7 +87,9 @@ class EdgeMap:
         return self.strength.shape
 
 
-def _check_rgb(image, what="image") -> np.ndarray:
+def check_rgb(image, what="image") -> np.ndarray:
+    """``image`` as a C-contiguous H×W×3 float32 array (H, W ≥ 2), finite;
+    ``what`` names it in error messages."""
     arr = np.asarray(image)
     if arr.ndim != 3 or arr.shape[2] != 3 or arr.shape[0] < 2 or arr.shape[1] < 2:
         raise InputError(f"{what} must be an H×W×3 RGB array (H, W ≥ 2), got shape {arr.shape}")
@@ -153,7 +155,7 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
     (3, H, W) float32
         Planes ``a = Σ J_x²``, ``b = Σ J_x·J_y``, ``d = Σ J_y²``.
     """
-    img = _check_rgb(image)
+    img = check_rgb(image)
     ctx = get_context(ctx)
     h, w = img.shape[:2]
     radius = window_radius(h, w)
@@ -203,7 +205,7 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
     InputError
         For an image that is not H×W×3 finite real values.
     """
-    img = _check_rgb(image)
+    img = check_rgb(image)
     if not 0.0 <= low <= high <= 1.0:
         raise InputError(f"hysteresis thresholds need 0 ≤ low ≤ high ≤ 1, got {low}, {high}")
     ctx = get_context(ctx)

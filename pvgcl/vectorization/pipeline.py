@@ -264,7 +264,7 @@ class Vectorizer:
         inter.highlight, inter.shadow = highlights_and_shadows(inter.image)
 
     def _retouch(self, inter):
-        inter.retouched = retouch.auto_retouch(inter.image, skin_mask=inter.skin, ctx=self.ctx,
+        inter.retouched = retouch.auto_retouch(inter.image, skin_mask=inter.skin,
                                                highlight=inter.highlight)
 
     def _compensate(self, inter):

@@ -489,7 +489,7 @@ def _support(mask: np.ndarray, margin: int):
             slice(max(0, x - margin), min(width, x + w + margin)))
 
 
-def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) -> np.ndarray:
+def auto_retouch(image, skin_mask=None, parsing=None, highlight=None) -> np.ndarray:
     """Automatic skin retouch ``I_r`` of a portrait.
 
     Parameters
@@ -499,8 +499,6 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) 
     skin_mask : numpy.ndarray, optional
         ``H×W`` soft mask in [0, 1] of where to retouch; default
         :func:`skin_mask` of the image (with ``parsing`` if given).
-    ctx : optional
-        Accepted for API compatibility (nothing here runs on OpenCL).
     parsing : array_like or path, optional
         Face-parsing label map used when ``skin_mask`` is not given.
     highlight : numpy.ndarray, optional
@@ -531,7 +529,6 @@ def auto_retouch(image, skin_mask=None, ctx=None, parsing=None, highlight=None) 
 
     # The shine model is local (see _shine): Shen & Zheng's image-wide
     # specular term is not needed, only checked when given.
-    del ctx
     if highlight is not None and np.shape(highlight) != rgb.shape[:2]:
         raise InputError(f"highlight image has shape {np.shape(highlight)}; expected "
                          f"{rgb.shape[:2]} (H×W)")

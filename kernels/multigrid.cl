@@ -559,8 +559,7 @@ inline void sweep_at(int x0, int y, __global const float *r, __global const floa
 /* Residual left by pre-smoothing: s = r - A e is 0 on black pixels (just
  * relaxed) and, on red ones where e = r / deg, the sum of the neighbours' e.
  * Written to its own buffer so that the restriction reads it with plain loads
- * (recomputing it for the shifted reads of the restriction was measured
- * 1.5x slower on PoCL, vector operations inlined). */
+ * (recomputing it there is slower: docs/performance.md). */
 inline void residual_at(int x0, int y, __global const float *e, __global float *s,
                         __global const float *sd, int W, int H, int P)
 {
@@ -621,10 +620,8 @@ inline void restrict_at(int X0, int Y, __global const float *s, int W, int H, in
 
 /* Coarse-grid correction on the red pixels: e = r/deg + P ec (the
  * pre-smoothed red value plus the correction); black pixels get 0, as the
- * next (black) half-sweep rewrites them from their red neighbours alone.
- * (Fusing that black half-sweep in here, with the neighbours' corrections
- * recomputed, was measured 3x slower on PoCL than the two passes, before
- * the vector operations were inlined; not measured since.) */
+ * next (black) half-sweep rewrites them from their red neighbours alone
+ * (fusing it in here is slower: docs/performance.md). */
 inline void prolong_red_at(int x0, int y, __global const float *r, __global const float *ec,
                            __global float *e, __global const float *sd, int W, int H, int P,
                            int Wc, int Hc, int Pc)
@@ -848,12 +845,8 @@ __kernel void mg_cg_direction(__global const float *restrict z, __global const f
 }
 
 /* r_out = r_in - alpha q, then the next V-cycle's pre-smoothing from r_out
- * (as mg_smooth_pre, the neighbours' r_out recomputed on the fly).  (Going
- * one step further and computing the restriction's input s here, a radius-2
- * stencil, saves a pass but was measured 1.5x slower than this kernel plus
- * mg_residual on PoCL: compute-bound.  Not storing q and recomputing A p
- * here, a radius-2 stencil of p, saved nothing either, measured with the
- * vector operations inlined.) */
+ * (as mg_smooth_pre, the neighbours' r_out recomputed on the fly).  Further
+ * fusions were slower or saved nothing (docs/performance.md). */
 __kernel void mg_cg_update(__global const float *restrict r_in, __global const float *restrict q,
                            __global float *restrict r_out, __global float *restrict z,
                            __global const float *restrict sd, int W, int H, int P,

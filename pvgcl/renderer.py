@@ -240,8 +240,7 @@ class Renderer:
                 and system.solved_for[0] == values_key
             # The half-resolution correction of a warm start pays after edits
             # of f (a region's or field's change is mostly smooth), not after
-            # a curve edit, whose error sits at the curve (measured: 5-6 → 3-4
-            # iterations after adding a region, 5 → 5 after a colour change).
+            # a curve edit, whose error sits at the curve (docs/performance.md).
             res = solver.solve(system.f_dev, x0=system.state if warm else None, download=False,
                                out=system.state, tol=self.tol, max_iter=self.max_iter,
                                clamp=CLAMP, warm_correction="base" not in rasterized,

@@ -49,11 +49,11 @@ DEFAULT_MAX_MEMORY = 2 * 1024 ** 3
 MEMORY_ENV = "PVGCL_MAX_MEMORY"
 #: Planned peak memory of a job: a fixed part plus bytes per pixel, measured
 #: as the process's peak RSS at 1024² and 2048² (render 200–280 B/px,
-#: vectorize 230–250 B/px, the base rasterization ~40 B/px), with headroom.
+#: vectorize 230–250 B/px; the base rasterization 20–23 B/px traced), with headroom.
 JOB_BASE_BYTES = 256 * 1024 ** 2
 RENDER_BYTES_PER_PIXEL = 320
 VECTORIZE_BYTES_PER_PIXEL = 320
-RASTERIZE_BYTES_PER_PIXEL = 48
+RASTERIZE_BYTES_PER_PIXEL = 24
 
 
 def _shape_text(shape) -> str:
@@ -210,7 +210,12 @@ def check_map(values, name: str, shape=None) -> np.ndarray:
         size = "" if shape is None else f" matching the image {shape[0]}×{shape[1]}"
         raise InputError(f"{name} must be a non-empty H×W real array{size}, got shape "
                          f"{np.shape(values)}")
-    if a.dtype.kind not in "fuib":
+    return _finite_float32(a, name, "fuib")
+
+
+def _finite_float32(a: np.ndarray, name: str, kinds: str) -> np.ndarray:
+    """A real array of dtype kind among ``kinds``, finite, as contiguous float32."""
+    if a.dtype.kind not in kinds:
         raise InputError(f"{name} must be a real array, got dtype {a.dtype}")
     a = np.ascontiguousarray(a, dtype=np.float32)
     if not np.isfinite(a).all():
@@ -219,6 +224,15 @@ def check_map(values, name: str, shape=None) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ images
+def as_real_rgb(image, name: str = "image") -> np.ndarray:
+    """Any finite real H×W×3 array (H, W ≥ 2), as contiguous float32: the
+    vectorizer's working images, whose values may leave [0, 1]."""
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.shape[0] < 2 or arr.shape[1] < 2:
+        raise InputError(f"{name} must be an H×W×3 RGB array (H, W ≥ 2), got shape {arr.shape}")
+    return _finite_float32(arr, name, "fui")
+
+
 def as_rgb(image, name: str = "image") -> np.ndarray:
     """Check one image and return it as a contiguous H×W×3 ``float32`` array.
 

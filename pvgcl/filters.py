@@ -24,6 +24,14 @@ MAX_NETWORK_RADIUS = 5
 _LOCAL = (16, 4, 1)
 
 
+def disk(radius: float) -> np.ndarray:
+    """Disc structuring element of radius ``round(radius)`` (at least 1) px:
+    ``(2r+1)×(2r+1)`` uint8, OpenCV's ``MORPH_ELLIPSE``."""
+    import cv2
+    r = max(1, int(round(radius)))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
 def _round_up(value: int, multiple: int) -> int:
     return (value + multiple - 1) // multiple * multiple
 

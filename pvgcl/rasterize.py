@@ -49,8 +49,8 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from ._validate import (MAX_COORDINATE, MAX_PIXELS, MAX_SIDE, RASTERIZE_BYTES_PER_PIXEL, as_number,
-                        check_job_memory)
+from ._validate import (JOB_BASE_BYTES, MAX_COORDINATE, MAX_PIXELS, MAX_SIDE,
+                        RASTERIZE_BYTES_PER_PIXEL, as_number, check_job_memory, check_memory)
 from .model import default_delta
 
 #: Primitive kinds, and which level each belongs to.
@@ -69,7 +69,9 @@ SAMPLE_STEP = 0.5
 CLIP_MARGIN = 2.0
 #: Sampling work allowed per pixel of the render (an ordinary portrait's
 #: curves need well under 1), plus a floor for small renders.
-MAX_SAMPLES_PER_PIXEL = 8
+MAX_SAMPLES_PER_PIXEL = 4
+#: Peak memory per sample of the base rasterization (measured ~85 B).
+BYTES_PER_SAMPLE = 100
 SAMPLE_BUDGET_FLOOR = 1 << 20
 #: Longest miter at a sharp corner, in units of SIDE_OFFSET.
 MAX_MITER = 2.0
@@ -344,6 +346,7 @@ def _sample_polylines(pts: np.ndarray, lengths: np.ndarray, shape):
         raise InputError(f"the curves need {total} samples on this {shape[1]}×{shape[0]} "
                          f"render, more than the limit of {budget} ({MAX_SAMPLES_PER_PIXEL} "
                          "per pixel): too many or too long curves inside the image")
+    check_memory(JOB_BASE_BYTES + BYTES_PER_SAMPLE * total, f"rasterizing {total} curve samples")
     a = np.repeat(np.arange(len(nxt)), count)
     start = np.cumsum(count) - count
     t = (np.arange(total) - np.repeat(start - first, count)) / np.repeat(n, count)

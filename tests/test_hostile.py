@@ -501,6 +501,15 @@ def test_bad_preview_folder_is_refused_before_any_work(tmp_path, capsys):
         assert not (tmp_path / "o.pvg").exists()
 
 
+def test_vectorize_reads_a_float_tiff(tmp_path):
+    import cv2
+    from pvgcl.io.images import image_shape
+    path = tmp_path / "x.tif"
+    cv2.imwrite(str(path), np.random.default_rng(2).uniform(0, 1, (40, 56, 3)).astype(np.float32))
+    assert image_shape(path) == (40, 56)
+    assert pvgcl.vectorize(str(path)).shape == (40, 56)
+
+
 # ------------------------------------------- property: mutated manifests
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
@@ -585,3 +594,4 @@ def test_load_of_mutated_manifests_fails_only_with_a_format_error(tmp_path_facto
             pass
     assert time.perf_counter() - start < 1.0
     assert m.peak < 1024 * MiB
+

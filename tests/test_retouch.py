@@ -202,11 +202,12 @@ def test_fast_retouch_matches_full_resolution_on_a_portrait(monkeypatch):
 
 def test_disk_morphology_by_rectangles_is_exact():
     import cv2
+    from pvgcl.filters import disk
     from pvgcl.vectorization import retouch
     rng = np.random.default_rng(5)
     image = (rng.random((90, 110)) * 255).astype(np.uint8)
     for radius in (1.0, 2.2, 5.0, 10.8, 16.4):
-        element = retouch._disk(radius)
+        element = disk(radius)
         np.testing.assert_array_equal(retouch._disk_morph(image, radius, dilate=True),
                                       cv2.dilate(image, element))
         np.testing.assert_array_equal(retouch._disk_morph(image, radius, dilate=False),

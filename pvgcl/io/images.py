@@ -318,7 +318,15 @@ def image_shape(source) -> tuple:
     if path is None:
         shape = np.shape(source)
         return tuple(int(s) for s in shape[:2]) if len(shape) >= 2 else (0, 0)
-    with _open_header(path) as im:
+    try:
+        im = _open_header(path)
+    except InputError:
+        header = _tiff_header(path)            # a TIFF only OpenCV decodes
+        if header is None:
+            raise
+        _check_size(header[1], header[0], f"image file {str(path)!r}")
+        return header[1], header[0]
+    with im:
         width, height = im.size
         _check_size(height, width, f"image file {str(path)!r}")
         if _orientation_of(im) >= 5:           # a quarter turn swaps the sides

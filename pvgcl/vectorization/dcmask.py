@@ -29,9 +29,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .._validate import as_real_rgb, check_map
 from ..device import get_context
 from ..errors import InputError
-from .edges import _check_rgb
 
 # -- smoothing (paper §4, edges.md) ------------------------------------------
 #: Gaussian σ (pixels) of the two smoothing steps; truncated at 3σ.
@@ -71,17 +71,6 @@ EDGE_HIGH = 0.04
 #: σ (work pixels) of the band around parsing-label boundaries: parsers are
 #: off by a few pixels, and the mask is only intersected with real edges.
 LABEL_BAND_SIGMA = 2.5
-
-
-def _check_map(prob, what="probability map") -> np.ndarray:
-    arr = np.asarray(prob)
-    if arr.ndim != 2 or arr.size == 0 or arr.dtype.kind not in "fuib":
-        raise InputError(f"{what} must be a non-empty H×W real array, got shape {arr.shape} "
-                         f"dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float32)
-    if not np.isfinite(arr).all():
-        raise InputError(f"{what} contains NaN or infinite values")
-    return arr
 
 
 def gaussian_threshold(prob: np.ndarray, sigma: float = SMOOTH_SIGMA,
@@ -154,7 +143,7 @@ def smooth_mask(prob, sigma: float = SMOOTH_SIGMA, threshold: float = MASK_THRES
     (H, W) float32
         ``I_m`` in [0, 1]; zero off the mask.
     """
-    arr = _check_map(prob)
+    arr = check_map(prob, "probability map")
     step = gaussian_threshold(arr, sigma, threshold)
     step = rank_drop(step, window, fraction, ctx)
     return np.clip(gaussian_threshold(step, sigma, threshold), 0.0, 1.0)
@@ -179,6 +168,8 @@ def _session(model):
     except TypeError:
         raise InputError(f"edge model must be a path to an ONNX file or an onnxruntime "
                          f"InferenceSession, not {type(model).__name__}") from None
+    if path.is_dir():
+        raise InputError(f"edge model {str(path)!r} is a directory, not an ONNX file")
     if not path.is_file():
         raise InputError(f"edge model file {str(path)!r} does not exist")
     path = path.resolve()
@@ -222,7 +213,7 @@ def run_edge_model(model, image) -> np.ndarray:
         If the file is missing or not ONNX, or its inputs/outputs do not
         follow the conventions.
     """
-    img = _check_rgb(image)
+    img = as_real_rgb(image)
     session = _session(model)
     mh, mw = _model_side(session)
     h, w = img.shape[:2]
@@ -313,10 +304,10 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         highlights and flat areas).
     """
     del ctx
-    img = _check_rgb(image_rh, "image_rh")
+    img = as_real_rgb(image_rh, "image_rh")
     h, w = img.shape[:2]
-    hl = _check_map(highlight, "highlight image")
-    sh = _check_map(shadow, "shadow image")
+    hl = check_map(highlight, "highlight image")
+    sh = check_map(shadow, "shadow image")
     if hl.shape != (h, w) or sh.shape != (h, w):
         raise InputError(f"highlight and shadow images must be {h}×{w} like image_rh, got "
                          f"{hl.shape} and {sh.shape}")

@@ -37,6 +37,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from .._validate import as_real_rgb
 from ..device import get_context
 from ..errors import InputError
 
@@ -85,18 +86,6 @@ class EdgeMap:
     @property
     def shape(self):
         return self.strength.shape
-
-
-def _check_rgb(image, what="image") -> np.ndarray:
-    arr = np.asarray(image)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.shape[0] < 2 or arr.shape[1] < 2:
-        raise InputError(f"{what} must be an H×W×3 RGB array (H, W ≥ 2), got shape {arr.shape}")
-    if arr.dtype.kind not in "fui":
-        raise InputError(f"{what} must be a real array, got dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float32)
-    if not np.isfinite(arr).all():
-        raise InputError(f"{what} contains NaN or infinite values")
-    return arr
 
 
 def window_radius(height: int, width: int) -> int:
@@ -153,7 +142,7 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
     (3, H, W) float32
         Planes ``a = Σ J_x²``, ``b = Σ J_x·J_y``, ``d = Σ J_y²``.
     """
-    img = _check_rgb(image)
+    img = as_real_rgb(image)
     ctx = get_context(ctx)
     h, w = img.shape[:2]
     radius = window_radius(h, w)
@@ -203,7 +192,7 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
     InputError
         For an image that is not H×W×3 finite real values.
     """
-    img = _check_rgb(image)
+    img = as_real_rgb(image)
     if not 0.0 <= low <= high <= 1.0:
         raise InputError(f"hysteresis thresholds need 0 ≤ low ≤ high ≤ 1, got {low}, {high}")
     ctx = get_context(ctx)

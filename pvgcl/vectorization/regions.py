@@ -50,7 +50,8 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..filters import median_filter
+from .._validate import check_map
+from ..filters import disk, median_filter
 from ..model import default_delta
 from ..rasterize import region_pattern
 
@@ -126,22 +127,6 @@ class RegionSpec:
     label: str | None = None
 
 
-def _disk(radius: int) -> np.ndarray:
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-
-
-def _check_map(arr, shape, name) -> np.ndarray:
-    a = np.asarray(arr)
-    if a.ndim == 3 and a.shape[2] == 1:
-        a = a[:, :, 0]
-    if a.ndim != 2 or a.shape != tuple(shape):
-        raise InputError(f"{name} must be an H×W array matching the image "
-                         f"{shape[0]}×{shape[1]}, got shape {np.shape(arr)}")
-    if a.dtype.kind not in "fui" or not np.isfinite(a).all():
-        raise InputError(f"{name} must be a finite real array")
-    return a.astype(np.float32, copy=False)
-
-
 def work_shape(shape) -> tuple:
     """``(h, w)`` of the working grid for an image of ``shape`` (never upsampled)."""
     height, width = shape[:2]
@@ -164,8 +149,8 @@ def _threshold(values: np.ndarray, min_contrast: float = MIN_CONTRAST):
 def _binary(comp: np.ndarray, support: np.ndarray, thresh: float, min_area: float) -> np.ndarray:
     """Thresholded, cleaned and merged component mask on the working grid."""
     binary = ((comp >= thresh) & support).astype(np.uint8)
-    binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, _disk(OPEN_RADIUS))
-    binary = cv2.morphologyEx(binary, cv2.MORPH_CLOSE, _disk(MERGE_RADIUS))
+    binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, disk(OPEN_RADIUS))
+    binary = cv2.morphologyEx(binary, cv2.MORPH_CLOSE, disk(MERGE_RADIUS))
     # Small holes are noise inside one highlight; fill them before tracing.
     inverse = 1 - binary
     n, lab, stats, _ = cv2.connectedComponentsWithStats(inverse, connectivity=4)
@@ -349,8 +334,8 @@ def extract_regions(highlight, shadow, image, support=None, labels=None,
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"image must be H×W×3, got shape {img.shape}")
     shape = img.shape[:2]
-    h_map = _check_map(highlight, shape, "highlight image")
-    s_map = _check_map(shadow, shape, "shadow image")
+    h_map = check_map(highlight, "highlight image", shape)
+    s_map = check_map(shadow, "shadow image", shape)
     try:
         max_regions = int(max_regions)
     except (TypeError, ValueError):
@@ -362,9 +347,9 @@ def extract_regions(highlight, shadow, image, support=None, labels=None,
     if support is None:
         support_w = np.ones(wshape, dtype=bool)
     else:
-        sup = _check_map(np.asarray(support, dtype=np.float32), shape, "support mask")
+        sup = check_map(np.asarray(support, dtype=np.float32), "support mask", shape)
         support_w = _to_work(sup, wshape) > 0.5
-        support_w = cv2.erode(support_w.astype(np.uint8), _disk(SUPPORT_EROSION)) > 0
+        support_w = cv2.erode(support_w.astype(np.uint8), disk(SUPPORT_EROSION)) > 0
     labels_w = None
     if labels is not None:
         lab = np.asarray(labels)
@@ -435,7 +420,7 @@ def _fallback_shadows(s_filtered, support_w, image_w, labels_w, scale_xy, min_ar
     if labels_w is None:
         return []
     person = (labels_w != 0) & ~support_w
-    person = cv2.erode(person.astype(np.uint8), _disk(SUPPORT_EROSION)) > 0
+    person = cv2.erode(person.astype(np.uint8), disk(SUPPORT_EROSION)) > 0
     if not person.any():
         return []
     area = max(4.0, MIN_AREA_FRACTION * float(person.sum()))

@@ -46,6 +46,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..filters import disk
 from ..io.images import read_image, read_label_map
 
 # -- parsing labels (CelebAMask-HQ) -----------------------------------------
@@ -118,21 +119,16 @@ SUPPORT_MARGIN = 4.0 * BLEMISH_RADIUS + 2.0
 _LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
 
 
-def _disk(radius: float) -> np.ndarray:
-    r = max(1, int(round(radius)))
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-
-
 @functools.lru_cache(maxsize=None)
 def _disk_rectangles(radius: float):
-    """:func:`_disk` as the union of centred rectangles, one per distinct row
+    """:func:`pvgcl.filters.disk` as the union of centred rectangles, one per distinct row
     width: (width, height) pairs.
 
     Dilation (erosion) by a union is the maximum (minimum) of the dilations
     (erosions) by its parts, and OpenCV's rectangular morphology is separable
     and much faster than its general-kernel path: same result, ~2× sooner.
     """
-    widths = _disk(radius).sum(axis=1)
+    widths = disk(radius).sum(axis=1)
     rectangles = []
     for width in sorted(set(widths.tolist())):
         rows = np.flatnonzero(widths >= width)
@@ -141,7 +137,7 @@ def _disk_rectangles(radius: float):
 
 
 def _disk_morph(image: np.ndarray, radius: float, dilate: bool) -> np.ndarray:
-    """Dilation or erosion by :func:`_disk`, bit-identical to ``cv2.dilate`` /
+    """Dilation or erosion by :func:`pvgcl.filters.disk`, bit-identical to ``cv2.dilate`` /
     ``cv2.erode`` with that element (see :func:`_disk_rectangles`)."""
     step, combine = (cv2.dilate, cv2.max) if dilate else (cv2.erode, cv2.min)
     out = None
@@ -160,7 +156,7 @@ def _face_unit(hard_mask: np.ndarray) -> float:
 def _soften(hard: np.ndarray, unit: float) -> np.ndarray:
     """Erode then blur, so the soft mask falls to ~0 at the hard boundary."""
     margin = 2.0 * unit
-    inner = cv2.erode(hard.astype(np.uint8), _disk(margin)).astype(np.float32)
+    inner = cv2.erode(hard.astype(np.uint8), disk(margin)).astype(np.float32)
     soft = cv2.GaussianBlur(inner, (0, 0), margin / 2.0)
     # Gaussian tails never reach 0: cut them so pixels outside the skin (and
     # the protected features) stay bit-identical to the input.
@@ -173,7 +169,7 @@ def _mask_from_parsing(labels: np.ndarray) -> np.ndarray:
     features = np.isin(labels, FEATURE_LABELS)
     unit = _face_unit(skin)
     # Stay a few units away from the features: the soft edge must not reach them.
-    near_features = cv2.dilate(features.astype(np.uint8), _disk(3.0 * unit)).astype(bool)
+    near_features = cv2.dilate(features.astype(np.uint8), disk(3.0 * unit)).astype(bool)
     return _soften(skin & ~near_features, unit)
 
 
@@ -291,7 +287,7 @@ def _blemish_mask(luma: np.ndarray, region: np.ndarray, unit: float) -> np.ndarr
     if not spots.any():
         return np.zeros(luma.shape, dtype=np.float32)
     # Cover the spot's soft rim too, then feather.
-    grown = cv2.dilate(spots.astype(np.uint8), _disk(unit)).astype(np.float32)
+    grown = cv2.dilate(spots.astype(np.uint8), disk(unit)).astype(np.float32)
     return np.clip(cv2.GaussianBlur(grown, (0, 0), 0.5 * unit) * 1.5, 0.0, 1.0)
 
 

@@ -42,6 +42,8 @@ MAX_VERTICES = 4_000_000
 #: Memory a render or a vectorization may plan to use unless the
 #: environment variable ``PVGCL_MAX_MEMORY`` (bytes, or with a K/M/G suffix)
 #: says otherwise.
+#: Most solver iterations a render may ask for.
+MAX_ITERATIONS = 10_000
 #: FLIP's pixels per degree: below 2 its feature filters underflow to NaN,
 #: above 1000 its filters span over 270 px (their size grows with ppd).
 MIN_PPD, MAX_PPD = 2.0, 1000.0
@@ -398,6 +400,14 @@ def _gib(nbytes: float) -> str:
 
 
 # ------------------------------------------------------------------ paths
+def as_path(path, what: str = "path"):
+    """``path`` as a ``pathlib.Path``; a str or path-like only (not None, an int, …)."""
+    from pathlib import Path
+    if not isinstance(path, (str, os.PathLike)) or not os.fspath(path):
+        raise InputError(f"{what} must be a file name, got {type(path).__name__} {_short(path)}")
+    return Path(path)
+
+
 def check_not_input(output, inputs, what: str = "output") -> None:
     """Refuse writing ``output`` when it is the same file as one of ``inputs``.
 

@@ -245,7 +245,7 @@ class Region(_Primitive):
                  holes=None, delta=None, label=None, origin=None):
         super().__init__()
         self._polygon = self._check_polygon(polygon, "polygon")
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._holes = self._check_holes(holes)
         self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
         self._kind = _choice(kind, REGION_KINDS, "kind")
         self._blend = _choice(blend, BLEND_MODES, "blend")
@@ -260,6 +260,14 @@ class Region(_Primitive):
         if len(pts) < 3:
             raise InputError(f"a region {name} needs at least 3 points, got {len(pts)}")
         return _readonly(pts)
+
+    @classmethod
+    def _check_holes(cls, holes) -> tuple:
+        if holes is None:
+            return ()
+        if isinstance(holes, (str, bytes)) or not hasattr(holes, "__iter__"):
+            raise InputError(f"holes must be a list of N×2 polygons, got {type(holes).__name__}")
+        return tuple(cls._check_polygon(h, "hole") for h in holes)
 
     @staticmethod
     def _check_opacity(value):
@@ -341,7 +349,7 @@ class Region(_Primitive):
     def set_polygon(self, polygon, holes=None, delta=None):
         """Replace the geometry (``holes=None`` keeps no holes)."""
         self._polygon = self._check_polygon(polygon, "polygon")
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._holes = self._check_holes(holes)
         self._delta = self._check_delta(delta)
         self._changed()
 

@@ -51,7 +51,7 @@ import numpy as np
 from .errors import InputError
 from ._validate import (JOB_BASE_BYTES, MAX_COORDINATE, MAX_PIXELS, MAX_SIDE,
                         RASTERIZE_BYTES_PER_PIXEL, as_number, check_job_memory, check_memory)
-from .model import default_delta
+from .model import HierarchicalPVG, default_delta
 
 #: Primitive kinds, and which level each belongs to.
 PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")
@@ -838,6 +838,8 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
         ``mask`` (H×W bool), ``values`` and ``laplacian`` (H×W×3 float32) of
         the render grid ``(round(height·scale), round(width·scale))``.
     """
+    if not isinstance(pvg, HierarchicalPVG):
+        raise InputError(f"rasterize() needs a HierarchicalPVG, got {type(pvg).__name__}")
     kinds = parse_levels(levels)
     base = rasterize_base(pvg, scale, sides=scaled_shape(pvg, scale) != pvg.shape)
     mask, values = base[:2]

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import RENDER_BYTES_PER_PIXEL, check_job_memory
+from ._validate import MAX_ITERATIONS, RENDER_BYTES_PER_PIXEL, as_number, check_job_memory
 from .device import get_context
 from .errors import InputError
 from .model import HierarchicalPVG
@@ -99,7 +99,8 @@ class Renderer:
             raise InputError(f"Renderer needs a HierarchicalPVG, got {type(pvg).__name__}")
         self.pvg = pvg
         self.ctx = get_context(device)
-        self.tol, self.max_iter = tol, max_iter
+        self.tol = as_number(tol, "tol", 0.0, 1.0, low_open=True)
+        self.max_iter = as_number(max_iter, "max_iter", 1, MAX_ITERATIONS, integer=True)
         self._grids: dict = {}
         self._tops: dict = {}
         self._systems: dict = {}

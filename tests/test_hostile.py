@@ -264,6 +264,13 @@ def test_vectorizing_a_huge_image_is_refused_from_its_header(tmp_path):
 
 
 # ------------------------------------------------- 5. types and ranges
+def _nested(depth):
+    value = []
+    for _ in range(depth):
+        value = [value]
+    return value
+
+
 @pytest.mark.parametrize("call, message", [
     (lambda p: p.curves[0].translate("a", 0), "dx must be a finite number, got str 'a'"),
     (lambda p: p.curves[0].translate(1e308, 1e308), None),
@@ -282,8 +289,18 @@ def test_vectorizing_a_huge_image_is_refused_from_its_header(tmp_path):
     (lambda p: p.set_field("fine", np.full((48, 64, 3), 1e30)), "must lie within"),
     (lambda p: setattr(p.fields["fine"], "coefficient", 1e300), "coefficient must be in [-1e+06, 1e+06], got 1e+300"),
     (lambda p: p.add_curve([(0, 0), (10 ** 400, 1)], (0, 0, 0), (1, 1, 1)), "too large"),
+    (lambda p: p.add_region([(0, 0), (5, 0), (0, 5)], 1, holes=5), "holes must be a list"),
+    (lambda p: pvgcl.rasterize(None), "rasterize() needs a HierarchicalPVG, got NoneType"),
+    (lambda p: pvgcl.save(p, None), "the output must be a file name, got NoneType"),
+    (lambda p: pvgcl.load(5), "load() path must be a file name, got int"),
+    (lambda p: pvgcl.export_svg(p, "x.svg", background="x"), "background must be an H×W×3 array, got str"),
+    (lambda p: pvgcl.Renderer(p, tol="x"), "tol must be a number in (0, 1], got str"),
+    (lambda p: pvgcl.Renderer(p, max_iter=10 ** 30), "max_iter must be an integer in [1, 10000]"),
+    (lambda p: (setattr(p, "metadata", {"a": _nested(5000)}), pvgcl.save(p, "never.pvg")),
+     "metadata nests too deeply"),
 ])
 def test_api_misuse_gives_clear_errors(call, message):
+    """Each call raises InputError with the message (no TypeError, OverflowError, …)."""
     pvg = HierarchicalPVG(64, 48)
     pvg.add_curve([(5, 5), (60, 40)], left=(1, 0, 0), right=(0, 0, 1))
     pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2))

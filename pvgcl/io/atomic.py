@@ -13,6 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from .._validate import as_path
 from ..errors import InputError
 
 
@@ -93,7 +94,7 @@ def atomic_write(path, write) -> None:
     InputError
         If the folder does not exist or the file cannot be written.
     """
-    path = Path(path)
+    path = as_path(path, "the output")
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"cannot write {str(path)!r}: folder {str(folder)!r} does not exist")

@@ -47,7 +47,7 @@ from scipy import fft
 
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
-from .._validate import check_size
+from .._validate import as_path, check_size
 from ..model import FIELD_NAMES, HierarchicalPVG
 from . import fieldcodec
 from .atomic import atomic_write
@@ -245,6 +245,8 @@ def save(pvg: HierarchicalPVG, path, *, quality: int = fieldcodec.DEFAULT_QUALIT
                           separators=(",", ":"))
     except (TypeError, ValueError) as exc:
         raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
+    except RecursionError:
+        raise InputError("the PVG's metadata nests too deeply to be stored as JSON") from None
     atomic_write(path, lambda handle: _write_zip(handle, text, arrays))
 
 
@@ -273,7 +275,7 @@ def load(path) -> HierarchicalPVG:
     FileNotFoundError
         If ``path`` does not exist.
     """
-    path = Path(path)
+    path = as_path(path, "load() path")
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
     if path.is_dir():

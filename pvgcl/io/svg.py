@@ -21,6 +21,7 @@ from xml.sax.saxutils import quoteattr
 import cv2
 import numpy as np
 
+from .._validate import as_rgb
 from ..errors import InputError
 from ..model import HierarchicalPVG
 from ..rasterize import _side_normals
@@ -97,7 +98,7 @@ def to_svg(pvg: HierarchicalPVG, background=None) -> str:
            f'viewBox="-0.5 -0.5 {w} {h}">',
            f"<title>pvgcl PVG {w}×{h}: {len(pvg.curves)} curves, {len(pvg.regions)} regions</title>"]
     if background is not None:
-        bg = np.asarray(background, dtype=np.float32)
+        bg = as_rgb(background, "background")
         if bg.shape != (h, w, 3):
             raise InputError(f"background must be {h}×{w}×3 like the PVG, got {bg.shape}")
         png = cv2.imencode(".png", cv2.cvtColor(np.rint(np.clip(bg, 0, 1) * 255).astype(np.uint8),

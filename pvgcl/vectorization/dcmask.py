@@ -160,7 +160,7 @@ def _session_cached(path: str, mtime: float, what: str):
         raise InputError(f"{what} {path!r} is not a valid ONNX model ({exc})") from None
 
 
-def _session(model, what="edge model"):
+def onnx_session(model, what="edge model"):
     """An onnxruntime session from a path (cached per file) or a session as it is;
     ``what`` names the model in error messages."""
     if hasattr(model, "run") and hasattr(model, "get_inputs"):
@@ -171,7 +171,7 @@ def _session(model, what="edge model"):
         raise InputError(f"{what} must be a path to an ONNX file or an onnxruntime "
                          f"InferenceSession, not {type(model).__name__}") from None
     if path.is_dir():
-        raise InputError(f"edge model {str(path)!r} is a directory, not an ONNX file")
+        raise InputError(f"{what} {str(path)!r} is a directory, not an ONNX file")
     if not path.is_file():
         raise InputError(f"{what} file {str(path)!r} does not exist")
     path = path.resolve()
@@ -216,7 +216,7 @@ def run_edge_model(model, image) -> np.ndarray:
         follow the conventions.
     """
     img = as_real_rgb(image)
-    session = _session(model)
+    session = onnx_session(model)
     mh, mw = _model_side(session)
     h, w = img.shape[:2]
     bgr = cv2.resize(img[:, :, ::-1] * 255.0, (mw, mh), interpolation=cv2.INTER_LINEAR)
@@ -282,7 +282,7 @@ def label_boundaries(labels: np.ndarray) -> np.ndarray:
     return edge
 
 
-def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.ndarray:
+def material_edges(image_rh, highlight, shadow, parsing=None) -> np.ndarray:
     """Built-in probability of salient *material* edges (the default DC mask source).
 
     Parameters
@@ -295,9 +295,6 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         CelebAMask-HQ label ids; any size (nearest-neighbour resized).  Its
         label boundaries count as material edges wherever the image has a
         visible edge nearby.
-    ctx : optional
-        Accepted for API symmetry; the detector runs in cv2/numpy on a copy
-        of at most :data:`WORK_SIDE` pixels per side.
 
     Returns
     -------
@@ -305,7 +302,6 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         Probability in [0, 1] (high on material edges, low on shading,
         highlights and flat areas).
     """
-    del ctx
     img = as_real_rgb(image_rh, "image_rh")
     h, w = img.shape[:2]
     hl = check_map(highlight, "highlight image")
@@ -374,5 +370,5 @@ def dc_mask(image_rh, highlight, shadow, parsing=None, edge_model=None, ctx=None
     if edge_model is not None:
         prob = run_edge_model(edge_model, image_rh)
     else:
-        prob = material_edges(image_rh, highlight, shadow, parsing=parsing, ctx=ctx)
+        prob = material_edges(image_rh, highlight, shadow, parsing=parsing)
     return smooth_mask(prob, ctx=ctx)

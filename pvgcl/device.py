@@ -183,10 +183,15 @@ class DeviceContext:
 
     @property
     def is_gpu(self) -> bool:
-        """Whether pvgcl takes its GPU code paths here: the device is a GPU,
-        or ``PVGCL_GPU_PATHS=1`` (:data:`GPU_PATHS_ENV`) asks for them."""
-        return bool(self.device.type & cl.device_type.GPU) \
-            or os.environ.get(GPU_PATHS_ENV, "").strip() not in ("", "0")
+        """Whether the device is a GPU."""
+        return bool(self.device.type & cl.device_type.GPU)
+
+    @property
+    def gpu_code_paths(self) -> bool:
+        """Whether pvgcl takes its GPU code paths here (vector widths, vector
+        built-ins, kernel variants): on a GPU, or on any device when
+        ``PVGCL_GPU_PATHS=1`` (:data:`GPU_PATHS_ENV`) asks for them."""
+        return self.is_gpu or os.environ.get(GPU_PATHS_ENV, "").strip() not in ("", "0")
 
     @property
     def max_work_group_size(self) -> int:
@@ -209,7 +214,8 @@ class DeviceContext:
         """The built program for ``kernels/<name>.cl``, compiled once per options.
 
         ``options`` are OpenCL build options such as ``("-DRADIUS=10",)``.
-        ``inline_vector_ops`` (default: on CPU devices) adds
+        ``inline_vector_ops`` (default: off on the GPU code paths, see
+        :attr:`gpu_code_paths`) adds
         ``-DINLINE_VECTOR_OPS``, with which the kernels write vector loads,
         stores, select, min/max and shuffles as clang vector expressions:
         PoCL calls its built-ins (vloadN, select, fmax, ...) out of line, which
@@ -217,7 +223,7 @@ class DeviceContext:
         them, and there the kernels use the standard built-ins.
         """
         if inline_vector_ops is None:
-            inline_vector_ops = not self.is_gpu
+            inline_vector_ops = not self.gpu_code_paths
         options = tuple(options) + (("-DINLINE_VECTOR_OPS",) if inline_vector_ops else ())
         key = (name, options)
         with self._lock:

@@ -79,7 +79,7 @@ def median_filter(image, radius: int, ctx=None) -> np.ndarray:
     # kernel is branch-free: ~6-16× faster for r <= 3, ~3.6× at r = 5.
     # Both return an element of the window, so the results are identical.
     name = ("median_filter_network"
-            if not ctx.is_gpu and radius <= MAX_NETWORK_RADIUS else "median_filter")
+            if not ctx.gpu_code_paths and radius <= MAX_NETWORK_RADIUS else "median_filter")
     # A fresh Kernel object per call: cheap, and safe if threads share the context.
     kernel = cl.Kernel(ctx.program("median", (f"-DRADIUS={radius}",)), name)
     src = ctx.to_device(data)

@@ -218,3 +218,30 @@ def test_launch_bytes_counts_buffers_once_and_in_place_ones_twice(ctx):
     assert measure.launch_bytes("mg_cg_direction", [a, a, a, a, b], names) == 1024 + 2 * 4096
     assert measure.launch_bytes("other", [a, b, np.int32(3)], names) == 1024 + 4096
     assert measure.launch_bytes("other", [b, b], names) == 4096
+
+
+# ------------------------------------------------------- devices, absent peers
+def test_device_list_resolves_all_and_drops_repeats(ctx):
+    from pvgcl.benchmark.cli import resolve_devices
+    chosen = resolve_devices(["all", "0:0", "cpu"])
+    assert [spec for spec, _ in chosen] == [index for index, _, _ in list_devices()]
+    assert len({id(c) for _, c in chosen}) == len(chosen)
+
+
+def test_absent_peers_are_noted_not_errors(ctx, monkeypatch):
+    from pvgcl.benchmark import suites
+    installed = peers.available
+    monkeypatch.setattr(peers, "available", lambda module: module != "pyamg" and installed(module))
+    monkeypatch.setattr(suites, "available", lambda module: False)   # no flip-evaluator
+    options = Options(suites=("render", "flip"), sizes=(64,), repeats=1, peers=True)
+    doc = run_benchmark([("0:0", ctx)], options)
+    assert set(doc["peers"]["absent"]) == {"pyamg"}     # flip-evaluator is installed here
+    assert set(doc["peers"]["render"]["64"]) == {"spsolve"}
+    assert doc["peers"]["flip"] == {}
+    (dev,) = doc["devices"]
+    assert set(dev["render"]["64"]["speedup"]) == {"spsolve"} and dev["flip"]["64"]["speedup"] == {}
+    lines = report.header_lines(doc)
+    assert "peer pyamg: not installed (pip install pyamg); no solver ratio" in lines
+    text = report.run_table(doc)
+    assert next(line for line in text.splitlines()
+                if line.startswith("  × faster than pyamg")).split()[-1] == "—"

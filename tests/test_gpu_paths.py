@@ -35,7 +35,7 @@ def gpu_like(monkeypatch):
 
 def test_settings_reach_the_solver_and_flip(ctx, gpu_like):
     from pvgcl.metrics import FlipScorer
-    assert ctx.is_gpu and ctx.max_work_group_size == SMALL_GROUP
+    assert ctx.gpu_code_paths and ctx.max_work_group_size == SMALL_GROUP
     solver = MultigridSolver(ctx, (90, 130))
     assert (solver.vw, solver.red_wg, solver.wg) == (4, SMALL_GROUP, SMALL_GROUP)
     assert all(np.prod(lv.launch()[1]) <= SMALL_GROUP for lv in solver.levels)
@@ -81,3 +81,15 @@ def test_bad_work_group_cap_is_refused(ctx, monkeypatch, text):
     monkeypatch.setenv(MAX_WORK_GROUP_ENV, text)
     with pytest.raises(DeviceError, match=f"^{MAX_WORK_GROUP_ENV} must be a positive integer"):
         ctx.max_work_group_size
+
+
+def test_the_switch_changes_code_paths_not_the_device_type(ctx, monkeypatch):
+    monkeypatch.delenv(GPU_PATHS_ENV, raising=False)
+    monkeypatch.delenv(MAX_WORK_GROUP_ENV, raising=False)
+    is_gpu = ctx.is_gpu
+    assert ctx.gpu_code_paths == is_gpu
+    assert ctx.max_work_group_size == ctx.device.max_work_group_size
+    monkeypatch.setenv(GPU_PATHS_ENV, "1")
+    assert ctx.gpu_code_paths and ctx.is_gpu == is_gpu
+    monkeypatch.setenv(GPU_PATHS_ENV, "0")
+    assert ctx.gpu_code_paths == is_gpu

@@ -100,7 +100,7 @@ def device_info(ctx) -> dict:
         "platform": dev.platform.name.strip(), "platform_version": dev.platform.version.strip(),
         "compute_units": int(dev.max_compute_units), "global_memory_bytes": int(dev.global_mem_size),
         "max_work_group_size": int(dev.max_work_group_size),
-        "gpu_code_paths": bool(ctx.is_gpu), "work_group_limit": int(ctx.max_work_group_size),
+        "gpu_code_paths": bool(ctx.gpu_code_paths), "work_group_limit": int(ctx.max_work_group_size),
     }
 
 

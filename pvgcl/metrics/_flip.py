@@ -313,7 +313,7 @@ class FlipScorer:
         self.ctx = get_context(device)
         dev = self.ctx.device
 
-        gpu = self.ctx.is_gpu
+        gpu = self.ctx.gpu_code_paths
         vector_width = (1 if gpu else 8) if vector_width is None else int(vector_width)
         if vector_width not in (1, 4, 8, 16):
             raise InputError(f"vector_width must be 1, 4, 8 or 16, got {vector_width!r}")

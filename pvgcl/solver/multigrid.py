@@ -310,7 +310,7 @@ class MultigridSolver:
         self.red_wg = 1 << (self.red_wg.bit_length() - 1)  # a power of two
         self.wg = min(WG_SIZE, self.red_wg)
         if vector_width is None:
-            vector_width = GPU_VECTOR_WIDTH if self.ctx.is_gpu else CPU_VECTOR_WIDTH
+            vector_width = GPU_VECTOR_WIDTH if self.ctx.gpu_code_paths else CPU_VECTOR_WIDTH
         if vector_width not in (4, 8, 16):
             raise InputError(f"vector_width must be 4, 8 or 16, got {vector_width!r}")
         self.vw = int(vector_width)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import resource
-import statistics
 import sys
 import time
 import tempfile
@@ -39,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import pvgcl  # noqa: E402
+from pvgcl.benchmark.measure import stage_times  # noqa: E402
 from pvgcl.io.images import read_image  # noqa: E402
 from pvgcl.vectorization import STAGES, Vectorizer  # noqa: E402
 
@@ -103,16 +103,9 @@ def retouch_row(vec, data: Path):
 
 def timing_rows(vec, data: Path, repeat: int):
     source = read_image(data / "portraits" / "celebahq_sample_0.jpg")
-    out = {}
-    for side in (512, 1024):
-        image = cv2.resize(source, (side, side), interpolation=cv2.INTER_AREA)
-        vec.run(image)
-        runs = []
-        for _ in range(repeat):
-            vec.run(image)
-            runs.append(dict(vec.timings))
-        out[side] = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
-    return out
+    return {side: stage_times(vec, cv2.resize(source, (side, side), interpolation=cv2.INTER_AREA),
+                              repeat)
+            for side in (512, 1024)}
 
 
 def memory_row(vec, data: Path):

@@ -259,3 +259,15 @@ def render_timings(pvg, ctx, repeats: int, rng) -> dict:
     out["warm_region_iterations"] = statistics.median(iterations)
     out["renderer"] = renderer
     return out
+
+
+def stage_times(vectorizer, image, repeats: int) -> dict:
+    """Median seconds per stage (:attr:`Vectorizer.timings`, with ``total``) of
+    ``repeats`` warm runs of ``vectorizer`` on ``image`` (after one run that
+    compiles the size's kernels)."""
+    vectorizer.run(image)
+    runs = []
+    for _ in range(max(int(repeats), 1)):
+        vectorizer.run(image)
+        runs.append(dict(vectorizer.timings))
+    return {k: statistics.median(r.get(k, 0.0) for r in runs) for k in runs[0]}

@@ -10,14 +10,14 @@ from __future__ import annotations
 import datetime
 import os
 import platform
-import statistics
 import sys
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from . import correctness, data
-from .measure import copy_bandwidth, device_info, profile_solve, render_timings, timed
+from .measure import (copy_bandwidth, device_info, profile_solve, render_timings, stage_times,
+                      timed)
 from .peers import absent_peers, available, flip_evaluator_map, sparse_peers
 
 SUITES = ("render", "flip", "vectorize", "kernels")
@@ -232,13 +232,8 @@ def vectorize_suite(ctx, size, options, peers, row) -> dict:
     """Per-stage times of :class:`~pvgcl.vectorization.Vectorizer` on the astronaut (ms)."""
     from ..vectorization import Vectorizer
     image = data.astronaut(size)
-    vectorizer = Vectorizer(device=ctx)
-    vectorizer.run(image)                               # compiles the size's kernels
-    runs = []
-    for _ in range(max(1, options.repeats // 2)):
-        vectorizer.run(image)
-        runs.append(dict(vectorizer.timings))
-    return {"stages_ms": {k: 1e3 * statistics.median(r.get(k, 0.0) for r in runs) for k in runs[0]}}
+    times = stage_times(Vectorizer(device=ctx), image, max(1, options.repeats // 2))
+    return {"stages_ms": {k: 1e3 * v for k, v in times.items()}}
 
 
 def kernels_suite(ctx, size, options, peers, row) -> dict:

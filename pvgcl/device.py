@@ -210,6 +210,17 @@ class DeviceContext:
             limit = min(limit, cap)
         return limit
 
+    def kernel_work_group_limit(self, kernels) -> int:
+        """The largest work-group every one of ``kernels`` launches with here.
+
+        ``CL_KERNEL_WORK_GROUP_SIZE`` of each kernel (register use makes it
+        smaller than the device's limit on some GPUs), at most
+        :attr:`max_work_group_size`.
+        """
+        info = cl.kernel_work_group_info.WORK_GROUP_SIZE
+        return min([self.max_work_group_size]
+                   + [int(k.get_work_group_info(info, self.device)) for k in kernels])
+
     def program(self, name: str, options: tuple = (), inline_vector_ops: bool | None = None):
         """The built program for ``kernels/<name>.cl``, compiled once per options.
 

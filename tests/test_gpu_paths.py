@@ -93,3 +93,21 @@ def test_the_switch_changes_code_paths_not_the_device_type(ctx, monkeypatch):
     assert ctx.gpu_code_paths and ctx.is_gpu == is_gpu
     monkeypatch.setenv(GPU_PATHS_ENV, "0")
     assert ctx.gpu_code_paths == is_gpu
+
+
+def test_kernels_accepting_smaller_work_groups_get_them(ctx, gpu_like, monkeypatch):
+    """A GPU kernel can accept fewer work-items per group than the device
+    (``CL_KERNEL_WORK_GROUP_SIZE``, register use): the solver and FLIP
+    rebuild with the size every kernel accepts, and stay exact."""
+    from pvgcl.device import DeviceContext
+    from pvgcl.metrics import FlipScorer
+    monkeypatch.setenv(MAX_WORK_GROUP_ENV, "256")
+    kernel_limit = 8
+    monkeypatch.setattr(DeviceContext, "kernel_work_group_limit",
+                        lambda self, kernels: min(self.max_work_group_size, kernel_limit))
+    solver = MultigridSolver(ctx, (90, 130))
+    assert (solver.red_wg, solver.wg) == (kernel_limit, kernel_limit)
+    scorer = FlipScorer((40, 50), device=ctx)
+    assert (scorer.local_size, scorer._reduce_size) == (kernel_limit, kernel_limit)
+    assert correctness.check_render(ctx)["passed"]
+    assert correctness.check_flip(ctx)["passed"]

@@ -322,29 +322,33 @@ class FlipScorer:
             raise InputError(f"rows must be 1 to 16, got {rows!r}")
         if local_size is None:
             local_size = 64 if gpu else 32
-        limit = self.ctx.max_work_group_size
-        local_size = _pow2_at_most(min(int(local_size), limit))
-        reduce_size = _pow2_at_most(min(256, limit))
-        self.local_size = local_size
+        row_limit = reduce_limit = self.ctx.max_work_group_size
         self.vector_width = vector_width
         self.rows = rows
-
         self.csf = csf_filters(self.ppd)
         self.features = feature_filters(self.ppd)
-        options = (f"-DCSF_RADIUS={csf_radius(self.ppd)}",
-                   f"-DFEATURE_RADIUS={feature_radius(self.ppd)}",
-                   f"-DCSF_WEIGHTS={_literals(self.csf)}",
-                   f"-DFEATURE_WEIGHTS={_literals(self.features)}",
-                   f"-DLOCAL_X={local_size}", f"-DVW={vector_width}", f"-DROWS={rows}",
-                   f"-DREDUCE_X={reduce_size}")
-        if dev.double_fp_config:
-            options += ("-DHAVE_FP64",)
         self.exact_power = bool(dev.double_fp_config)
-        program = self.ctx.program("flip", options, inline_vector_ops=inline_vector_ops)
-        # Own kernel objects: their arguments are per-scorer state.
-        self._horizontal = cl.Kernel(program, "flip_horizontal")
-        self._vertical = cl.Kernel(program, "flip_vertical")
-        self._reduce = cl.Kernel(program, "flip_reduce")
+        while True:
+            local_size = _pow2_at_most(min(int(local_size), row_limit))
+            reduce_size = _pow2_at_most(min(256, reduce_limit))
+            options = (f"-DCSF_RADIUS={csf_radius(self.ppd)}",
+                       f"-DFEATURE_RADIUS={feature_radius(self.ppd)}",
+                       f"-DCSF_WEIGHTS={_literals(self.csf)}",
+                       f"-DFEATURE_WEIGHTS={_literals(self.features)}",
+                       f"-DLOCAL_X={local_size}", f"-DVW={vector_width}", f"-DROWS={rows}",
+                       f"-DREDUCE_X={reduce_size}") + (("-DHAVE_FP64",) if self.exact_power else ())
+            program = self.ctx.program("flip", options, inline_vector_ops=inline_vector_ops)
+            # Own kernel objects: their arguments are per-scorer state.
+            self._horizontal = cl.Kernel(program, "flip_horizontal")
+            self._vertical = cl.Kernel(program, "flip_vertical")
+            self._reduce = cl.Kernel(program, "flip_reduce")
+            # a kernel may accept smaller work-groups than the device (GPU
+            # register use): rebuild with the sizes the kernels accept
+            row_limit = self.ctx.kernel_work_group_limit((self._horizontal, self._vertical))
+            reduce_limit = self.ctx.kernel_work_group_limit((self._reduce,))
+            if row_limit >= local_size and reduce_limit >= reduce_size:
+                break
+        self.local_size = local_size
 
         span = local_size * vector_width          # pixels of a row per work-group
         self.pitch = -(-width // span) * span

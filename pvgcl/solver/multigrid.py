@@ -305,18 +305,23 @@ class MultigridSolver:
         self.shape = (H, W)
         q = self.ctx.queue
         dev = self.ctx.device
-        limit = self.ctx.max_work_group_size
-        self.red_wg = int(min(256, limit))
-        self.red_wg = 1 << (self.red_wg.bit_length() - 1)  # a power of two
-        self.wg = min(WG_SIZE, self.red_wg)
         if vector_width is None:
             vector_width = GPU_VECTOR_WIDTH if self.ctx.gpu_code_paths else CPU_VECTOR_WIDTH
         if vector_width not in (4, 8, 16):
             raise InputError(f"vector_width must be 4, 8 or 16, got {vector_width!r}")
         self.vw = int(vector_width)
-        opts = (f"-DVW={self.vw}", f"-DRED_WG={self.red_wg}")
-        prog = self.ctx.program("multigrid", opts, inline_vector_ops=inline_vector_ops)
-        self.k = {name: cl.Kernel(prog, name) for name in _KERNELS}
+        limit = self.ctx.max_work_group_size
+        while True:
+            self.red_wg = 1 << (int(min(256, limit)).bit_length() - 1)  # a power of two
+            self.wg = min(WG_SIZE, self.red_wg)
+            opts = (f"-DVW={self.vw}", f"-DRED_WG={self.red_wg}")
+            prog = self.ctx.program("multigrid", opts, inline_vector_ops=inline_vector_ops)
+            self.k = {name: cl.Kernel(prog, name) for name in _KERNELS}
+            # a kernel may accept smaller work-groups than the device (GPU
+            # register use): rebuild with the reduction size all accept
+            limit = self.ctx.kernel_work_group_limit(self.k.values())
+            if limit >= self.red_wg:
+                break
         self._program = prog
         self._plans = {}
         self._kernel_objects = {}       # name -> kernel objects of the plans, reused

@@ -219,7 +219,7 @@ class DeviceContext:
         """
         info = cl.kernel_work_group_info.WORK_GROUP_SIZE
         return min([self.max_work_group_size]
-                   + [int(k.get_work_group_info(info, self.device)) for k in kernels])
+                   + [int(kernel.get_work_group_info(info, self.device)) for kernel in kernels])
 
     def program(self, name: str, options: tuple = (), inline_vector_ops: bool | None = None):
         """The built program for ``kernels/<name>.cl``, compiled once per options.

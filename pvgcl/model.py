@@ -22,7 +22,6 @@ read-only views for the same reason.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -165,6 +164,12 @@ class Curve(_Primitive):
         self._changed()
 
     @property
+    def side_labels_as_given(self) -> tuple:
+        """``(left, right)`` as set, None where a side falls back to
+        :attr:`label` (what a file stores)."""
+        return tuple(self._side_labels)
+
+    @property
     def in_mask(self) -> bool:
         return self._in_mask
 
@@ -271,7 +276,7 @@ class Region(_Primitive):
                  holes=None, delta=None, label=None, origin=None):
         super().__init__()
         self._polygon = self._check_polygon(polygon, "polygon")
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._holes = self._check_holes(holes)
         self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
         self._kind = _choice(kind, REGION_KINDS, "kind")
         self._blend = _choice(blend, BLEND_MODES, "blend")
@@ -286,6 +291,14 @@ class Region(_Primitive):
         if len(pts) < 3:
             raise InputError(f"a region {name} needs at least 3 points, got {len(pts)}")
         return _readonly(pts)
+
+    @classmethod
+    def _check_holes(cls, holes) -> tuple:
+        if holes is None:
+            return ()
+        if isinstance(holes, (str, bytes)) or not hasattr(holes, "__iter__"):
+            raise InputError(f"holes must be a list of N×2 polygons, got {type(holes).__name__}")
+        return tuple(cls._check_polygon(h, "hole") for h in holes)
 
     @staticmethod
     def _check_opacity(value):
@@ -324,6 +337,12 @@ class Region(_Primitive):
         if self._delta is not None:
             return self._delta
         return default_delta(self._polygon)
+
+    @property
+    def delta_as_given(self):
+        """δ as set, or None when the default (:func:`default_delta`) applies
+        (what a file stores)."""
+        return self._delta
 
     @property
     def blend(self):
@@ -367,7 +386,7 @@ class Region(_Primitive):
     def set_polygon(self, polygon, holes=None, delta=None):
         """Replace the geometry (``holes=None`` keeps no holes)."""
         self._polygon = self._check_polygon(polygon, "polygon")
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._holes = self._check_holes(holes)
         self._delta = self._check_delta(delta)
         self._changed()
 
@@ -414,11 +433,17 @@ class Field(_Primitive):
     coefficient : float
         Global multiplier (Table 1: "multiplying the Laplacians of all fPRs by
         a global coefficient").
+    potential : (H, W, 3) float32, read-only, or None
+        Optional: an image whose 5-point Laplacian is ``laplacian`` (e.g. the
+        photo or ``I_rh`` the field was made from).  Only the ``.pvg`` writer
+        uses it (it stores what the field is the Laplacian of, checked against
+        ``laplacian``); it is dropped when the Laplacian changes.
     """
 
     level = "top"
 
-    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0):
+    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0,
+                 potential=None):
         super().__init__()
         self.name = _choice(name, FIELD_NAMES, "field name")
         self._laplacian = self._check(laplacian)
@@ -428,10 +453,14 @@ class Field(_Primitive):
                              f"its laplacian {self._laplacian.shape}")
         self._enabled = bool(enabled)
         self._coefficient = self._check_coefficient(coefficient)
+        self._potential = None if potential is None else self._check(potential, "potential")
+        if self._potential is not None and self._potential.shape != self._laplacian.shape:
+            raise InputError(f"field potential shape {self._potential.shape} differs from "
+                             f"its laplacian {self._laplacian.shape}")
 
     @staticmethod
     def _check(array, part="laplacian"):
-        what = "Laplacian values" if part == "laplacian" else "colour offsets"
+        what = {"laplacian": "Laplacian values", "boundary": "colour offsets"}.get(part, "colours")
         try:
             arr = np.asarray(array, dtype=np.float32)
         except (TypeError, ValueError):
@@ -451,6 +480,7 @@ class Field(_Primitive):
 
     laplacian = property(lambda self: self._laplacian)
     boundary = property(lambda self: self._boundary)
+    potential = property(lambda self: self._potential)
 
     @property
     def enabled(self) -> bool:
@@ -475,17 +505,11 @@ class Field(_Primitive):
         if arr.shape != self._laplacian.shape:
             raise InputError(f"field shape {arr.shape} differs from {self._laplacian.shape}")
         self._laplacian = arr
+        self._potential = None
         self._changed()
 
     def __repr__(self):
         return f"Field({self.name!r}, enabled={self._enabled}, coefficient={self._coefficient:g})"
-
-
-@dataclass(frozen=True)
-class _Versions:
-    base: int = 0
-    middle: int = 0
-    top: int = 0
 
 
 class HierarchicalPVG:
@@ -607,14 +631,17 @@ class HierarchicalPVG:
         raise InputError(f"{primitive!r} is not part of this PVG")
 
     # -- top ---------------------------------------------------------------
-    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0) -> Field:
+    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0,
+                  potential=None) -> Field:
         """Set a top-level field (``"fine"`` = fPR, ``"residual"`` = rPR).
 
         ``laplacian`` is H×W×3 on this PVG's grid, in the renderer's 5-point
         convention; ``boundary`` (optional, H×W×3) the colour offsets on the
-        curve pixels (see :class:`Field`).
+        curve pixels; ``potential`` (optional, H×W×3) an image whose Laplacian
+        is ``laplacian``, which makes the saved file compact (see :class:`Field`).
         """
-        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient)
+        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient,
+                      potential=potential)
         if field.laplacian.shape[:2] != self.shape:
             raise InputError(f"field {name!r} has shape {field.laplacian.shape[:2]}, "
                              f"the PVG is {self.height}×{self.width}")

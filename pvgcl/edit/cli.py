@@ -1,116 +1,121 @@
-"""``pvgcl deform``, ``pvgcl smile`` and ``pvgcl landmarks``: geometry edits from the command line.
+"""``pvgcl transfer`` and ``pvgcl recolor``: semantic colour edits of a .pvg.
 
 ::
 
-    pvgcl deform in.pvg --move x0,y0:x1,y1 [--move …] -o out.pvg [--render out.png]
-                 [--stiffness S] [--radius R] [--drop-fine] [--residual-model m.onnx]
-    pvgcl smile in.pvg 0.5 -o out.pvg [--render out.png] [--detector yunet.onnx]
-    pvgcl landmarks in.pvg [--detector yunet.onnx]
+    pvgcl transfer in.pvg reference.(pvg|png|jpg) -o out.pvg [--parts hair,skin]
+                   [--strength 0.8] [--render out.png] [--device D]
+    pvgcl recolor in.pvg --part hair --color '#6b3a2a' -o out.pvg [--keep-lightness]
+                  [--render out.png] [--device D]
 
-Errors raise :class:`pvgcl.PVGError` with a one-line message, which
-:func:`pvgcl.cli.main` prints as ``pvgcl: error: …`` (exit status 2).
-Outputs are written atomically.
+Warnings (a part absent from either PVG) print as ``pvgcl: warning: …``.
 """
 from __future__ import annotations
+
+import os
+import warnings
 
 from ..errors import InputError
 
 
-def parse_move(text: str):
-    """``"x0,y0:x1,y1"`` → ``((x0, y0), (x1, y1))``."""
-    try:
-        src, dst = text.split(":")
-        (x0, y0), (x1, y1) = (tuple(float(v) for v in part.split(",")) for part in (src, dst))
-    except ValueError:
-        raise InputError(f"--move takes x0,y0:x1,y1 (pixels), got {text!r}") from None
-    return (x0, y0), (x1, y1)
+def _check_output(path, suffix=".pvg"):
+    out = str(path)
+    if not out.lower().endswith(suffix):
+        raise InputError(f"output {out!r} must end in {suffix}")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        raise InputError(f"cannot write {out!r}: folder {folder!r} does not exist")
+    return out
 
 
-def _add_outputs(p):
-    p.add_argument("-o", "--output", required=True, help="output .pvg file")
-    p.add_argument("--render", default=None, metavar="PNG", help="also render the result here")
-
-
-def _add_deform_options(p):
-    p.add_argument("--stiffness", type=float, default=0.0,
-                   help="thin-plate smoothing ≥ 0 (default 0: handles land exactly)")
-    p.add_argument("--radius", type=float, default=None,
-                   help="fade distance in pixels around the handles (default: from the image "
-                        "and the motion)")
-    p.add_argument("--drop-fine", action="store_true",
-                   help="drop the fine-detail field instead of warping it")
-    p.add_argument("--residual-model", default=None, metavar="ONNX",
-                   help="generate the residual field from the deformed curves with this model")
-
-
-def add_edit_parsers(subparsers):
-    """Register ``deform``, ``smile`` and ``landmarks`` on an argparse sub-parser set."""
-    p = subparsers.add_parser("deform", help="move handles and deform the PVG around them")
-    p.add_argument("input", help=".pvg file")
-    p.add_argument("--move", action="append", required=True, metavar="X0,Y0:X1,Y1",
-                   help="a handle from (x0, y0) to (x1, y1), pixels; repeat for more")
-    _add_outputs(p)
-    _add_deform_options(p)
-    p.set_defaults(func=deform_command)
-
-    p = subparsers.add_parser("smile", help="lift the mouth corners (negative: frown)")
-    p.add_argument("input", help=".pvg file")
-    p.add_argument("amount", type=float, help="about 0-1 (0.5: corners up by 6%% of the mouth)")
-    _add_outputs(p)
-    p.add_argument("--detector", default=None, metavar="ONNX",
-                   help="YuNet face detector for PVGs without labelled lip curves")
-    _add_deform_options(p)
-    p.set_defaults(func=smile_command)
-
-    p = subparsers.add_parser("landmarks", help="print the named facial points of a PVG")
-    p.add_argument("input", help=".pvg file")
-    p.add_argument("--detector", default=None, metavar="ONNX",
-                   help="YuNet face detector for parts without labelled curves")
-    p.set_defaults(func=landmarks_command)
-
-
-def _options(args):
-    return {"stiffness": args.stiffness, "radius": args.radius,
-            "fine": "drop" if args.drop_fine else "warp", "residual_model": args.residual_model}
-
-
-def _write(args, pvg):
-    from .._validate import check_not_input
+def _finish(pvg, args):
     from ..io.pvgfile import save
-    check_not_input(args.output, [args.input])
-    if args.render:
-        check_not_input(args.render, [args.input, args.output])
     save(pvg, args.output)
+    print(f"{args.output}: {pvg.width}×{pvg.height}, {len(pvg.curves)} curves")
     if args.render:
         from ..io.images import write_image
         from ..renderer import render
-        write_image(args.render, render(pvg))
+        write_image(args.render, render(pvg, device=args.device))
+        print(f"rendered {args.render}")
+    return 0
 
 
-def deform_command(args) -> int:
+def _run_warning_lines(fn, *a, **kw):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = fn(*a, **kw)
+    for w in caught:
+        print(f"pvgcl: warning: {w.message}", flush=True)
+    return result
+
+
+def transfer_command(args) -> int:
     from ..io.pvgfile import load
-    from .deform import deform
-    moves = [parse_move(m) for m in args.move]
+    from .transfer import transfer_colors
+    _check_output(args.output)
+    if args.render:
+        _check_output(args.render, ".png")
     pvg = load(args.input)
-    out = deform(pvg, [m[0] for m in moves], [m[1] for m in moves], **_options(args))
-    _write(args, out)
-    return 0
+    if not os.path.isfile(args.reference):
+        raise InputError(f"reference {args.reference!r} does not exist")
+    vectorizer = None
+    if args.reference.lower().endswith(".pvg"):
+        reference = load(args.reference)
+    else:
+        from ..vectorization import Vectorizer
+        reference, vectorizer = args.reference, Vectorizer(device=args.device)
+    out = _run_warning_lines(transfer_colors, pvg, reference, parts=args.parts,
+                             strength=args.strength, vectorizer=vectorizer)
+    return _finish(out, args)
 
 
-def smile_command(args) -> int:
+def recolor_command(args) -> int:
     from ..io.pvgfile import load
-    from .expression import smile
+    from .recolor import parse_color, recolor
+    _check_output(args.output)
+    if args.render:
+        _check_output(args.render, ".png")
+    parse_color(args.color)                  # a bad colour fails before any loading
     pvg = load(args.input)
-    _write(args, smile(pvg, args.amount, detector=args.detector, **_options(args)))
-    return 0
+    out = recolor(pvg, args.part, color=args.color, lightness=not args.keep_lightness)
+    return _finish(out, args)
 
 
-def landmarks_command(args) -> int:
-    from ..io.pvgfile import load
-    from .landmarks import LANDMARK_NAMES, landmarks
-    found = landmarks(load(args.input), detector=args.detector)
-    for name in LANDMARK_NAMES:
-        if name in found:
-            x, y = found[name]
-            print(f"{name:18s} {x:8.1f} {y:8.1f}  ({found.source[name]})")
-    return 0
+def _common(p):
+    p.add_argument("-o", "--output", required=True, help="output .pvg")
+    p.add_argument("--render", default=None, metavar="OUT.png", help="also render the result")
+    p.add_argument("--device", default=None,
+                   help="OpenCL device: 'P:D' index from `pvgcl devices`, 'gpu', 'cpu' or part "
+                        "of a device name")
+
+
+def add_transfer_parser(subparsers):
+    """Register ``pvgcl transfer``."""
+    p = subparsers.add_parser(
+        "transfer", help="semantic colour transfer from a reference portrait",
+        description="Move each semantic part's curve colours to the reference's colours (OMT "
+                    "in CIE Lab), keeping the light and detail of the input.")
+    p.add_argument("input", help="input .pvg")
+    p.add_argument("reference", help="reference .pvg, or a portrait image (vectorized first)")
+    p.add_argument("--parts", default=None,
+                   help="comma-separated parts, e.g. hair,skin (default: every part)")
+    p.add_argument("--strength", type=float, default=1.0,
+                   help="0 (no change) to 1 (full transfer; default)")
+    _common(p)
+    p.set_defaults(func=transfer_command)
+    return p
+
+
+def add_recolor_parser(subparsers):
+    """Register ``pvgcl recolor``."""
+    p = subparsers.add_parser(
+        "recolor", help="recolour one semantic part (e.g. the hair), keeping its shading",
+        description="Shift the hue and chroma (and lightness) of one part's curve colours to a "
+                    "colour; the part's own light and detail stay.")
+    p.add_argument("input", help="input .pvg")
+    p.add_argument("--part", required=True, help="the part: hair, lip, skin, eye, brow, …")
+    p.add_argument("--color", required=True, help="'#rrggbb', '#rgb' or 'r,g,b' in [0, 1]")
+    p.add_argument("--keep-lightness", action="store_true",
+                   help="change hue and chroma only, keep the part's lightness")
+    _common(p)
+    p.set_defaults(func=recolor_command)
+    return p

@@ -21,9 +21,10 @@ from xml.sax.saxutils import quoteattr
 import cv2
 import numpy as np
 
+from .._validate import as_rgb
 from ..errors import InputError
 from ..model import HierarchicalPVG
-from ..rasterize import _side_normals
+from ..rasterize import side_normals
 from .atomic import atomic_write
 
 #: Colour change (max over channels, in [0,1]) that starts a new polyline run.
@@ -57,7 +58,7 @@ def _curve_svg(curve) -> str:
     pts, left, right = pts[keep], curve.left[keep], curve.right[keep]
     if len(pts) < 2:
         return ""
-    normals = _side_normals(pts, closed=False)
+    normals = side_normals(pts, closed=False)
     parts = []
     for sign, colors in ((0.5, left), (-0.5, right)):
         side = pts + sign * STROKE_WIDTH * normals
@@ -97,7 +98,7 @@ def to_svg(pvg: HierarchicalPVG, background=None) -> str:
            f'viewBox="-0.5 -0.5 {w} {h}">',
            f"<title>pvgcl PVG {w}×{h}: {len(pvg.curves)} curves, {len(pvg.regions)} regions</title>"]
     if background is not None:
-        bg = np.asarray(background, dtype=np.float32)
+        bg = as_rgb(background, "background")
         if bg.shape != (h, w, 3):
             raise InputError(f"background must be {h}×{w}×3 like the PVG, got {bg.shape}")
         png = cv2.imencode(".png", cv2.cvtColor(np.rint(np.clip(bg, 0, 1) * 255).astype(np.uint8),

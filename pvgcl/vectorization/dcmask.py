@@ -11,7 +11,7 @@ probability map are offered:
   *material* edges that drops illumination-only ones.  Shading scales a
   pixel's colour and a white highlight adds grey, so neither changes its hue
   (the direction of its opponent-colour part); hue edges are material.
-  Parsing-label boundaries (given or from :func:`~.parsing.coarse_parse`)
+  Parsing-label boundaries (given or from :func:`~.parsing.parse_face`)
   add the material edges hue misses (dark hair on skin, the chin line).
   Inside strong highlights or shadows (``I_h``, ``I_s``) hue is unreliable
   and its edges are damped.
@@ -29,9 +29,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .._validate import as_real_rgb, check_map
 from ..device import get_context
 from ..errors import InputError
-from .edges import _check_rgb
 
 # -- smoothing (paper §4, edges.md) ------------------------------------------
 #: Gaussian σ (pixels) of the two smoothing steps; truncated at 3σ.
@@ -71,17 +71,6 @@ EDGE_HIGH = 0.04
 #: σ (work pixels) of the band around parsing-label boundaries: parsers are
 #: off by a few pixels, and the mask is only intersected with real edges.
 LABEL_BAND_SIGMA = 2.5
-
-
-def _check_map(prob, what="probability map") -> np.ndarray:
-    arr = np.asarray(prob)
-    if arr.ndim != 2 or arr.size == 0 or arr.dtype.kind not in "fuib":
-        raise InputError(f"{what} must be a non-empty H×W real array, got shape {arr.shape} "
-                         f"dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float32)
-    if not np.isfinite(arr).all():
-        raise InputError(f"{what} contains NaN or infinite values")
-    return arr
 
 
 def gaussian_threshold(prob: np.ndarray, sigma: float = SMOOTH_SIGMA,
@@ -154,7 +143,7 @@ def smooth_mask(prob, sigma: float = SMOOTH_SIGMA, threshold: float = MASK_THRES
     (H, W) float32
         ``I_m`` in [0, 1]; zero off the mask.
     """
-    arr = _check_map(prob)
+    arr = check_map(prob, "probability map")
     step = gaussian_threshold(arr, sigma, threshold)
     step = rank_drop(step, window, fraction, ctx)
     return np.clip(gaussian_threshold(step, sigma, threshold), 0.0, 1.0)
@@ -171,7 +160,7 @@ def _session_cached(path: str, mtime: float, what: str):
         raise InputError(f"{what} {path!r} is not a valid ONNX model ({exc})") from None
 
 
-def _session(model, what="edge model"):
+def onnx_session(model, what="edge model"):
     """An onnxruntime session from a path (cached per file) or a session as it is;
     ``what`` names the model in error messages."""
     if hasattr(model, "run") and hasattr(model, "get_inputs"):
@@ -181,6 +170,8 @@ def _session(model, what="edge model"):
     except TypeError:
         raise InputError(f"{what} must be a path to an ONNX file or an onnxruntime "
                          f"InferenceSession, not {type(model).__name__}") from None
+    if path.is_dir():
+        raise InputError(f"{what} {str(path)!r} is a directory, not an ONNX file")
     if not path.is_file():
         raise InputError(f"{what} file {str(path)!r} does not exist")
     path = path.resolve()
@@ -224,8 +215,8 @@ def run_edge_model(model, image) -> np.ndarray:
         If the file is missing or not ONNX, or its inputs/outputs do not
         follow the conventions.
     """
-    img = _check_rgb(image)
-    session = _session(model)
+    img = as_real_rgb(image)
+    session = onnx_session(model)
     mh, mw = _model_side(session)
     h, w = img.shape[:2]
     bgr = cv2.resize(img[:, :, ::-1] * 255.0, (mw, mh), interpolation=cv2.INTER_LINEAR)
@@ -291,7 +282,7 @@ def label_boundaries(labels: np.ndarray) -> np.ndarray:
     return edge
 
 
-def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.ndarray:
+def material_edges(image_rh, highlight, shadow, parsing=None) -> np.ndarray:
     """Built-in probability of salient *material* edges (the default DC mask source).
 
     Parameters
@@ -304,9 +295,6 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         CelebAMask-HQ label ids; any size (nearest-neighbour resized).  Its
         label boundaries count as material edges wherever the image has a
         visible edge nearby.
-    ctx : optional
-        Accepted for API symmetry; the detector runs in cv2/numpy on a copy
-        of at most :data:`WORK_SIDE` pixels per side.
 
     Returns
     -------
@@ -314,11 +302,10 @@ def material_edges(image_rh, highlight, shadow, parsing=None, ctx=None) -> np.nd
         Probability in [0, 1] (high on material edges, low on shading,
         highlights and flat areas).
     """
-    del ctx
-    img = _check_rgb(image_rh, "image_rh")
+    img = as_real_rgb(image_rh, "image_rh")
     h, w = img.shape[:2]
-    hl = _check_map(highlight, "highlight image")
-    sh = _check_map(shadow, "shadow image")
+    hl = check_map(highlight, "highlight image")
+    sh = check_map(shadow, "shadow image")
     if hl.shape != (h, w) or sh.shape != (h, w):
         raise InputError(f"highlight and shadow images must be {h}×{w} like image_rh, got "
                          f"{hl.shape} and {sh.shape}")
@@ -383,5 +370,5 @@ def dc_mask(image_rh, highlight, shadow, parsing=None, edge_model=None, ctx=None
     if edge_model is not None:
         prob = run_edge_model(edge_model, image_rh)
     else:
-        prob = material_edges(image_rh, highlight, shadow, parsing=parsing, ctx=ctx)
+        prob = material_edges(image_rh, highlight, shadow, parsing=parsing)
     return smooth_mask(prob, ctx=ctx)

@@ -17,7 +17,7 @@ else a centred face prior) to give the *target photo*:
 The original is vectorized; the handles are the displacement sampled on a
 grid over the face (spacing 1/8 of the face width) plus the feature points
 and two rings of 8 points around each (~200–260 handles in all); then three results are compared with the target photo
-(mean FLIP, flip-evaluator, default 67 ppd):
+(mean FLIP at the default 67 ppd: pvgcl's FLIP, or flip-evaluator with ``--oracle``):
 
 - ``deform``: ``pvgcl.edit.deform(pvg, handles)`` rendered;
 - ``curves only``: the deformed curves with the original regions and fields
@@ -68,6 +68,8 @@ from pvgcl.vectorization import Vectorizer  # noqa: E402
 
 DEFAULT_DATA = ROOT.parent / "shared" / "data"
 EDITS = ("smile", "eyes", "brows", "tilt")
+#: FLIP by flip-evaluator (``--oracle``) rather than pvgcl's.
+ORACLE = False
 #: Handles: a grid over the face (spacing GRID_STEP × face width) plus rings
 #: of RING_POINTS at RING_RADII × face width around each feature point.
 GRID_STEP = 1 / 8
@@ -75,10 +77,16 @@ RING_RADII = (0.05, 0.1)
 RING_POINTS = 8
 
 
-def flip_mean(ref, test) -> float:
-    from pvgcl.benchmark.peers import flip_evaluator_map
-    from pvgcl.metrics import DEFAULT_PPD
-    return flip_evaluator_map(ref, np.clip(test, 0, 1), DEFAULT_PPD)[1]
+def flip_mean(ref, test, oracle=False) -> float:
+    """Mean FLIP (default 67 ppd) of ``test`` clamped to [0, 1]: pvgcl's OpenCL FLIP, which
+    ``bench/metrics.py`` checks against flip-evaluator (99.9th pct |Δ| ≤ 1.5e-6), or
+    flip-evaluator itself with ``oracle`` (``--oracle``, ~10× slower)."""
+    from pvgcl.metrics import DEFAULT_PPD, flip
+    ref, test = np.clip(ref, 0, 1), np.clip(test, 0, 1)
+    if oracle or ORACLE:
+        from pvgcl.benchmark.peers import flip_evaluator_map
+        return flip_evaluator_map(ref, test, DEFAULT_PPD)[1]
+    return float(flip(ref, test)[1])
 
 
 # ------------------------------------------------------------ the known warps
@@ -145,7 +153,8 @@ def warp_photo(image, disp):
     h, w = image.shape[:2]
     q = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)), -1)
     p = q.copy()
-    for _ in range(30):
+    # a contraction (|∇D| ≤ 0.2 here): 12 steps leave < 1e-6 px
+    for _ in range(12):
         p = q - disp(p)
     return cv2.remap(image.astype(np.float32), p[..., 0].astype(np.float32),
                      p[..., 1].astype(np.float32), cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
@@ -294,7 +303,11 @@ def main(argv=None):
     parser.add_argument("--limit", type=int, default=None, help="first N portraits only")
     parser.add_argument("--skip-scale", action="store_true")
     parser.add_argument("--skip-deform", action="store_true")
+    parser.add_argument("--oracle", action="store_true",
+                        help="FLIP by flip-evaluator instead of pvgcl's (slower)")
     args = parser.parse_args(argv)
+    global ORACLE
+    ORACLE = args.oracle
     if not (args.data / "portraits").is_dir():
         sys.exit(f"no portraits under {args.data}")
     args.out.mkdir(parents=True, exist_ok=True)

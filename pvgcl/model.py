@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from .errors import InputError
@@ -32,6 +33,12 @@ from .errors import InputError
 LEVELS = ("base", "middle", "top")
 REGION_KINDS = ("highlight", "shadow")
 BLEND_MODES = ("alpha", "dodge", "burn")
+#: Region profiles: a soft light (feathered polygon) or the paper's mesa.
+PROFILES = ("soft", "mesa")
+#: A new soft light's peak change in colour units (highlights +, shadows −).
+DEFAULT_AMPLITUDE = 0.08
+#: A soft light's default falloff σ, as a fraction of its bounding-box diagonal.
+DEFAULT_FEATHER_FRACTION = 0.2
 FIELD_NAMES = ("fine", "residual")
 #: Semantic labels the vectorizer assigns; any other string is allowed too.
 CURVE_LABELS = ("background", "skin", "hair", "eye", "brow", "nose", "lip", "mouth",
@@ -241,56 +248,94 @@ class Curve(_Primitive):
 
 
 class Region(_Primitive):
-    """A middle-level Poisson region (paper §5.1).
+    """A middle-level Poisson region: one editable light (paper §5.1).
 
-    The region Ω is a closed polygon (with optional holes).  Ω′ is Ω shrunk
-    inwards by ``delta`` pixels.  The region carries an integral Laplacian
-    ``P`` per channel on Ω′, and ``−P`` spread evenly over the ring Ω∖Ω′, so
-    its Laplacian integrates to zero and its effect stays local.
+    A region is a closed polygon Ω (with optional holes) plus a few numbers.
+    It carries a *light image* ``g`` whose 5-point Laplacian it adds to the
+    rendered system; ``g`` has compact support, so its Laplacian sums to zero
+    and its effect stays local.  Two profiles:
 
-    Sign convention (the paper's): ``P > 0`` brightens (highlights, Table 1:
-    "PRs with positive Laplacians"), ``P < 0`` darkens (shadows).  The
-    paper's Laplacian is the negative of the renderer's 5-point operator
-    ``Σ neighbours − deg·u`` (which is negative on a bright peak), so a region
-    adds ``−P/|Ω′|`` per pixel of Ω′ and ``+P/|Ω∖Ω′|`` per pixel of the ring to
-    the rasterized ``laplacian`` (see :func:`pvgcl.rasterize`).
+    - ``"soft"`` (default): ``g = amplitude · m̂`` with ``m̂ = G_σ * 1_Ω``
+      normalised to a peak of 1, the polygon's indicator blurred by a Gaussian
+      of standard deviation ``feather`` (σ, pixels; truncated at 3σ).
+      ``amplitude`` is the peak brightness change per channel in colour
+      units (+0.1 brightens the light's centre by 0.1 of full scale).  The
+      region also adds ``g`` to the diffusion-curve pixels it covers, so the
+      rendered change is exactly ``g``: scaling, moving and removing the
+      light scale, move and remove exactly that change.
+    - ``"mesa"`` (the paper's): integral Laplacian ``P`` on Ω′ (Ω shrunk by
+      ``delta``) and ``−P`` spread evenly on the ring Ω∖Ω′.
+
+    Sign convention (the paper's): ``P > 0`` brightens (highlights), ``P < 0``
+    darkens (shadows).  The paper's Laplacian is the negative of the
+    renderer's 5-point operator ``Σ neighbours − deg·u``, so a mesa adds
+    ``−P/|Ω′|`` per pixel of Ω′ and ``+P/|Ω∖Ω′|`` per pixel of the ring to
+    the rasterized ``laplacian``.  For a soft light ``P = amplitude · κ`` with
+    ``κ = Σ max(−Δ₅ m̂, 0)`` (pixels⁰: the flux of ``m̂`` out of the set where it
+    is concave), which :attr:`laplacian`, :meth:`set_laplacian` and the
+    ``laplacian=`` argument convert.
 
     Parameters
     ----------
     polygon : (N, 2) array_like
         Outer boundary, ``(x, y)`` pixels, N ≥ 3, implicitly closed.
-    laplacian : (3,) array_like
-        Integral Laplacian ``P`` (colour units × pixels², i.e. a sum over pixels).
+    laplacian : (3,) array_like, optional
+        Integral Laplacian ``P`` (colour units, a sum over pixels).  Required
+        for a mesa; for a soft light converted to ``amplitude``.
     kind : {"highlight", "shadow"}
     blend : {"alpha", "dodge", "burn"}
         How the region composes with what lies beneath (paper Eqs. 3–5).
     opacity : float in [0, 1]
     holes : list of (M, 2) array_like, optional
     delta : float, optional
-        Shrink distance in pixels; default 5 % of the bounding-box diagonal.
+        Mesa shrink distance in pixels; default 5 % of the bounding-box diagonal.
     label : str, optional
+        Facial part under the light (``"skin"``, ``"nose"``, …).
     origin : dict, optional
-        The state the vectorizer extracted (``polygon``, ``holes``,
-        ``laplacian``, ``opacity``, ``delta``).  When the top level is
-        rendered with the middle level, the origin's contribution is taken out
-        of the top-level fields so that an unedited PVG still reproduces the
-        photo and only edits show (see :func:`pvgcl.rasterize`).  ``None`` for
-        regions a user adds.
+        The state the vectorizer extracted (``profile``, ``polygon``,
+        ``holes``, ``opacity`` and ``amplitude``/``feather`` or
+        ``laplacian``/``delta``).  When the top level is rendered with the
+        middle level, the origin's contribution is taken out of the top level
+        so that an unedited PVG still reproduces the photo and only edits
+        show (see :func:`pvgcl.rasterize`).  ``None`` for regions a user adds.
+    amplitude : (3,) array_like or float, optional
+        Soft lights: peak change per channel in colour units.  Default
+        :data:`DEFAULT_AMPLITUDE` (negated for shadows).
+    feather : float, optional
+        Soft lights: Gaussian falloff σ in pixels; default
+        :data:`DEFAULT_FEATHER_FRACTION` of the bounding-box diagonal.
+    profile : {"soft", "mesa"}
     """
 
     level = "middle"
 
-    def __init__(self, polygon, laplacian, kind="highlight", blend="dodge", opacity=1.0,
-                 holes=None, delta=None, label=None, origin=None):
+    def __init__(self, polygon, laplacian=None, kind="highlight", blend="dodge", opacity=1.0,
+                 holes=None, delta=None, label=None, origin=None, amplitude=None, feather=None,
+                 profile="soft"):
         super().__init__()
         self._polygon = self._check_polygon(polygon, "polygon")
         self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
-        self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
         self._kind = _choice(kind, REGION_KINDS, "kind")
+        self._profile = _choice(profile, PROFILES, "profile")
         self._blend = _choice(blend, BLEND_MODES, "blend")
         self._opacity = self._check_opacity(opacity)
-        self._delta = self._check_delta(delta)
+        self._delta = self._check_delta(delta, "delta")
+        self._feather = self._check_delta(feather, "feather")
         self._label = None if label is None else str(label)
+        self._kappa = None
+        self._laplacian = self._amplitude = None
+        if self._profile == "mesa":
+            if amplitude is not None or laplacian is None:
+                raise InputError("a mesa region takes laplacian= (its integral P), not amplitude=")
+            self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+        elif laplacian is not None and amplitude is not None:
+            raise InputError("give a soft light's strength as amplitude= or as laplacian=, not both")
+        elif laplacian is not None:
+            self._amplitude = _readonly(_as_rgb(laplacian, "laplacian") / self.kappa)
+        else:
+            if amplitude is None:
+                amplitude = DEFAULT_AMPLITUDE * (1.0 if self._kind == "highlight" else -1.0)
+            self._amplitude = _readonly(_as_rgb(amplitude, "amplitude"))
         self._origin = None if origin is None else self._check_origin(origin)
 
     @staticmethod
@@ -311,43 +356,95 @@ class Region(_Primitive):
         return value
 
     @staticmethod
-    def _check_delta(value):
+    def _check_delta(value, name="delta"):
         if value is None:
             return None
         try:
             value = float(value)
         except (TypeError, ValueError):
-            raise InputError(f"delta must be a positive number of pixels, got {value!r}") from None
+            raise InputError(f"{name} must be a positive number of pixels, got {value!r}") from None
         if not (math.isfinite(value) and value > 0):
-            raise InputError(f"delta must be a positive number of pixels, got {value}")
+            raise InputError(f"{name} must be a positive number of pixels, got {value}")
         return value
 
     def _check_origin(self, origin):
         try:
-            return {
+            profile = _choice(origin.get("profile", "mesa"), PROFILES, "origin profile")
+            state = {
+                "profile": profile,
                 "polygon": self._check_polygon(origin["polygon"], "origin polygon"),
-                "holes": tuple(self._check_polygon(h, "origin hole") for h in origin.get("holes", ())),
-                "laplacian": _readonly(_as_rgb(origin["laplacian"], "origin laplacian")),
+                "holes": tuple(self._check_polygon(h, "origin hole")
+                               for h in (origin.get("holes") or ())),
                 "opacity": self._check_opacity(origin.get("opacity", 1.0)),
-                "delta": self._check_delta(origin.get("delta")),
             }
+            if profile == "mesa":
+                state["laplacian"] = _readonly(_as_rgb(origin["laplacian"], "origin laplacian"))
+                state["delta"] = self._check_delta(origin.get("delta"))
+            else:
+                state["amplitude"] = _readonly(_as_rgb(origin["amplitude"], "origin amplitude"))
+                state["feather"] = self._check_delta(origin.get("feather"), "origin feather")
+            return state
         except (KeyError, TypeError, AttributeError):
-            raise InputError("origin must be a dict with 'polygon' and 'laplacian' "
-                             "(and optionally 'holes', 'opacity', 'delta')") from None
+            raise InputError("origin must be a dict with 'polygon' and 'laplacian' (mesa) or "
+                             "'amplitude' (soft), and optionally 'profile', 'holes', 'opacity', "
+                             "'delta', 'feather'") from None
 
     # -- read-only views ---------------------------------------------------
     polygon = property(lambda self: self._polygon, doc="(N, 2) outer boundary, read-only.")
     holes = property(lambda self: self._holes, doc="Tuple of (M, 2) hole boundaries.")
-    laplacian = property(lambda self: self._laplacian, doc="(3,) integral Laplacian P.")
     kind = property(lambda self: self._kind)
+    profile = property(lambda self: self._profile, doc='"soft" or "mesa".')
     origin = property(lambda self: self._origin, doc="Extracted state, or None.")
+    amplitude = property(lambda self: self._amplitude,
+                         doc="(3,) peak change in colour units (soft lights; None for a mesa).")
+
+    @property
+    def laplacian(self) -> np.ndarray:
+        """(3,) integral Laplacian P (for a soft light ``amplitude · κ``)."""
+        if self._profile == "mesa":
+            return self._laplacian
+        return _readonly(self._amplitude * self.kappa)
+
+    @property
+    def kappa(self) -> float:
+        """``P / amplitude`` of a soft light: ``Σ max(−Δ₅ m̂, 0)`` of its unit profile."""
+        if self._kappa is None:
+            from .light import soft_kappa
+            self._kappa = soft_kappa(self._polygon, self._holes, self.feather)
+        return self._kappa
 
     @property
     def delta(self) -> float:
-        """Shrink distance δ in pixels (explicit, or 5 % of the bounding-box diagonal)."""
+        """Mesa shrink distance δ in pixels (explicit, or 5 % of the bounding-box diagonal)."""
         if self._delta is not None:
             return self._delta
         return default_delta(self._polygon)
+
+    @property
+    def feather(self) -> float:
+        """Soft falloff σ in pixels (explicit, or a fraction of the bounding-box diagonal)."""
+        if self._feather is not None:
+            return self._feather
+        return default_feather(self._polygon)
+
+    def state(self) -> tuple:
+        """What the rendered pattern depends on, besides opacity and blend:
+        ``("soft", polygon, holes, amplitude, feather)`` or
+        ``("mesa", polygon, holes, P, delta)``."""
+        if self._profile == "mesa":
+            return ("mesa", self._polygon, self._holes, self._laplacian, self.delta)
+        return ("soft", self._polygon, self._holes, self._amplitude, self.feather)
+
+    def origin_state(self):
+        """:meth:`state` of the extracted origin, or None."""
+        o = self._origin
+        if o is None:
+            return None
+        if o["profile"] == "mesa":
+            delta = o["delta"] if o["delta"] is not None else default_delta(o["polygon"])
+            return ("mesa", o["polygon"], o["holes"], o["laplacian"], delta)
+        feather = o["feather"] if o["feather"] is not None else default_feather(o["polygon"])
+        return ("soft", o["polygon"], o["holes"], o["amplitude"], feather)
 
     @property
     def blend(self):
@@ -379,18 +476,42 @@ class Region(_Primitive):
     # -- edits -------------------------------------------------------------
     def set_laplacian(self, laplacian):
         """Set the integral Laplacian P (three numbers, or one for all channels)."""
-        self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+        p = _as_rgb(laplacian, "laplacian")
+        if self._profile == "mesa":
+            self._laplacian = _readonly(p)
+        else:
+            self._amplitude = _readonly(p / self.kappa)
+        self._changed()
+
+    def set_amplitude(self, amplitude):
+        """Set a soft light's peak change per channel (colour units)."""
+        if self._profile == "mesa":
+            raise InputError("a mesa region has no amplitude; use set_laplacian")
+        self._amplitude = _readonly(_as_rgb(amplitude, "amplitude"))
         self._changed()
 
     def scale_laplacian(self, factor: float):
-        """Multiply P by ``factor`` (strengthen or weaken the highlight/shadow)."""
-        self.set_laplacian(self._laplacian * float(factor))
+        """Multiply the light by ``factor`` (0 removes it, 2 doubles it)."""
+        factor = float(factor)
+        if self._profile == "mesa":
+            self.set_laplacian(self._laplacian * factor)
+        else:
+            self.set_amplitude(self._amplitude * factor)
 
-    def set_polygon(self, polygon, holes=None, delta=None):
-        """Replace the geometry (``holes=None`` keeps no holes)."""
+    def set_polygon(self, polygon, holes=None, delta=None, feather=None):
+        """Replace the geometry (``holes=None`` keeps no holes); a soft light
+        keeps its amplitude, a mesa its P."""
         self._polygon = self._check_polygon(polygon, "polygon")
         self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
         self._delta = self._check_delta(delta)
+        self._feather = self._check_delta(feather, "feather")
+        self._kappa = None
+        self._changed()
+
+    def set_feather(self, feather):
+        """Set a soft light's falloff σ in pixels (None: the default)."""
+        self._feather = self._check_delta(feather, "feather")
+        self._kappa = None
         self._changed()
 
     def translate(self, dx: float, dy: float):
@@ -400,8 +521,19 @@ class Region(_Primitive):
         self._holes = tuple(_readonly(h + shift) for h in self._holes)
         self._changed()
 
+    def contains(self, x: float, y: float) -> bool:
+        """Whether ``(x, y)`` lies in Ω (inside the outer polygon, outside the holes)."""
+        def inside(ring):
+            return cv2.pointPolygonTest(ring.astype(np.float32).reshape(-1, 1, 2),
+                                        (float(x), float(y)), False) >= 0
+        return inside(self._polygon) and not any(inside(h) for h in self._holes)
+
     def __repr__(self):
-        return (f"Region({self._kind}, {len(self._polygon)} points, P={self._laplacian.round(3).tolist()}, "
+        if self._profile == "mesa":
+            strength = f"P={self._laplacian.round(3).tolist()}"
+        else:
+            strength = f"amplitude={self._amplitude.round(4).tolist()}, feather={self.feather:.3g}"
+        return (f"Region({self._kind}, {self._profile}, {len(self._polygon)} points, {strength}, "
                 f"blend={self._blend!r}, opacity={self._opacity:g})")
 
 
@@ -409,6 +541,20 @@ def default_delta(polygon) -> float:
     """5 % of the diagonal of the polygon's bounding box, at least one pixel."""
     span = np.ptp(np.asarray(polygon, dtype=np.float64), axis=0)
     return max(1.0, DEFAULT_DELTA_FRACTION * float(np.hypot(*span)))
+
+
+def default_feather(polygon) -> float:
+    """A soft light's default σ: :data:`DEFAULT_FEATHER_FRACTION` of the
+    polygon's bounding-box diagonal, at least one pixel."""
+    span = np.ptp(np.asarray(polygon, dtype=np.float64), axis=0)
+    return max(1.0, DEFAULT_FEATHER_FRACTION * float(np.hypot(*span)))
+
+
+def shadow_amplitude(fraction, colour) -> np.ndarray:
+    """A soft shadow's amplitude that darkens ``colour`` (the skin beneath,
+    RGB in [0, 1]) by ``fraction`` at its centre: ``−fraction · colour``
+    (shading multiplies the albedo, so each channel drops in proportion)."""
+    return -float(fraction) * _as_rgb(colour, "colour")
 
 
 class Field(_Primitive):
@@ -585,18 +731,46 @@ class HierarchicalPVG:
         self._remove(curve, self._curves)
 
     # -- middle ------------------------------------------------------------
-    def add_region(self, polygon, laplacian, kind="highlight", blend=None, opacity=1.0,
-                   holes=None, delta=None, label=None, origin=None) -> Region:
-        """Add a Poisson region; see :class:`Region`.
+    def add_region(self, polygon, laplacian=None, kind="highlight", blend=None, opacity=1.0,
+                   holes=None, delta=None, label=None, origin=None, amplitude=None, feather=None,
+                   profile="soft") -> Region:
+        """Add a light; see :class:`Region`.
 
-        ``blend=None`` picks linear dodge for highlights and linear burn for
-        shadows, the paper's light-editing modes.
+        With the defaults it is a soft light: a peak change of
+        ``amplitude`` colour units (default ±:data:`DEFAULT_AMPLITUDE`)
+        falling off over ``feather`` pixels (default 20 % of the polygon's
+        bounding-box diagonal).  ``blend=None`` picks linear dodge for
+        highlights and linear burn for shadows, the paper's light-editing modes.
         """
         if blend is None:
             blend = "dodge" if kind == "highlight" else "burn"
         region = Region(polygon, laplacian, kind=kind, blend=blend, opacity=opacity,
-                        holes=holes, delta=delta, label=label, origin=origin)
+                        holes=holes, delta=delta, label=label, origin=origin,
+                        amplitude=amplitude, feather=feather, profile=profile)
         return self._adopt(region, self._regions)
+
+    def regions_by(self, kind=None, label=None) -> tuple:
+        """The regions of one ``kind`` (``"highlight"``/``"shadow"``) and/or
+        facial part ``label`` (``"skin"``, ``"nose"``, …); None matches any."""
+        if kind is not None:
+            _choice(kind, REGION_KINDS, "kind")
+        return tuple(r for r in self._regions
+                     if (kind is None or r.kind == kind) and (label is None or r.label == label))
+
+    def regions_at(self, x: float, y: float, min_share: float = 0.25) -> tuple:
+        """The regions whose light reaches ``(x, y)``, strongest there first.
+
+        A soft light counts where its profile ``m̂`` is at least ``min_share``
+        of its peak; a mesa where the point lies in Ω.
+        """
+        from .rasterize import light_share_at
+        hits = []
+        for region in self._regions:
+            share = light_share_at(region, x, y)
+            if share >= min_share:
+                hits.append((share, region))
+        hits.sort(key=lambda item: -item[0])
+        return tuple(r for _, r in hits)
 
     def remove_region(self, region: Region):
         self._remove(region, self._regions)
@@ -637,6 +811,27 @@ class HierarchicalPVG:
         field._owner = None
         self._bump("top")
 
+    # -- copies ------------------------------------------------------------
+    def copy(self) -> "HierarchicalPVG":
+        """An independent copy: edits of either leave the other as it is.
+
+        Primitives are copied; their arrays are read-only, so the copies
+        share them (nothing can change them in place); metadata is deep-copied.
+        """
+        import copy as _copy
+        twin = HierarchicalPVG(self.width, self.height)
+        twin.metadata = _copy.deepcopy(self.metadata)
+        for prim in self._curves:
+            twin._adopt(_clone(prim), twin._curves)
+        for prim in self._regions:
+            twin._adopt(_clone(prim), twin._regions)
+        for name, field in self._fields.items():
+            clone = _clone(field)
+            clone._owner = twin
+            twin._fields[name] = clone
+        twin._versions = dict(self._versions)
+        return twin
+
     # -- summaries ---------------------------------------------------------
     def counts(self) -> dict:
         """Primitive counts per kind: dc, hpr, spr, fpr, rpr (fields: 0 or 1)."""
@@ -653,6 +848,16 @@ class HierarchicalPVG:
         c = self.counts()
         return (f"HierarchicalPVG({self.width}×{self.height}: {c['dc']} curves, "
                 f"{c['hpr']} hPR, {c['spr']} sPR, fields={sorted(self._fields)})")
+
+
+def _clone(primitive):
+    """A shallow copy of a primitive, owned by nobody (its arrays are read-only)."""
+    import copy as _copy
+    clone = _copy.copy(primitive)
+    clone._owner = None
+    if isinstance(primitive, Region) and primitive._origin is not None:
+        clone._origin = dict(primitive._origin)
+    return clone
 
 
 def check_size(width, height):

@@ -50,7 +50,8 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from .model import MAX_PIXELS, MAX_SIDE, default_delta
+from .light import laplacian5, soft_profile
+from .model import MAX_PIXELS, MAX_SIDE
 
 #: Primitive kinds, and which level each belongs to.
 PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")
@@ -66,6 +67,8 @@ SAMPLE_STEP = 0.5
 MAX_MITER = 2.0
 #: cv2.fillPoly fractional bits for sub-pixel polygon vertices.
 _POLY_SHIFT = 4
+#: Where a 5-point Laplacian of a function can be non-zero: its support grown by this.
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
 @dataclass
@@ -378,14 +381,18 @@ def _as_pixels(a: np.ndarray) -> np.ndarray:
 class RegionPattern:
     """A region's Laplacian pattern on its bounding box (render coordinates).
 
-    ``support`` is Ω, ``pattern`` is ``−P/|Ω′|`` on Ω′ and ``+P/|Ω∖Ω′|`` on the
-    ring, zero outside Ω; both cover rows ``y0:y0+h`` and columns ``x0:x0+w``.
+    ``support`` is where the pattern may be non-zero (a mesa's Ω), ``pattern``
+    the region's part of ``f`` (a mesa: ``−P/|Ω′|`` on Ω′ and ``+P/|Ω∖Ω′|``
+    on the ring; a soft light: ``Δ₅ g``), ``light`` a soft light's image
+    ``g`` (None for a mesa), which it also adds on the curve pixels; all
+    cover rows ``y0:y0+h`` and columns ``x0:x0+w``.
     """
 
     y0: int
     x0: int
     support: np.ndarray
     pattern: np.ndarray
+    light: np.ndarray = None
 
     @property
     def window(self):
@@ -471,29 +478,60 @@ def _ring_pattern(support, inner, laplacian):
     return cv2.merge([cv2.LUT(labels, table[ch]) for ch in range(3)]).reshape(shape)
 
 
+def soft_pattern(polygon, holes, amplitude, feather, shape, scale: float = 1.0):
+    """A soft light's :class:`RegionPattern` (see :mod:`pvgcl.light`): its
+    image ``g = amplitude · m̂`` and ``Δ₅ g`` (renderer convention, Neumann at
+    the image border) on its window; None when it covers no pixel."""
+    prof = soft_profile(polygon, holes, feather, scale, shape)
+    if prof is None:
+        return None
+    y0, x0, m = prof
+    g = m[..., None] * np.asarray(amplitude, dtype=np.float32)
+    support = cv2.dilate((m > 0).view(np.uint8), _CROSS).view(bool)
+    return RegionPattern(y0, x0, support, laplacian5(g), g)
+
+
+def light_share_at(region, x: float, y: float) -> float:
+    """How much of its peak a region's light has at ``(x, y)``: ``m̂`` there
+    for a soft light (0 outside its support), 1 or 0 (in Ω or not) for a mesa."""
+    if region.profile == "mesa":
+        return float(region.contains(x, y))
+    prof = soft_profile(region.polygon, region.holes, region.feather)
+    y0, x0, m = prof if prof is not None else (0, 0, np.zeros((0, 0), np.float32))
+    row, col = int(round(y)) - y0, int(round(x)) - x0
+    if 0 <= row < m.shape[0] and 0 <= col < m.shape[1]:
+        return float(m[row, col])
+    return 0.0
+
+
 def _pattern_of(region, shape, scale, origin=False, cache=None, used=None):
     """The region's (or its origin's) :class:`RegionPattern`; with ``cache`` (a
     dict) looked up by a snapshot of everything the pattern depends on
-    (geometry, P, δ, render shape and scale — not opacity or blend), the key
-    added to the set ``used``."""
-    if origin:
-        o = region.origin
-        delta = o["delta"] if o["delta"] is not None else default_delta(o["polygon"])
-        args = (o["polygon"], o["holes"], o["laplacian"], delta)
-    else:
-        args = (region.polygon, region.holes, region.laplacian, region.delta)
+    (:meth:`~pvgcl.model.Region.state`, render shape and scale — not opacity
+    or blend), the key added to the set ``used``."""
+    state = region.origin_state() if origin else region.state()
     if cache is None:
-        return region_pattern(*args, shape, scale)
-    polygon, holes, laplacian, delta = args
-    key = (_array_key(polygon), tuple(_array_key(h) for h in holes), _array_key(laplacian),
-           float(delta), tuple(shape), float(scale))
+        return state_pattern(state, shape, scale)
+    profile, polygon, holes, strength, width = state
+    key = (profile, _array_key(polygon), tuple(_array_key(h) for h in holes),
+           _array_key(strength), float(width), tuple(shape), float(scale))
     pat = cache.get(key, False)
     if pat is False:
-        pat = cache[key] = region_pattern(*args, shape, scale)
+        pat = cache[key] = state_pattern(state, shape, scale)
         if pat is not None:   # shared between calls: read-only
-            pat.support.flags.writeable = pat.pattern.flags.writeable = False
+            for a in (pat.support, pat.pattern, pat.light):
+                if a is not None:
+                    a.flags.writeable = False
     used.add(key)
     return pat
+
+
+def state_pattern(state, shape, scale: float = 1.0):
+    """The :class:`RegionPattern` of a region state (:meth:`~pvgcl.model.Region.state`)."""
+    profile, polygon, holes, strength, width = state
+    if profile == "mesa":
+        return region_pattern(polygon, holes, strength, width, shape, scale)
+    return soft_pattern(polygon, holes, strength, width, shape, scale)
 
 
 def _array_key(a):
@@ -502,7 +540,7 @@ def _array_key(a):
 
 
 def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0, cache=None,
-                 log=None) -> np.ndarray:
+                 log=None, offsets=None) -> np.ndarray:
     """Apply the rendered middle-level regions onto a top-level Laplacian.
 
     ``f`` (H×W×3 float32) is modified in place and returned; see the module
@@ -512,16 +550,20 @@ def apply_middle(f: np.ndarray, pvg, kinds, scale: float = 1.0, cache=None,
     The result does not depend on it.  ``log``: optional list that receives,
     per step, ``((y0, y1, x0, x1), key)``: the box the step changes and what
     decides its effect there (the same key and the same steps before it, the
-    same result; see :func:`changed_box_between`).
+    same result; see :func:`changed_box_between`).  ``offsets``: optional
+    H×W×3 float32 array that receives, in place, the soft lights' images
+    ``g`` (weighted like their patterns, the origins' subtracted), which
+    belong on the curve pixels (:func:`rasterize` adds them there); without
+    it they are left out.
     """
     kinds = parse_levels(kinds) if not isinstance(kinds, frozenset) else kinds
     used = set()
     if cache is None:
         # Still share patterns within the call: an unedited region's origin
         # is its current state, so compensation and region use one pattern.
-        return _apply_middle(f, pvg, kinds, scale, {}, used, log)
+        return _apply_middle(f, pvg, kinds, scale, {}, used, log, offsets)
     try:
-        return _apply_middle(f, pvg, kinds, scale, cache, used, log)
+        return _apply_middle(f, pvg, kinds, scale, cache, used, log, offsets)
     finally:
         for key in [k for k in cache if k not in used]:
             del cache[key]
@@ -561,7 +603,7 @@ def rendered_regions(pvg, kinds) -> list:
     return [r for r in pvg.regions if REGION_KIND_OF[r.kind] in kinds]
 
 
-def _apply_middle(f, pvg, kinds, scale, cache, used, log=None):
+def _apply_middle(f, pvg, kinds, scale, cache, used, log=None, offsets=None):
     regions = rendered_regions(pvg, kinds)
     if not regions:
         return f
@@ -575,6 +617,8 @@ def _apply_middle(f, pvg, kinds, scale, cache, used, log=None):
             if pat is not None:
                 a = weight * region.origin["opacity"]
                 _add_into(f[pat.window], a * pat.pattern, subtract=True)
+                if offsets is not None and pat.light is not None:
+                    _add_into(offsets[pat.window], a * pat.light, subtract=True)
                 _log_step(log, pat, a, "subtract")
     for region in regions:
         pat = _pattern_of(region, shape, scale, cache=cache, used=used)
@@ -587,8 +631,16 @@ def _apply_middle(f, pvg, kinds, scale, cache, used, log=None):
             window[s] = (1.0 - a) * window[s] + a * pat.pattern[s]
         else:
             _add_into(window, a * pat.pattern)
+            if offsets is not None and pat.light is not None:
+                _add_into(offsets[pat.window], a * pat.light)
         _log_step(log, pat, a, "alpha" if region.blend == "alpha" else "add")
     return f
+
+
+def has_lights(pvg, kinds) -> bool:
+    """Whether a rendered region is a soft light (whose image ``g`` also
+    goes on the curve pixels; see :func:`apply_middle`)."""
+    return any(r.profile == "soft" for r in rendered_regions(pvg, kinds))
 
 
 def _log_step(log, pat, weight, mode):
@@ -734,7 +786,10 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
     offsets = top_boundary(pvg, kinds, scale)
     if offsets is not None:
         add_on_mask(values, offsets, mask)
-    f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale)
+    lights = np.zeros_like(values) if has_lights(pvg, kinds) else None
+    f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale, offsets=lights)
+    if lights is not None:
+        add_on_mask(values, lights, mask)
     zero_on_mask(f, mask)
     return DiscreteSystem(mask, values, f)
 

@@ -25,6 +25,7 @@ on the device and the last solution, so that a render after an edit
 """
 from __future__ import annotations
 
+import hashlib
 import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
@@ -33,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .device import get_context
-from .rasterize import (apply_middle, changed_box_between, parse_levels, rasterize_base, rendered_regions,
+from .rasterize import (apply_middle, changed_box_between, has_lights, parse_levels, rasterize_base, rendered_regions,
                         scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
 from .solver.pool import default_pool
@@ -62,6 +63,7 @@ class _System:
     solved_for: tuple = None      # (values key, f_key) the state solves
     image: object = field(default=None, repr=False)   # the last render, on the device
     patterns: dict = field(default_factory=dict)   # region pattern cache (apply_middle)
+    lights: np.ndarray = None     # soft lights' images for the curve pixels (apply_middle)
 
 
 class Renderer:
@@ -166,10 +168,13 @@ class Renderer:
                 if system.f_host is None or system.f_host.shape != top_f.shape:
                     system.f_host = np.empty_like(top_f)
                 np.copyto(system.f_host, top_f)
-                f = apply_middle(system.f_host, pvg, kinds, scale, cache=system.patterns, log=log)
+                system.lights = _zeroed(system.lights, top_f) if has_lights(pvg, kinds) else None
+                f = apply_middle(system.f_host, pvg, kinds, scale, cache=system.patterns, log=log,
+                                 offsets=system.lights)
             else:
                 f = top_f                       # nothing to apply: upload it as it is
                 system.patterns.clear()         # (as apply_middle prunes unused patterns)
+                system.lights = None
             # With the same top level, the regions that changed bound where f
             # did (the state must solve the f before this edit).
             if system.f_log is not None and system.f_log[0] == vt and system.solved_for \
@@ -197,21 +202,27 @@ class Renderer:
             (grid.mask, grid.values), times["base"] = base_job.result()
             grid.base_version = vb
             rasterized.append("base")
-        values_key = (vb, None if offsets is None else (vt, kinds))
+        t = time.perf_counter()
+        if mask_changed:
+            solver.set_mask(grid.mask, None)
+            uploaded.append("mask")
+        # the values of the mask pixels alone (what the solver keeps); soft
+        # lights add their image there, so their edits may change the values
+        index = solver.mask_index
+        lights = None if system.lights is None else system.lights.reshape(-1, 3)[index]
+        lights_key = None if lights is None or not lights.any() else \
+            hashlib.blake2b(lights.tobytes(), digest_size=16).digest()
+        values_key = (vb, None if offsets is None else (vt, kinds), lights_key)
         if mask_changed or grid.values_key != values_key:
-            t = time.perf_counter()
-            if mask_changed:
-                solver.set_mask(grid.mask, None)
-                uploaded.append("mask")
-            # the values of the mask pixels alone (what the solver keeps)
-            index = solver.mask_index
             values = grid.values.reshape(-1, 3)[index]
             if offsets is not None:
                 values += offsets.reshape(-1, 3)[index]
+            if lights_key is not None:
+                values += lights
             solver.set_values(values)
             uploaded.append("values")
-            times["upload"] += time.perf_counter() - t
             grid.values_key = values_key
+        times["upload"] += time.perf_counter() - t
 
         stats = {"uploaded": uploaded, "rasterized": rasterized, "times": times,
                  "shape": shape, "kinds": sorted(kinds)}
@@ -254,6 +265,14 @@ class Renderer:
 
 #: One worker: rasterizes the base level while the caller does the others.
 _BASE_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pvgcl-base")
+
+
+def _zeroed(buffer, like):
+    """``buffer`` set to zero, or a new zero array when it does not match ``like``."""
+    if buffer is None or buffer.shape != like.shape:
+        return np.zeros_like(like)
+    buffer.fill(0.0)
+    return buffer
 
 
 def _timed(fn, *args):

@@ -95,7 +95,8 @@ def test_region_holes_are_excluded():
 def test_scale_keeps_the_integral_laplacian_and_scales_fields():
     pvg = HierarchicalPVG(40, 40)
     pvg.add_curve([(0, 0), (39, 0)], left=(0, 0, 0), right=(1, 1, 1))
-    pvg.add_region([(10, 10), (30, 10), (30, 30), (10, 30)], laplacian=(6, 6, 6), kind="highlight")
+    pvg.add_region([(10, 10), (30, 10), (30, 30), (10, 30)], laplacian=(6, 6, 6), kind="highlight",
+                   profile="mesa")
     one, two = rasterize(pvg, "base+middle"), rasterize(pvg, "base+middle", scale=2.0)
     assert two.mask.shape == (80, 80)
     neg1 = one.laplacian[..., 0][one.laplacian[..., 0] < 0].sum()
@@ -114,7 +115,7 @@ def residual_pvg():
     residual = rng.normal(0, 0.01, (48, 48, 3)).astype(np.float32)
     pvg.set_field("residual", residual)
     poly = [(5, 5), (20, 5), (20, 20), (5, 20)]
-    region = pvg.add_region(poly, laplacian=(8, 8, 8), kind="highlight",
+    region = pvg.add_region(poly, laplacian=(8, 8, 8), kind="highlight", profile="mesa",
                             origin={"polygon": poly, "laplacian": (8, 8, 8)})
     return pvg, region, residual
 
@@ -135,7 +136,8 @@ def test_alpha_blend_replaces_what_lies_beneath():
     region.opacity = 0.25
     pvg.remove_region(region)
     poly = [(5, 5), (20, 5), (20, 20), (5, 20)]
-    r = pvg.add_region(poly, laplacian=(8, 8, 8), kind="highlight", blend="alpha", opacity=0.25)
+    r = pvg.add_region(poly, laplacian=(8, 8, 8), kind="highlight", blend="alpha", opacity=0.25,
+                       profile="mesa")
     pat = region_pattern(r.polygon, [], r.laplacian, r.delta, (48, 48))
     f = rasterize(pvg).laplacian
     win = f[pat.window]

@@ -127,6 +127,28 @@ def _colors_json(colors: np.ndarray):
     return colors.tolist()
 
 
+def _light_json(state: dict) -> dict:
+    """A region's (or origin's) strength and falloff keys: ``profile`` plus
+    ``amplitude``/``feather`` (soft) or ``laplacian``/``delta`` (mesa)."""
+    if state["profile"] == "mesa":
+        return {"profile": "mesa", "laplacian": state["laplacian"].tolist(), "delta": state["delta"]}
+    return {"profile": "soft", "amplitude": state["amplitude"].tolist(), "feather": state["feather"]}
+
+
+def _region_json(r) -> dict:
+    """A region's manifest entry; files of version 1 have no ``profile`` (mesa)."""
+    origin = None
+    if r.origin is not None:
+        o = r.origin
+        origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
+                  "opacity": o["opacity"], **_light_json(o)}
+    own = {"profile": r.profile, "laplacian": r._laplacian, "delta": r._delta,
+           "amplitude": r.amplitude, "feather": r._feather}
+    return {"polygon": r.polygon.tolist(), "holes": [h.tolist() for h in r.holes],
+            **_light_json(own), "delta": r._delta, "kind": r.kind, "blend": r.blend, "opacity": r.opacity,
+            "label": r.label, "origin": origin}
+
+
 def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
     curves = [{
         "points": c.points.tolist(),
@@ -136,24 +158,7 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict) -> dict:
         "side_labels": list(c._side_labels),
         "in_mask": c.in_mask,
     } for c in pvg.curves]
-    regions = []
-    for r in pvg.regions:
-        origin = None
-        if r.origin is not None:
-            o = r.origin
-            origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
-                      "laplacian": o["laplacian"].tolist(), "opacity": o["opacity"], "delta": o["delta"]}
-        regions.append({
-            "polygon": r.polygon.tolist(),
-            "holes": [h.tolist() for h in r.holes],
-            "laplacian": r.laplacian.tolist(),
-            "kind": r.kind,
-            "blend": r.blend,
-            "opacity": r.opacity,
-            "delta": r._delta,
-            "label": r.label,
-            "origin": origin,
-        })
+    regions = [_region_json(r) for r in pvg.regions]
     fields = {}
     for name, field in pvg.fields.items():
         q, mean = encode_field(field.laplacian)
@@ -284,10 +289,15 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
                           in_mask=c.get("in_mask", True), side_labels=c.get("side_labels"))
     for i, r in enumerate(regions):
         with _context(f"region {i}"):
-            _require_keys(r, ("polygon", "laplacian", "kind"))
-            pvg.add_region(r["polygon"], r["laplacian"], kind=r["kind"], blend=r.get("blend"),
+            profile = r.get("profile", "mesa")          # version-1 files: the paper's mesa
+            _require_keys(r, ("polygon", "amplitude" if profile == "soft" else "laplacian", "kind"))
+            strength = {"amplitude": r["amplitude"], "feather": r.get("feather")} \
+                if profile == "soft" else {"laplacian": r["laplacian"]}
+            pvg.add_region(r["polygon"], kind=r["kind"], blend=r.get("blend"),
                            opacity=r.get("opacity", 1.0), holes=r.get("holes") or None,
-                           delta=r.get("delta"), label=r.get("label"), origin=r.get("origin"))
+                           delta=r.get("delta"), label=r.get("label"), origin=r.get("origin"),
+                           profile=profile,
+                           **strength)
     for name, spec in fields.items():
         if name not in FIELD_NAMES:
             raise PVGFormatError(f"unknown field {name!r}; fields are {', '.join(FIELD_NAMES)}")

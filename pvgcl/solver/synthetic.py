@@ -96,7 +96,8 @@ def synthetic_pvg(width, height, seed=0, coverage=0.03, n_regions=6, residual_sc
 
 
 def add_random_region(pvg, rng):
-    """Add one random elliptic highlight or shadow region (an edit for benchmarks)."""
+    """Add one random elliptic highlight or shadow region (the paper's mesa profile: an
+    edit of f alone, for the window-solve benchmarks)."""
     H, W = pvg.height, pvg.width
     t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
     rx, ry = rng.uniform(0.05, 0.15, 2) * [W, H]
@@ -105,4 +106,4 @@ def add_random_region(pvg, rng):
     kind = "highlight" if rng.random() < 0.5 else "shadow"
     strength = rng.uniform(0.5, 2.0) * 1e-3 * rx * ry * np.pi
     lap = np.full(3, strength if kind == "highlight" else -strength)
-    return pvg.add_region(poly, laplacian=lap, kind=kind, opacity=rng.uniform(0.5, 1.0))
+    return pvg.add_region(poly, laplacian=lap, kind=kind, opacity=rng.uniform(0.5, 1.0), profile="mesa")

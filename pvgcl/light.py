@@ -1,0 +1,132 @@
+"""Soft lights: the default profile of a middle-level region.
+
+A soft light is a polygon Ω (with holes), a falloff σ (``feather``, pixels)
+and a peak change per channel (``amplitude``, colour units).  Its *light
+image* is::
+
+    g = amplitude · m̂,   m̂ = (G_σ * 1_Ω) / max(G_σ * 1_Ω)
+
+the polygon's indicator blurred by a Gaussian truncated at
+:data:`TRUNCATE` σ, normalised to a peak of 1.  ``g`` has compact support
+(Ω grown by ``TRUNCATE·σ``), so its 5-point Laplacian ``Δ₅ g`` sums to zero
+over the image, and rendering ``f += Δ₅ g`` with ``g`` added on the curve
+pixels changes the render by exactly ``g`` (the Poisson problem is linear
+and ``g`` solves its own Laplacian with its own boundary values).
+
+Why this profile: light on skin is smooth at the scale of the highlight
+(a specular lobe, a cast shadow's penumbra), so a blurred shape is what a
+photo shows, and the same primitive is one SVG path with a
+``feGaussianBlur`` of ``stdDeviation = σ``.  The paper's mesa (constant
+Laplacian on Ω′, its negative on a ring of width δ) renders a plateau with
+a steep rim instead: it stays available as ``profile="mesa"``.
+
+Large σ are blurred on a grid coarser by an integer factor (σ stays at
+least :data:`COARSE_SIGMA` coarse pixels, the polygon's coverage is area
+averaged onto it) and interpolated back bilinearly; the coarse grid is
+aligned to multiples of the factor in render coordinates, so a move by a
+multiple of it moves ``g`` exactly.  The pattern is the Laplacian of the
+``g`` actually used, so the render is exact whatever the grid.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+#: The Gaussian is truncated at this many σ (its tail beyond is < 1.2 %).
+TRUNCATE = 3.0
+#: σ in coarse pixels at least, when blurring on a coarser grid.
+COARSE_SIGMA = 3.0
+#: cv2.fillPoly fractional bits for sub-pixel polygon vertices.
+_POLY_SHIFT = 4
+
+
+def _render_coords(points, scale):
+    return (np.asarray(points, dtype=np.float64) + 0.5) * scale - 0.5
+
+
+def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
+    """The normalised profile ``m̂`` of a soft light on its window.
+
+    Parameters
+    ----------
+    polygon : (N, 2) array, PVG pixel coordinates
+    holes : sequence of (M, 2) arrays
+    feather : float
+        σ in PVG pixels (scaled with the render).
+    scale : float
+        Render scale.
+    shape : (H, W), optional
+        The render; the window is clipped to it.  None: the whole support.
+
+    Returns
+    -------
+    (y0, x0, m) or None
+        ``m`` (h, w) float32 in [0, 1] covers rows ``y0:y0+h``, columns
+        ``x0:x0+w`` (None when the light covers no pixel of the render).
+    """
+    sigma = max(float(feather) * scale, 1e-3)
+    factor = max(1, int(sigma // COARSE_SIGMA))
+    reach = int(math.ceil(TRUNCATE * sigma)) + 2 * factor + 1
+    outer = _render_coords(polygon, scale)
+    lo = np.floor(outer.min(axis=0)).astype(int) - reach
+    hi = np.ceil(outer.max(axis=0)).astype(int) + reach + 1
+    if shape is not None:                  # no pixel beyond `reach` can affect the render
+        h, w = shape
+        lo = np.maximum(lo, -reach)
+        hi = np.minimum(hi, np.array([w, h]) + reach)
+        if np.any(hi <= lo):
+            return None
+    lo = (lo // factor) * factor           # the coarse grid at multiples of the factor
+    hi = lo + -(-(hi - lo) // factor) * factor
+    size = hi - lo
+    canvas = np.zeros((size[1], size[0]), dtype=np.uint8)
+
+    def fixed(ring):
+        return np.rint((_render_coords(ring, scale) - lo) * (1 << _POLY_SHIFT)).astype(np.int32)
+
+    cv2.fillPoly(canvas, [fixed(polygon)], 255, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
+    for hole in holes:
+        cv2.fillPoly(canvas, [fixed(hole)], 0, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
+    m = canvas.astype(np.float32) * np.float32(1 / 255)
+    if factor > 1:
+        m = cv2.resize(m, (size[0] // factor, size[1] // factor), interpolation=cv2.INTER_AREA)
+    radius = int(math.ceil(TRUNCATE * sigma / factor))
+    m = cv2.GaussianBlur(m, (2 * radius + 1, 2 * radius + 1), sigma / factor,
+                         borderType=cv2.BORDER_CONSTANT)
+    if factor > 1:
+        m = cv2.resize(m, (size[0], size[1]), interpolation=cv2.INTER_LINEAR)
+    peak = float(m.max())
+    if peak <= 0:
+        return None
+    m *= np.float32(1.0 / peak)
+    x0, y0 = int(lo[0]), int(lo[1])
+    if shape is not None:
+        cx0, cy0 = max(0, -x0), max(0, -y0)
+        cx1, cy1 = min(size[0], w - x0), min(size[1], h - y0)
+        if cx1 <= cx0 or cy1 <= cy0:
+            return None
+        m = m[cy0:cy1, cx0:cx1]
+        x0, y0 = x0 + cx0, y0 + cy0
+        if not m.any():
+            return None
+    return y0, x0, np.ascontiguousarray(m)
+
+
+def laplacian5(g: np.ndarray) -> np.ndarray:
+    """The renderer's 5-point Laplacian with its Neumann image border
+    (an outside neighbour is dropped): replicate padding, per channel."""
+    return cv2.Laplacian(g, cv2.CV_32F, ksize=1, borderType=cv2.BORDER_REPLICATE)
+
+
+def soft_kappa(polygon, holes, feather) -> float:
+    """``κ = Σ max(−Δ₅ m̂, 0)`` of a soft light at scale 1, so that its paper
+    integral Laplacian is ``P = amplitude · κ`` (the sum over the pixels
+    where the paper's Laplacian ``−Δ₅ g`` is positive, as P is over Ω′ for a mesa)."""
+    prof = soft_profile(polygon, holes, feather)
+    if prof is None:
+        return 1.0
+    lap = laplacian5(prof[2])
+    kappa = float(np.maximum(-lap, 0.0).sum(dtype=np.float64))
+    return kappa if kappa > 0 else 1.0

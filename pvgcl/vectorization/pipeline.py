@@ -295,9 +295,8 @@ class Vectorizer:
         inter.dirichlet, inter.values = self._stage("rasterize", rasterize)
 
         def regions():
-            specs = extract_regions(inter.highlight, inter.shadow, img,
-                                    support=np.asarray(skin) > SKIN_THRESHOLD, labels=labels,
-                                    ctx=ctx)
+            specs = extract_regions(img, support=np.asarray(skin) > SKIN_THRESHOLD,
+                                    labels=labels, ctx=ctx)
             add_regions(pvg, specs)
             return specs
 

@@ -78,7 +78,7 @@ def test_all_levels_render_the_photo_and_edits_show():
     mask, values = rasterize_base(pvg)
     top_fields(image, image_rh, mask, values).add_to(pvg)
     square = np.array([(20, 20), (44, 20), (44, 44), (20, 44)], float)
-    add_regions(pvg, [RegionSpec("highlight", square, laplacian=np.full(3, 2.0), delta=2.0)])
+    add_regions(pvg, [RegionSpec("highlight", square, amplitude=np.full(3, 0.05), feather=4.0)])
     base_top = _solve(pvg, "base+top")
     assert np.abs(_solve(pvg, "all") - base_top).max() <= EXACT
     pvg.regions[0].scale_laplacian(3.0)

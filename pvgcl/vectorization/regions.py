@@ -55,39 +55,44 @@ WORK_SIDE = 256
 MEDIAN_RADIUS = 2
 #: Width σ of the light-free smoothing, as a fraction of √(support area).
 BASE_SCALE = 0.3
-#: Robust re-estimations of the light-free skin.
-BASE_ITERATIONS = 4
-#: Pixels farther than this many robust deviations are light (left out of
-#: the light-free skin; and the blob threshold).
-ROBUST_K = 2.5
+#: σ in coarse pixels of the light-free smoothing (it runs on a coarser grid).
+COARSE_BASE_SIGMA = 4.0
+#: Robust re-estimations of the light-free skin, each leaving out the
+#: brightest and the darkest TRIM of the skin (the lights).
+BASE_ITERATIONS = 3
+TRIM = 0.15
 #: Blob thresholds at least: highlights in colour units, shadows in
 #: relative darkening.
 MIN_CONTRAST = 0.02
 MIN_SHADE = 0.04
 #: Components smaller than this fraction of the support are dropped.
 MIN_AREA_FRACTION = 0.003
-#: Opening and closing radii on the working grid.
-OPEN_RADIUS = 1
-MERGE_RADIUS = 2
+#: Gaussian σ (working-grid pixels) of the layer where the blobs are looked
+#: for: wide enough that a broad light outranks a glint of the same peak.
+LAYER_SMOOTHING = 3.0
 #: Candidate polygons: level sets at these shares of a blob's peak.
-LEVELS = (0.3, 0.5, 0.7)
+LEVELS = (0.3, 0.5, 0.7, 0.85)
 #: Candidate falloffs σ, in units of the level set's equivalent radius.
 FEATHERS = (0.3, 0.5, 0.75, 1.1)
 #: The data of a blob's fit reach this many equivalent radii beyond it.
 FIT_REACH = 1.5
 #: A highlight's channels stay within this share of their mean (near-white light).
 MAX_CHROMA = 0.25
+#: A shadow darkens the skin by at most this share.
+MAX_SHADE = 0.9
 #: approxPolyDP tolerance on the working grid, in pixels.
 SIMPLIFY_TOLERANCE = 0.6
 #: The support is eroded by this many working-grid pixels: parsing borders
 #: bleed hair, lashes and background into the skin.
 SUPPORT_EROSION = 1
-#: Skin material test (:func:`same_material`): largest per-channel misfit
-#: (colour units) and the range of shading of the light-free skin.
-MATERIAL_TOLERANCE = 0.05
-SHADING_RANGE = (0.45, 1.6)
+#: Skin material test (:func:`same_material`): largest chroma misfit (a
+#: share of the skin's chroma) and the range of shading of the light-free skin.
+CHROMA_TOLERANCE = 0.4
+SHADING_RANGE = (0.5, 1.6)
 #: Blobs fitted per kind at most (the strongest by mass).
-MAX_CANDIDATES = 16
+MAX_CANDIDATES = 12
+#: Parts of the support at least this share of its largest part make the face (:func:`_filled`).
+MAIN_PART = 0.2
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
 _LUMA = np.array([0.299, 0.587, 0.114], np.float32)
@@ -136,9 +141,21 @@ def work_shape(shape) -> tuple:
     return max(1, round(height * factor)), max(1, round(width * factor))
 
 
-def _robust_sigma(values: np.ndarray) -> float:
-    """1.4826 · median absolute deviation from the median."""
-    return 1.4826 * float(np.median(np.abs(values - np.median(values))))
+def _normalized_blur(image, weight, sigma):
+    """``G_σ * (w·I) / G_σ * w``: a Gaussian mean of ``image`` over the pixels
+    ``weight`` keeps.  A wide σ is applied on a grid coarser by a factor that
+    keeps it at :data:`COARSE_BASE_SIGMA` coarse pixels (the result is
+    smooth at that scale anyway)."""
+    h, w = weight.shape
+    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
+    stack = np.concatenate([image * weight[..., None], weight[..., None]], axis=2)
+    if factor > 1:
+        small = (max(1, w // factor), max(1, h // factor))
+        stack = cv2.resize(stack, small, interpolation=cv2.INTER_AREA)
+    stack = cv2.GaussianBlur(stack, (0, 0), sigma * stack.shape[1] / w)
+    if factor > 1:
+        stack = cv2.resize(stack, (w, h), interpolation=cv2.INTER_LINEAR)
+    return stack[..., :3] / np.maximum(stack[..., 3:], 1e-6)
 
 
 def light_free(image_w: np.ndarray, support: np.ndarray) -> np.ndarray:
@@ -159,56 +176,39 @@ def light_free(image_w: np.ndarray, support: np.ndarray) -> np.ndarray:
     weight = support.astype(np.float32)
     base = image_w
     for _ in range(BASE_ITERATIONS):
-        num = cv2.GaussianBlur(image_w * weight[..., None], (0, 0), sigma)
-        den = cv2.GaussianBlur(weight, (0, 0), sigma)
-        base = num / np.maximum(den, 1e-6)[..., None]
+        base = _normalized_blur(image_w, weight, sigma)
         resid = luma - base @ _LUMA
-        spread = max(_robust_sigma(resid[support]), 1e-3)
-        weight = (support & (np.abs(resid) <= ROBUST_K * spread)).astype(np.float32)
-        if weight.sum() < 0.2 * support.sum():
-            break
+        lo, hi = np.quantile(resid[support], [TRIM, 1.0 - TRIM])
+        # the lights are the extremes: at most TRIM of the skin each way, and
+        # nothing within MIN_CONTRAST of the estimate
+        keep = (resid >= min(lo, -MIN_CONTRAST)) & (resid <= max(hi, MIN_CONTRAST))
+        weight = (support & keep).astype(np.float32)
     return base.astype(np.float32)
 
 
 def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> np.ndarray:
     """Support pixels whose colour is the light-free skin under some light.
 
-    Each pixel is fitted as ``I ≈ s·B + h·(1, 1, 1)`` (shading ``s`` of the
-    albedo plus white light ``h ≥ 0``); it is skin when the fit leaves at most
-    :data:`MATERIAL_TOLERANCE` per channel and ``s`` lies in
-    :data:`SHADING_RANGE`.  Eyes, brows, lashes and lips on a coarse skin mask
-    fail it (another colour, or darker than any shading of the skin).
+    White light adds the same to every channel, so it leaves a colour's
+    chroma ``I − mean(I)`` as it is; shading scales it.  A pixel is skin
+    when its chroma is the light-free skin's, scaled by a factor in
+    :data:`SHADING_RANGE`, within :data:`CHROMA_TOLERANCE` of the skin's
+    chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
+    Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
+    on a coarse skin mask fail it.
 
     Returns
     -------
     (h, w) bool
     """
-    i = image_w.astype(np.float64)
-    b = base.astype(np.float64)
-    bb = (b * b).sum(axis=2)
-    b1 = b.sum(axis=2)
-    ib = (i * b).sum(axis=2)
-    i1 = i.sum(axis=2)
-    det = 3.0 * bb - b1 * b1
-    safe = np.where(np.abs(det) > 1e-9, det, 1e-9)
-    s = (3.0 * ib - b1 * i1) / safe
-    h = (bb * i1 - b1 * ib) / safe
-    dark = h < 0                     # no negative white light: shading alone
-    s = np.where(dark, ib / np.maximum(bb, 1e-9), s)
-    h = np.where(dark, 0.0, h)
-    resid = np.abs(i - s[..., None] * b - h[..., None]).max(axis=2)
-    return support & (resid <= MATERIAL_TOLERANCE) & (s >= SHADING_RANGE[0]) \
-        & (s <= SHADING_RANGE[1])
-
-
-def _components(layer, support, thresh, min_area):
-    """Labelled cleaned components of ``layer ≥ thresh`` on the support."""
-    binary = ((layer >= thresh) & support).astype(np.uint8)
-    binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, _disk(OPEN_RADIUS))
-    binary = cv2.morphologyEx(binary, cv2.MORPH_CLOSE, _disk(MERGE_RADIUS)) & support
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(binary.astype(np.uint8), connectivity=8)
-    keep = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= min_area]
-    return lab, keep
+    ci = image_w - image_w.mean(axis=2, keepdims=True)
+    cb = base - base.mean(axis=2, keepdims=True)
+    norm = np.maximum((cb * cb).sum(axis=2), 1e-6)
+    ratio = (ci * cb).sum(axis=2) / norm
+    misfit = np.sqrt(((ci - ratio[..., None] * cb) ** 2).sum(axis=2) / norm)
+    luma = (image_w @ _LUMA) / np.maximum(base @ _LUMA, 1e-3)
+    lo, hi = SHADING_RANGE
+    return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) & (luma >= lo)
 
 
 def _level_polygon(layer, blob, level):
@@ -224,95 +224,149 @@ def _level_polygon(layer, blob, level):
     return approx.astype(np.float64)
 
 
-def _fit_blob(kind, layer, blob, data, base, weight, wshape):
+def _fit_blob(kind, layer, blob, data, base, support, wshape):
     """The best soft light for one blob (step 4): ``(polygon, σ, amplitude,
     profile)`` in working-grid units, or None.
 
-    ``data`` is the (h, w, 3) change the light must explain (``I − B``),
-    ``weight`` (h, w) where the fit looks."""
+    ``data`` is the (h, w, 3) change the light must explain (``I − B``).
+    Each level set is fitted on its own neighbourhood (:data:`FIT_REACH`
+    radii around it, on the support) with each falloff; the level set whose
+    light explains the largest share of what an affine background leaves
+    there wins: a compact light on a broad bright area is fitted as itself,
+    the area around it left to later lights."""
     peak = float(layer[blob].max())
-    best = None
+    best, best_score = None, -np.inf
     for share in LEVELS:
         polygon = _level_polygon(layer, blob, share * peak)
         if polygon is None:
             continue
-        radius = max(1.0, float(np.sqrt(max(cv2.contourArea(polygon.astype(np.float32)), 1.0)
-                                        / np.pi)))
+        area = max(cv2.contourArea(polygon.astype(np.float32)), 1.0)
+        radius = max(1.0, float(np.sqrt(area / np.pi)))
+        weight = _fit_area(polygon, FIT_REACH * radius + 2, support)
+        chosen = None
         for factor in FEATHERS:
             sigma = max(0.8, factor * radius)
             prof = soft_profile(polygon, (), sigma, 1.0, wshape)
-            if prof is None:
-                continue
-            fit = _amplitude_fit(kind, prof, data, base, weight)
-            if fit is not None and (best is None or fit[1] < best[1]):
-                best = (polygon, fit[1], sigma, fit[0], prof)
-    if best is None:
-        return None
-    polygon, _, sigma, amplitude, prof = best
-    return polygon, sigma, amplitude, prof
+            fit = None if prof is None else _amplitude_fit(kind, prof, data, base, weight)
+            if fit is not None and (chosen is None or fit[1] < chosen[1]):
+                chosen = (fit[0], fit[1], fit[2], sigma, prof)
+        if chosen is None:
+            continue
+        amp, left, before, sigma, prof = chosen
+        score = (before - left) / max(before, 1e-12)
+        if score > best_score:
+            best, best_score = (polygon, sigma, amp, prof), score
+    return best
+
+
+def _fit_area(polygon, reach, support):
+    """The support within ``reach`` pixels of the polygon's bounding box, as float32 weights."""
+    h, w = support.shape
+    lo = np.floor(polygon.min(axis=0) - reach).astype(int)
+    hi = np.ceil(polygon.max(axis=0) + reach).astype(int) + 1
+    weight = np.zeros((h, w), np.float32)
+    weight[max(0, lo[1]):min(h, hi[1]), max(0, lo[0]):min(w, hi[0])] = 1.0
+    return weight * support
 
 
 def _amplitude_fit(kind, prof, data, base, weight):
-    """Least-squares amplitude of one candidate profile and its residual
-    ``(amplitude (3,), sse)``; None when the light has the wrong sign."""
+    """Least-squares amplitude of one candidate profile: ``(amplitude (3,),
+    residual energy, residual energy of the affine background alone)``;
+    None when the light has the wrong sign.
+
+    The data are fitted as ``amplitude·m̂ + c₀ + c₁x + c₂y`` per channel on
+    the fit area: the affine part takes the smooth light the light-free skin
+    left around the blob (a bright forehead beneath a highlight), so the
+    amplitude is the blob's own."""
     y0, x0, m = prof
-    win = (slice(y0, y0 + m.shape[0]), slice(x0, x0 + m.shape[1]))
-    w = weight[win]
-    d = data[win].astype(np.float64)
-    mm = m.astype(np.float64)
-    wm = w * mm
-    norm = float((wm * mm).sum())
-    if norm <= 1e-9:
+    box = _bounds(weight)
+    if box is None:
         return None
+    (r0, r1), (c0, c1) = box
+    rows, cols = np.mgrid[r0:r1, c0:c1]
+    w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
+    mm = np.zeros((r1 - r0, c1 - c0), np.float32)
+    # the profile on the fit area (both are windows of the working grid)
+    ya, yb = max(y0, r0), min(y0 + m.shape[0], r1)
+    xa, xb = max(x0, c0), min(x0 + m.shape[1], c1)
+    if yb <= ya or xb <= xa:
+        return None
+    mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
+    scale = max(r1 - r0, c1 - c0)
+    design = np.stack([mm.ravel(), np.ones(w.size), (cols.ravel() - c0) / scale,
+                       (rows.ravel() - r0) / scale], axis=1).astype(np.float64)
+    d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
+    wx = design * w[:, None]
+    normal = design.T @ wx
+    if abs(np.linalg.det(normal)) < 1e-12 or normal[0, 0] < 1e-9:
+        return None
+    rhs = wx.T @ d
+    coef = np.linalg.solve(normal, rhs)
+    energy = float(w @ (d * d).sum(axis=1))
+    plane = np.linalg.solve(normal[1:, 1:], rhs[1:])
+    before = energy - float(np.einsum("ij,ij->", plane, rhs[1:]))
+    left = energy - float(np.einsum("ij,ij->", coef, rhs))
+    amp = coef[0].copy()
     if kind == "highlight":
-        amp = np.einsum("ij,ijc->c", wm, d) / norm
         mean = float(amp.mean())
         if mean <= 0:
             return None
         amp = mean + np.clip(amp - mean, -MAX_CHROMA * mean, MAX_CHROMA * mean)
     else:
-        b = base[win].astype(np.float64)
-        bm = b * mm[..., None]
-        s = -float(np.einsum("ij,ijc->", w, bm * d)) / max(float(np.einsum("ij,ijc->", w, bm * bm)),
-                                                           1e-12)
-        if s <= 0:
+        wm = w * design[:, 0]
+        colour = (wm @ base[r0:r1, c0:c1].reshape(-1, 3)) / max(float(wm.sum()), 1e-12)
+        shade = -float(amp @ colour) / max(float(colour @ colour), 1e-12)
+        if shade <= 0:
             return None
-        s = min(s, 0.95)
-        colour = np.einsum("ij,ijc->c", wm, b) / float(wm.sum())
-        amp = -s * colour
-    model = mm[..., None] * amp
-    # the residual over the fit area up to a constant of the blob (the data's
-    # own energy there): where the profile is zero the model changes nothing
-    sse = float((w[..., None] * ((d - model) ** 2 - d ** 2)).sum())
-    return amp, sse
+        amp = -min(shade, MAX_SHADE) * colour
+    return amp, left, before
 
 
-def _candidates(kind, layer, data, base, support, labels_w, scale_xy, min_area):
-    """The fitted lights of one kind on the working grid, as RegionSpecs."""
-    values = layer[support]
+def _bounds(weight):
+    """Rows and columns ``((r0, r1), (c0, c1))`` of the non-zero part of ``weight``."""
+    rows = np.flatnonzero(weight.any(axis=1))
+    cols = np.flatnonzero(weight.any(axis=0))
+    if rows.size == 0:
+        return None
+    return (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)
+
+
+def _layer(kind, data, luma_base):
+    """The light layer of ``data`` (``I − B`` or what is left of it): the
+    added luma for highlights, the relative darkening for shadows."""
+    luma = data @ _LUMA
+    return (luma if kind == "highlight" else -luma / luma_base).astype(np.float32)
+
+
+def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
+    """The fitted lights of one kind on the working grid, as RegionSpecs.
+
+    Greedy: the strongest blob left in the layer is fitted, its light taken
+    out of the data, and so on, until no blob is above the floor."""
+    data = data.astype(np.float32, copy=True)
+    luma_base = np.maximum(base @ _LUMA, 1e-3)
     floor = MIN_CONTRAST if kind == "highlight" else MIN_SHADE
-    thresh = max(floor, float(np.median(values)) + ROBUST_K * _robust_sigma(values))
-    lab, keep = _components(layer, support, thresh, min_area)
-    if not keep:
-        return []
-    masses = [float(np.clip(layer[lab == i], 0, None).sum()) for i in keep]
-    order = [keep[j] for j in np.argsort(masses)[::-1][:MAX_CANDIDATES]]
     sx, sy = scale_xy
     specs = []
-    others = lab > 0
-    for i in order:
-        blob = lab == i
-        ys, xs = np.nonzero(blob)
-        reach = int(np.ceil(FIT_REACH * np.sqrt(blob.sum() / np.pi))) + 2
-        area = np.zeros_like(blob)
-        area[max(0, ys.min() - reach):ys.max() + reach + 1,
-             max(0, xs.min() - reach):xs.max() + reach + 1] = True
-        # the fit sees this blob and the light-free skin around it, not other lights
-        weight = (area & support & (blob | ~others)).astype(np.float64)
-        fit = _fit_blob(kind, layer, blob, data, base, weight, layer.shape)
+    for _ in range(MAX_CANDIDATES):
+        layer = cv2.GaussianBlur(_layer(kind, data, luma_base), (0, 0), LAYER_SMOOTHING)
+        layer = np.where(support, layer, -1.0)
+        peak_at = np.unravel_index(int(np.argmax(layer)), layer.shape)
+        peak = float(layer[peak_at])
+        if peak < floor:
+            break
+        _, lab = cv2.connectedComponents((layer >= max(floor, LEVELS[0] * peak)).astype(np.uint8),
+                                         connectivity=8)
+        blob = lab == lab[peak_at]
+        if blob.sum() < min_area:
+            support = support & ~blob          # a speck: not a light, never again
+            continue
+        fit = _fit_blob(kind, layer, blob, data, base, support, layer.shape)
         if fit is None:
+            support = support & ~blob
             continue
         polygon, sigma, amplitude, (y0, x0, m) = fit
+        data[y0:y0 + m.shape[0], x0:x0 + m.shape[1]] -= m[..., None] * amplitude.astype(np.float32)
         specs.append(RegionSpec(
             kind=kind, polygon=_to_image(polygon, sx, sy), holes=[], amplitude=amplitude,
             feather=float(sigma * np.sqrt(sx * sy)),
@@ -379,6 +433,22 @@ def _check_inputs(image, support, labels, max_regions):
     return img, support, max_regions
 
 
+def _filled(mask: np.ndarray) -> np.ndarray:
+    """The convex hull of the main parts of ``mask`` (uint8): a parser's skin
+    has holes and bays where light, glasses or wrinkles confused it, and a
+    face is nearly convex; :func:`same_material` then takes out what is not
+    skin (eyes, brows, lips, hair, background)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask.astype(np.uint8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    main = 1 + np.flatnonzero(areas >= MAIN_PART * areas.max())
+    points = cv2.findNonZero(np.isin(lab, main).astype(np.uint8))
+    hull = np.zeros(mask.shape, np.uint8)
+    cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
+    return hull
+
+
 def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, ctx=None) -> list:
     """The photo's highlights and shadows as soft lights (see the module docstring).
 
@@ -414,7 +484,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     else:
         sup = cv2.resize(support.astype(np.float32), (wshape[1], wshape[0]),
                          interpolation=cv2.INTER_AREA) > 0.5
-        support_w = cv2.erode(sup.astype(np.uint8), _disk(SUPPORT_EROSION)) > 0
+        support_w = cv2.erode(_filled(sup), _disk(SUPPORT_EROSION)) > 0
     labels_w = None
     if labels is not None:
         labels_w = cv2.resize(np.asarray(labels).astype(np.uint8), (wshape[1], wshape[0]),
@@ -426,15 +496,12 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     if skin.sum() >= 16:
         support_w = skin
         base = light_free(image_w, support_w)
-    change = image_w - base
-    luma_b = np.maximum(base @ _LUMA, 1e-3)
-    layers = np.stack([change @ _LUMA, -(change @ _LUMA) / luma_b], axis=2).astype(np.float32)
-    layers = median_filter(layers, MEDIAN_RADIUS, ctx=ctx)
+    # skin texture is not light
+    change = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx) - base
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
     specs = []
-    for index, kind in enumerate(("highlight", "shadow")):
-        specs += _candidates(kind, layers[:, :, index], change, base, support_w, labels_w,
-                             (sx, sy), min_area)
+    for kind in ("highlight", "shadow"):
+        specs += _candidates(kind, change, base, support_w, labels_w, (sx, sy), min_area)
     return _select(specs, max_regions)
 
 

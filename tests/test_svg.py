@@ -13,8 +13,9 @@ def test_svg_shows_both_side_colours_and_regions(tmp_path):
     pvg = HierarchicalPVG(80, 60)
     pvg.add_curve([(5, 30), (40, 10), (75, 30)], left=(1, 0, 0), right=(0, 0, 1), label="lip")
     pvg.add_region([(10, 40), (30, 40), (30, 55)], laplacian=(5, 5, 5), kind="highlight",
-                   holes=[[(15, 45), (20, 45), (20, 50)]])
-    pvg.add_region([(50, 40), (70, 40), (70, 55)], laplacian=-5, kind="shadow", opacity=0.5)
+                   holes=[[(15, 45), (20, 45), (20, 50)]], profile="mesa")
+    pvg.add_region([(50, 40), (70, 40), (70, 55)], amplitude=(-0.1, -0.08, -0.06), feather=3.5,
+                   kind="shadow", opacity=0.5)
     path = tmp_path / "a.svg"
     export_svg(pvg, path)
     root = ET.parse(path).getroot()
@@ -27,6 +28,11 @@ def test_svg_shows_both_side_colours_and_regions(tmp_path):
     assert [p.get("class") for p in paths] == ["region highlight", "region shadow"]
     assert paths[0].get("d").count("M") == 2 and paths[0].get("fill-rule") == "evenodd"
     assert paths[1].get("data-opacity") == "0.5" and paths[1].get("data-blend") == "burn"
+    assert paths[0].get("data-profile") == "mesa" and paths[0].get("data-laplacian") == "5,5,5"
+    # a soft light: the polygon blurred by its feather, its amplitude recorded
+    assert paths[1].get("data-amplitude") == "-0.1,-0.08,-0.06"
+    blur = root.find(".//s:filter/s:feGaussianBlur", NS)
+    assert blur.get("stdDeviation") == "3.5" and paths[1].get("filter") == "url(#light1)"
 
 
 def test_colour_gradients_split_into_runs():

@@ -7,9 +7,14 @@ pixel data and are not drawn (pass ``background=`` a render to underlay it).
   right by half a stroke, in its side colours (one ``<polyline>`` per run of
   nearly constant colour), inside ``<g class="curve" data-label=…>``.
 - Each region is a ``<path>`` with ``fill-rule="evenodd"`` (outer ring and
-  holes), white fill for highlights and black for shadows, fill opacity
-  proportional to its opacity, a dashed outline, and its parameters in
-  ``data-*`` attributes (``data-laplacian``, ``data-blend``, ``data-opacity``).
+  holes) and its parameters in ``data-*`` attributes (``data-profile``,
+  ``data-blend``, ``data-opacity``, ``data-label``).  A soft light is the
+  path blurred by an ``feGaussianBlur`` of ``stdDeviation`` its feather, in
+  its colour at opacity its peak amplitude, screened (highlights) or
+  multiplied (shadows) onto what lies beneath (``data-amplitude``,
+  ``data-feather``).  A mesa is a white (highlight) or black (shadow) fill
+  with fill opacity proportional to its opacity and a dashed outline
+  (``data-laplacian``, ``data-delta``).
 - Coordinates are the PVG's pixel coordinates: the ``viewBox`` is
   ``-0.5 -0.5 width height`` so pixel centres sit at integers.
 """
@@ -70,15 +75,33 @@ def _curve_svg(curve) -> str:
             f'data-in-mask="{str(curve.in_mask).lower()}">' + "".join(parts) + "</g>")
 
 
-def _region_svg(region) -> str:
+def _region_svg(region, index: int) -> str:
     rings = [region.polygon, *region.holes]
     d = " ".join("M " + " L ".join(f"{x:.2f} {y:.2f}" for x, y in ring) + " Z" for ring in rings)
-    fill, stroke = REGION_STYLE[region.kind]
-    p = ",".join(f"{v:.6g}" for v in region.laplacian)
-    return (f'<path class="region {region.kind}" d="{d}" fill="{fill}" '
-            f'fill-opacity="{0.35 * region.opacity:.3f}" stroke="{stroke}" stroke-dasharray="3 2" '
-            f'fill-rule="evenodd" data-laplacian="{p}" data-blend="{region.blend}" '
-            f'data-opacity="{region.opacity:g}" data-label={quoteattr(region.label or "")}/>')
+    common = (f'class="region {region.kind}" d="{d}" fill-rule="evenodd" '
+              f'data-profile="{region.profile}" data-blend="{region.blend}" '
+              f'data-opacity="{region.opacity:g}" data-label={quoteattr(region.label or "")}')
+    if region.profile == "mesa":
+        fill, stroke = REGION_STYLE[region.kind]
+        p = ",".join(f"{v:.6g}" for v in region.laplacian)
+        return (f'<path {common} fill="{fill}" fill-opacity="{0.35 * region.opacity:.3f}" '
+                f'stroke="{stroke}" stroke-dasharray="3 2" data-laplacian="{p}" '
+                f'data-delta="{region.delta:.6g}"/>')
+    # A soft light is its polygon blurred by σ = feather: an SVG Gaussian blur.
+    # Highlights add light (screen is the nearest SVG blend), shadows darken
+    # in proportion to what lies beneath (multiply by black at opacity s).
+    amp = region.amplitude
+    a = ",".join(f"{v:.6g}" for v in amp)
+    peak = float(np.abs(amp).max())
+    if region.kind == "highlight":
+        fill, blend = _hex(np.clip(amp, 0, None) / max(peak, 1e-9)), "screen"
+    else:
+        fill, blend = "#000000", "multiply"
+    return (f'<filter id="light{index}" x="-100%" y="-100%" width="300%" height="300%">'
+            f'<feGaussianBlur stdDeviation="{region.feather:.4g}"/></filter>'
+            f'<path {common} fill="{fill}" fill-opacity="{min(1.0, peak) * region.opacity:.4f}" '
+            f'filter="url(#light{index})" style="mix-blend-mode:{blend}" '
+            f'data-amplitude="{a}" data-feather="{region.feather:.6g}"/>')
 
 
 def to_svg(pvg: HierarchicalPVG, background=None) -> str:
@@ -111,7 +134,7 @@ def to_svg(pvg: HierarchicalPVG, background=None) -> str:
     out.extend(_curve_svg(c) for c in pvg.curves)
     out.append("</g>")
     out.append('<g class="middle" stroke-width="0.8">')
-    out.extend(_region_svg(r) for r in pvg.regions)
+    out.extend(_region_svg(r, i) for i, r in enumerate(pvg.regions))
     out.append("</g></svg>\n")
     return "\n".join(out)
 

@@ -4,11 +4,13 @@
 
     pvgcl demo [-o OUT_DIR]                 vectorize the built-in astronaut portrait
     pvgcl vectorize in.png -o out.pvg [...] photo -> .pvg (see --help)
+    pvgcl batch INPUT... -o OUTDIR [...]    many photos -> .pvg files (resumable, parallel)
     pvgcl render in.pvg -o out.png [--levels base+top] [--scale 2] [--device 0:0]
     pvgcl info in.pvg                       size, primitive counts, DC pixel ratio
     pvgcl svg in.pvg -o out.svg             base curves and middle regions as SVG
     pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / SSIM / KL / Hellinger
     pvgcl devices                           OpenCL platforms and devices
+    pvgcl bench [--device all|P:D ...]      compare devices: render, FLIP, vectorize, kernels
 
 Errors print one line (``pvgcl: error: …``) and exit with status 2.
 """
@@ -19,6 +21,7 @@ import os
 import sys
 import time
 
+from ._validate import MEMORY_ENV, check_not_input
 from .errors import PVGError
 
 EXIT_ERROR = 2
@@ -43,6 +46,7 @@ def cmd_render(args):
     from .io.images import write_image
     from .io.pvgfile import load
     from .renderer import Renderer
+    check_not_input(args.output, [args.input])
     pvg = load(args.input)
     start = time.perf_counter()
     renderer = Renderer(pvg, device=args.device)
@@ -93,6 +97,7 @@ def cmd_info(args):
 def cmd_svg(args):
     from .io.pvgfile import load
     from .io.svg import export_svg
+    check_not_input(args.output, [args.input])
     pvg = load(args.input)
     background = None
     if args.background:
@@ -156,6 +161,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_vectorize_parser(sub)
     from .metrics.cli import add_metric_parser
     add_metric_parser(sub)
+    from .benchmark.cli import add_bench_parser
+    add_bench_parser(sub)
+    from .dataset.cli import add_batch_parser
+    add_batch_parser(sub)
     return parser
 
 
@@ -164,14 +173,31 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         result = args.func(args)
-    except (PVGError, OSError) as exc:
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"pvgcl: error: {message}", file=sys.stderr)
-        return EXIT_ERROR
     except KeyboardInterrupt:
         print("pvgcl: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - every failure ends in one line
+        print(f"pvgcl: error: {error_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
     return int(result or 0)
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line the CLI prints for ``exc``: the message of a pvgcl error or
+    an OS error, else the kind of failure and its first line."""
+    try:
+        text = str(exc).strip()
+    except Exception:  # noqa: BLE001 - e.g. an int too long to print
+        text = ""
+    first = text.splitlines()[0] if text else ""
+    if isinstance(exc, (PVGError, OSError)):
+        return first or type(exc).__name__
+    if isinstance(exc, MemoryError):
+        return (f"out of memory{f' ({first})' if first else ''}; {MEMORY_ENV} bounds "
+                "what a job may plan to use")
+    if isinstance(exc, RecursionError):
+        return "input nested too deeply"
+    return f"unexpected {type(exc).__name__}" + (f": {first}" if first else "")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,12 +22,12 @@ read-only views for the same reason.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from ._validate import (MAX_COEFFICIENT, MAX_COORDINATE, MAX_FIELD_VALUE, MAX_REGION_LAPLACIAN, as_colors,
+                        as_number, as_points, as_triple, check_size)
 from .errors import InputError
 
 LEVELS = ("base", "middle", "top")
@@ -45,9 +45,6 @@ CURVE_LABELS = ("background", "skin", "hair", "eye", "brow", "nose", "lip", "mou
                 "ear", "neck", "cloth", "hat", "eyeglasses", "earring", "necklace")
 #: Default shrink distance δ of a region, as a fraction of its bounding-box diagonal.
 DEFAULT_DELTA_FRACTION = 0.05
-#: Size limits that keep a file or a typo from asking for absurd memory.
-MAX_SIDE = 16384
-MAX_PIXELS = 64 * 1024 * 1024
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -56,45 +53,8 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def _as_points(points, name="points", closed_ok=False) -> np.ndarray:
-    try:
-        pts = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be an N×2 array of (x, y) pixel coordinates") from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise InputError(f"{name} must be an N×2 array of (x, y) pixel coordinates, got shape {pts.shape}")
-    if not np.all(np.isfinite(pts)):
-        raise InputError(f"{name} contain NaN or infinite coordinates")
-    return pts
-
-
-def _as_colors(colors, n: int, name: str) -> np.ndarray:
-    try:
-        c = np.asarray(colors, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be one RGB colour or one RGB colour per vertex") from None
-    if c.shape == (3,):
-        c = np.broadcast_to(c, (n, 3))
-    if c.shape != (n, 3):
-        raise InputError(f"{name} must be one RGB colour or one per vertex ({n}×3), got shape {c.shape}")
-    if not np.all(np.isfinite(c)):
-        raise InputError(f"{name} contain NaN or infinite values")
-    if c.min(initial=0.0) < 0.0 or c.max(initial=0.0) > 1.0:
-        raise InputError(f"{name} must be float RGB in [0, 1], got values in "
-                         f"[{c.min():.4g}, {c.max():.4g}]")
-    return c
-
-
-def _as_rgb(value, name: str) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be three numbers (r, g, b)") from None
-    if v.shape == ():
-        v = np.repeat(v, 3)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"{name} must be three finite numbers (r, g, b), got {value!r}")
-    return v
+def _shift(dx, dy) -> np.ndarray:
+    return np.array([as_number(dx, "dx"), as_number(dy, "dy")], dtype=np.float64)
 
 
 def _choice(value, allowed, name):
@@ -146,12 +106,12 @@ class Curve(_Primitive):
 
     def __init__(self, points, left, right, label=None, in_mask=True, side_labels=None):
         super().__init__()
-        pts = _as_points(points)
+        pts = as_points(points)
         if len(pts) < 2:
             raise InputError(f"a curve needs at least 2 points, got {len(pts)}")
         self._points = _readonly(pts)
-        self._left = _readonly(_as_colors(left, len(pts), "left colours"))
-        self._right = _readonly(_as_colors(right, len(pts), "right colours"))
+        self._left = _readonly(as_colors(left, len(pts), "left colours"))
+        self._right = _readonly(as_colors(right, len(pts), "right colours"))
         self._label = None if label is None else str(label)
         self._side_labels = self._check_side_labels(side_labels)
         self._in_mask = bool(in_mask)
@@ -211,6 +171,12 @@ class Curve(_Primitive):
         self._changed()
 
     @property
+    def side_labels_as_given(self) -> tuple:
+        """``(left, right)`` as set, None where a side falls back to
+        :attr:`label` (what a file stores)."""
+        return tuple(self._side_labels)
+
+    @property
     def in_mask(self) -> bool:
         return self._in_mask
 
@@ -224,14 +190,14 @@ class Curve(_Primitive):
         """Replace the left and/or right colours (one RGB or one per vertex)."""
         n = len(self._points)
         if left is not None:
-            self._left = _readonly(_as_colors(left, n, "left colours"))
+            self._left = _readonly(as_colors(left, n, "left colours"))
         if right is not None:
-            self._right = _readonly(_as_colors(right, n, "right colours"))
+            self._right = _readonly(as_colors(right, n, "right colours"))
         self._changed()
 
     def set_points(self, points):
         """Move the vertices; the vertex count must stay the same (colours are per vertex)."""
-        pts = _as_points(points)
+        pts = as_points(points)
         if pts.shape != self._points.shape:
             raise InputError(f"set_points needs {len(self._points)} points like the curve has, "
                              f"got {len(pts)}; use HierarchicalPVG.add_curve for a new curve")
@@ -240,7 +206,7 @@ class Curve(_Primitive):
 
     def translate(self, dx: float, dy: float):
         """Move the whole curve by ``(dx, dy)`` pixels."""
-        self.set_points(self._points + np.array([dx, dy], dtype=np.float64))
+        self.set_points(self._points + _shift(dx, dy))
 
     def __repr__(self):
         return (f"Curve({len(self._points)} points, length {self.length:.1f} px, "
@@ -327,45 +293,33 @@ class Region(_Primitive):
         if self._profile == "mesa":
             if amplitude is not None or laplacian is None:
                 raise InputError("a mesa region takes laplacian= (its integral P), not amplitude=")
-            self._laplacian = _readonly(_as_rgb(laplacian, "laplacian"))
+            self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
         elif laplacian is not None and amplitude is not None:
             raise InputError("give a soft light's strength as amplitude= or as laplacian=, not both")
         elif laplacian is not None:
-            self._amplitude = _readonly(_as_rgb(laplacian, "laplacian") / self.kappa)
+            self._amplitude = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN) / self.kappa)
         else:
             if amplitude is None:
                 amplitude = DEFAULT_AMPLITUDE * (1.0 if self._kind == "highlight" else -1.0)
-            self._amplitude = _readonly(_as_rgb(amplitude, "amplitude"))
+            self._amplitude = _readonly(as_triple(amplitude, "amplitude", MAX_REGION_LAPLACIAN))
         self._origin = None if origin is None else self._check_origin(origin)
 
     @staticmethod
     def _check_polygon(polygon, name):
-        pts = _as_points(polygon, name)
+        pts = as_points(polygon, name)
         if len(pts) < 3:
             raise InputError(f"a region {name} needs at least 3 points, got {len(pts)}")
         return _readonly(pts)
 
     @staticmethod
     def _check_opacity(value):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"opacity must be a number in [0, 1], got {value!r}") from None
-        if not 0.0 <= value <= 1.0:
-            raise InputError(f"opacity must be in [0, 1], got {value}")
-        return value
+        return as_number(value, "opacity", 0.0, 1.0)
 
     @staticmethod
     def _check_delta(value, name="delta"):
         if value is None:
             return None
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"{name} must be a positive number of pixels, got {value!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"{name} must be a positive number of pixels, got {value}")
-        return value
+        return as_number(value, f"{name} (pixels)", 0.0, MAX_COORDINATE, low_open=True)
 
     def _check_origin(self, origin):
         try:
@@ -378,10 +332,10 @@ class Region(_Primitive):
                 "opacity": self._check_opacity(origin.get("opacity", 1.0)),
             }
             if profile == "mesa":
-                state["laplacian"] = _readonly(_as_rgb(origin["laplacian"], "origin laplacian"))
+                state["laplacian"] = _readonly(as_triple(origin["laplacian"], "origin laplacian", MAX_REGION_LAPLACIAN))
                 state["delta"] = self._check_delta(origin.get("delta"))
             else:
-                state["amplitude"] = _readonly(_as_rgb(origin["amplitude"], "origin amplitude"))
+                state["amplitude"] = _readonly(as_triple(origin["amplitude"], "origin amplitude", MAX_REGION_LAPLACIAN))
                 state["feather"] = self._check_delta(origin.get("feather"), "origin feather")
             return state
         except (KeyError, TypeError, AttributeError):
@@ -445,6 +399,11 @@ class Region(_Primitive):
             return ("mesa", o["polygon"], o["holes"], o["laplacian"], delta)
         feather = o["feather"] if o["feather"] is not None else default_feather(o["polygon"])
         return ("soft", o["polygon"], o["holes"], o["amplitude"], feather)
+    @property
+    def delta_as_given(self):
+        """δ as set, or None when the default (:func:`default_delta`) applies
+        (what a file stores)."""
+        return self._delta
 
     @property
     def blend(self):
@@ -476,7 +435,7 @@ class Region(_Primitive):
     # -- edits -------------------------------------------------------------
     def set_laplacian(self, laplacian):
         """Set the integral Laplacian P (three numbers, or one for all channels)."""
-        p = _as_rgb(laplacian, "laplacian")
+        p = as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN)
         if self._profile == "mesa":
             self._laplacian = _readonly(p)
         else:
@@ -487,16 +446,17 @@ class Region(_Primitive):
         """Set a soft light's peak change per channel (colour units)."""
         if self._profile == "mesa":
             raise InputError("a mesa region has no amplitude; use set_laplacian")
-        self._amplitude = _readonly(_as_rgb(amplitude, "amplitude"))
+        self._amplitude = _readonly(as_triple(amplitude, "amplitude", MAX_REGION_LAPLACIAN))
         self._changed()
 
     def scale_laplacian(self, factor: float):
         """Multiply the light by ``factor`` (0 removes it, 2 doubles it)."""
-        factor = float(factor)
-        if self._profile == "mesa":
-            self.set_laplacian(self._laplacian * factor)
-        else:
-            self.set_amplitude(self._amplitude * factor)
+        factor = as_number(factor, "factor")
+        with np.errstate(over="ignore"):       # an overflow is refused by the setter
+            if self._profile == "mesa":
+                self.set_laplacian(self._laplacian * factor)
+            else:
+                self.set_amplitude(self._amplitude * factor)
 
     def set_polygon(self, polygon, holes=None, delta=None, feather=None):
         """Replace the geometry (``holes=None`` keeps no holes); a soft light
@@ -516,9 +476,9 @@ class Region(_Primitive):
 
     def translate(self, dx: float, dy: float):
         """Move the region by ``(dx, dy)`` pixels."""
-        shift = np.array([dx, dy], dtype=np.float64)
-        self._polygon = _readonly(self._polygon + shift)
-        self._holes = tuple(_readonly(h + shift) for h in self._holes)
+        shift = _shift(dx, dy)
+        self._polygon = self._check_polygon(self._polygon + shift, "polygon")
+        self._holes = tuple(self._check_polygon(h + shift, "hole") for h in self._holes)
         self._changed()
 
     def contains(self, x: float, y: float) -> bool:
@@ -554,7 +514,7 @@ def shadow_amplitude(fraction, colour) -> np.ndarray:
     """A soft shadow's amplitude that darkens ``colour`` (the skin beneath,
     RGB in [0, 1]) by ``fraction`` at its centre: ``−fraction · colour``
     (shading multiplies the albedo, so each channel drops in proportion)."""
-    return -float(fraction) * _as_rgb(colour, "colour")
+    return -float(fraction) * as_triple(colour, "colour")
 
 
 class Field(_Primitive):
@@ -582,11 +542,17 @@ class Field(_Primitive):
     coefficient : float
         Global multiplier (Table 1: "multiplying the Laplacians of all fPRs by
         a global coefficient").
+    potential : (H, W, 3) float32, read-only, or None
+        Optional: an image whose 5-point Laplacian is ``laplacian`` (e.g. the
+        photo or ``I_rh`` the field was made from).  Only the ``.pvg`` writer
+        uses it (it stores what the field is the Laplacian of, checked against
+        ``laplacian``); it is dropped when the Laplacian changes.
     """
 
     level = "top"
 
-    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0):
+    def __init__(self, name, laplacian, boundary=None, enabled=True, coefficient=1.0,
+                 potential=None):
         super().__init__()
         self.name = _choice(name, FIELD_NAMES, "field name")
         self._laplacian = self._check(laplacian)
@@ -596,10 +562,14 @@ class Field(_Primitive):
                              f"its laplacian {self._laplacian.shape}")
         self._enabled = bool(enabled)
         self._coefficient = self._check_coefficient(coefficient)
+        self._potential = None if potential is None else self._check(potential, "potential")
+        if self._potential is not None and self._potential.shape != self._laplacian.shape:
+            raise InputError(f"field potential shape {self._potential.shape} differs from "
+                             f"its laplacian {self._laplacian.shape}")
 
     @staticmethod
     def _check(array, part="laplacian"):
-        what = "Laplacian values" if part == "laplacian" else "colour offsets"
+        what = {"laplacian": "Laplacian values", "boundary": "colour offsets"}.get(part, "colours")
         try:
             arr = np.asarray(array, dtype=np.float32)
         except (TypeError, ValueError):
@@ -608,20 +578,18 @@ class Field(_Primitive):
             raise InputError(f"a field {part} must be an H×W×3 array of {what}, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise InputError(f"a field {part} contains NaN or infinite values")
+        if arr.size and float(np.abs(arr).max()) > MAX_FIELD_VALUE:
+            raise InputError(f"a field {part} must lie within ±{MAX_FIELD_VALUE:g}, got "
+                             f"{float(np.abs(arr).max()):g}")
         return _readonly(arr)
 
     @staticmethod
     def _check_coefficient(value):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"coefficient must be a number, got {value!r}") from None
-        if not math.isfinite(value):
-            raise InputError(f"coefficient must be finite, got {value}")
-        return value
+        return as_number(value, "coefficient", -MAX_COEFFICIENT, MAX_COEFFICIENT)
 
     laplacian = property(lambda self: self._laplacian)
     boundary = property(lambda self: self._boundary)
+    potential = property(lambda self: self._potential)
 
     @property
     def enabled(self) -> bool:
@@ -646,17 +614,11 @@ class Field(_Primitive):
         if arr.shape != self._laplacian.shape:
             raise InputError(f"field shape {arr.shape} differs from {self._laplacian.shape}")
         self._laplacian = arr
+        self._potential = None
         self._changed()
 
     def __repr__(self):
         return f"Field({self.name!r}, enabled={self._enabled}, coefficient={self._coefficient:g})"
-
-
-@dataclass(frozen=True)
-class _Versions:
-    base: int = 0
-    middle: int = 0
-    top: int = 0
 
 
 class HierarchicalPVG:
@@ -785,14 +747,17 @@ class HierarchicalPVG:
         raise InputError(f"{primitive!r} is not part of this PVG")
 
     # -- top ---------------------------------------------------------------
-    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0) -> Field:
+    def set_field(self, name: str, laplacian, boundary=None, enabled=True, coefficient=1.0,
+                  potential=None) -> Field:
         """Set a top-level field (``"fine"`` = fPR, ``"residual"`` = rPR).
 
         ``laplacian`` is H×W×3 on this PVG's grid, in the renderer's 5-point
         convention; ``boundary`` (optional, H×W×3) the colour offsets on the
-        curve pixels (see :class:`Field`).
+        curve pixels; ``potential`` (optional, H×W×3) an image whose Laplacian
+        is ``laplacian``, which makes the saved file compact (see :class:`Field`).
         """
-        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient)
+        field = Field(name, laplacian, boundary=boundary, enabled=enabled, coefficient=coefficient,
+                      potential=potential)
         if field.laplacian.shape[:2] != self.shape:
             raise InputError(f"field {name!r} has shape {field.laplacian.shape[:2]}, "
                              f"the PVG is {self.height}×{self.width}")
@@ -859,18 +824,3 @@ def _clone(primitive):
         clone._origin = dict(primitive._origin)
     return clone
 
-
-def check_size(width, height):
-    """Validate a grid size; returns ``(width, height)`` as ints."""
-    try:
-        w, h = int(width), int(height)
-    except (TypeError, ValueError):
-        raise InputError(f"width and height must be integers, got {width!r}×{height!r}") from None
-    if w != width or h != height:
-        raise InputError(f"width and height must be integers, got {width!r}×{height!r}")
-    if w < 1 or h < 1:
-        raise InputError(f"width and height must be positive, got {w}×{h}")
-    if w > MAX_SIDE or h > MAX_SIDE or w * h > MAX_PIXELS:
-        raise InputError(f"size {w}×{h} exceeds the limit ({MAX_SIDE} px a side, "
-                         f"{MAX_PIXELS} pixels in all)")
-    return w, h

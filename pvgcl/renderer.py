@@ -33,7 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._validate import RENDER_BYTES_PER_PIXEL, check_job_memory
 from .device import get_context
+from .errors import InputError
+from .model import HierarchicalPVG
 from .rasterize import (apply_middle, changed_box_between, has_lights, parse_levels, rasterize_base, rendered_regions,
                         scaled_shape, top_boundary, top_laplacian)
 from .solver import DEFAULT_MAX_ITER, DEFAULT_TOL, MultigridSolver
@@ -94,6 +97,8 @@ class Renderer:
     """
 
     def __init__(self, pvg, device=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):
+        if not isinstance(pvg, HierarchicalPVG):
+            raise InputError(f"Renderer needs a HierarchicalPVG, got {type(pvg).__name__}")
         self.pvg = pvg
         self.ctx = get_context(device)
         self.tol, self.max_iter = tol, max_iter
@@ -130,6 +135,7 @@ class Renderer:
         pvg = self.pvg
         kinds = parse_levels(levels)
         shape = scaled_shape(pvg, scale)
+        check_job_memory(shape, RENDER_BYTES_PER_PIXEL, "rendering")
         scale = float(scale)
         times = dict.fromkeys(("base", "top", "middle", "upload", "solve"), 0.0)
         uploaded, rasterized = [], []
@@ -147,9 +153,11 @@ class Renderer:
         base_job = _BASE_WORKER.submit(_timed, rasterize_base, pvg, scale) if mask_changed else None
 
         top = self._tops.get(key)
-        if top is None or top[0] != vt:
+        # off the PVG's own grid the offsets are made for the render's curve pixels
+        top_key = vt if shape == pvg.shape else (vt, vb)
+        if top is None or top[0] != top_key:
             t = time.perf_counter()
-            top = self._tops[key] = (vt, top_laplacian(pvg, kinds, scale),
+            top = self._tops[key] = (top_key, top_laplacian(pvg, kinds, scale),
                                      top_boundary(pvg, kinds, scale))
             times["top"] = time.perf_counter() - t
             rasterized.append("top")
@@ -243,8 +251,7 @@ class Renderer:
                 and system.solved_for[0] == values_key
             # The half-resolution correction of a warm start pays after edits
             # of f (a region's or field's change is mostly smooth), not after
-            # a curve edit, whose error sits at the curve (measured: 5-6 → 3-4
-            # iterations after adding a region, 5 → 5 after a colour change).
+            # a curve edit, whose error sits at the curve (docs/performance.md).
             res = solver.solve(system.f_dev, x0=system.state if warm else None, download=False,
                                out=system.state, tol=self.tol, max_iter=self.max_iter,
                                clamp=CLAMP, warm_correction="base" not in rasterized,

@@ -38,6 +38,9 @@ import numpy as np
 TRUNCATE = 3.0
 #: σ in coarse pixels at least, when blurring on a coarser grid.
 COARSE_SIGMA = 3.0
+#: The polygon's coverage of a coarse blur pixel is averaged over this many
+#: fill pixels a side.
+FILL_SUPERSAMPLING = 4
 #: cv2.fillPoly fractional bits for sub-pixel polygon vertices.
 _POLY_SHIFT = 4
 
@@ -68,6 +71,8 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     """
     sigma = max(float(feather) * scale, 1e-3)
     factor = max(1, int(sigma // COARSE_SIGMA))
+    if factor > FILL_SUPERSAMPLING:           # a multiple of the supersampling
+        factor -= factor % FILL_SUPERSAMPLING
     reach = int(math.ceil(TRUNCATE * sigma)) + 2 * factor + 1
     outer = _render_coords(polygon, scale)
     lo = np.floor(outer.min(axis=0)).astype(int) - reach
@@ -81,37 +86,73 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     lo = (lo // factor) * factor           # the coarse grid at multiples of the factor
     hi = lo + -(-(hi - lo) // factor) * factor
     size = hi - lo
-    canvas = np.zeros((size[1], size[0]), dtype=np.uint8)
+    # the polygon is filled on a grid `fill` times coarser than the render and
+    # area averaged `sub` times more onto the blur grid (a huge light never
+    # fills a huge canvas; a small one is filled at full resolution)
+    sub = min(factor, FILL_SUPERSAMPLING)
+    fill = factor // sub
+    canvas = np.zeros((size[1] // fill, size[0] // fill), dtype=np.uint8)
 
     def fixed(ring):
-        return np.rint((_render_coords(ring, scale) - lo) * (1 << _POLY_SHIFT)).astype(np.int32)
+        at = (_render_coords(ring, scale) - lo - (fill - 1) / 2) / fill
+        return np.rint(at * (1 << _POLY_SHIFT)).astype(np.int32)
 
     cv2.fillPoly(canvas, [fixed(polygon)], 255, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
     for hole in holes:
         cv2.fillPoly(canvas, [fixed(hole)], 0, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
     m = canvas.astype(np.float32) * np.float32(1 / 255)
-    if factor > 1:
+    if sub > 1:
         m = cv2.resize(m, (size[0] // factor, size[1] // factor), interpolation=cv2.INTER_AREA)
     radius = int(math.ceil(TRUNCATE * sigma / factor))
     m = cv2.GaussianBlur(m, (2 * radius + 1, 2 * radius + 1), sigma / factor,
                          borderType=cv2.BORDER_CONSTANT)
-    if factor > 1:
-        m = cv2.resize(m, (size[0], size[1]), interpolation=cv2.INTER_LINEAR)
     peak = float(m.max())
     if peak <= 0:
         return None
     m *= np.float32(1.0 / peak)
-    x0, y0 = int(lo[0]), int(lo[1])
-    if shape is not None:
-        cx0, cy0 = max(0, -x0), max(0, -y0)
-        cx1, cy1 = min(size[0], w - x0), min(size[1], h - y0)
-        if cx1 <= cx0 or cy1 <= cy0:
-            return None
-        m = m[cy0:cy1, cx0:cx1]
-        x0, y0 = x0 + cx0, y0 + cy0
-        if not m.any():
-            return None
+    # the part of the canvas the caller sees, in canvas pixels
+    fx0, fy0 = (max(0, -lo[0]), max(0, -lo[1])) if shape is not None else (0, 0)
+    fx1, fy1 = (min(size[0], w - lo[0]), min(size[1], h - lo[1])) if shape is not None \
+        else (size[0], size[1])
+    if fx1 <= fx0 or fy1 <= fy0:
+        return None
+    if factor > 1:
+        # bilinear upsampling of the coarse pixels that part needs (one more
+        # each side, so the block's own border never shows)
+        cx0, cy0 = max(0, fx0 // factor - 1), max(0, fy0 // factor - 1)
+        cx1 = min(m.shape[1], -(-fx1 // factor) + 1)
+        cy1 = min(m.shape[0], -(-fy1 // factor) + 1)
+        block = cv2.resize(m[cy0:cy1, cx0:cx1], ((cx1 - cx0) * factor, (cy1 - cy0) * factor),
+                           interpolation=cv2.INTER_LINEAR)
+        m = block[fy0 - cy0 * factor:fy1 - cy0 * factor, fx0 - cx0 * factor:fx1 - cx0 * factor]
+    else:
+        m = m[fy0:fy1, fx0:fx1]
+    if not m.any():
+        return None
+    x0, y0 = int(lo[0] + fx0), int(lo[1] + fy0)
     return y0, x0, np.ascontiguousarray(m)
+
+
+#: Pixels at most in the canvas of a light's profile computed for a query
+#: (κ, ``regions_at``) rather than a render: larger lights are sampled coarser.
+QUERY_PIXELS = 1 << 22
+
+
+def query_profile(polygon, holes, feather):
+    """:func:`soft_profile` for questions about a light (its κ, its value at
+    a point) rather than a render: the whole light, on a grid coarse enough
+    to hold at most :data:`QUERY_PIXELS` pixels.
+
+    Returns
+    -------
+    (y0, x0, m, scale) or None
+        ``m`` covers rows ``y0:``, columns ``x0:`` of the grid at ``scale``.
+    """
+    span = np.ptp(np.asarray(polygon, dtype=np.float64), axis=0) + 2 * TRUNCATE * float(feather) + 8
+    area = float(span[0]) * float(span[1])
+    scale = min(1.0, math.sqrt(QUERY_PIXELS / max(area, 1.0)))
+    prof = soft_profile(polygon, holes, feather, scale)
+    return None if prof is None else (*prof, scale)
 
 
 def laplacian5(g: np.ndarray) -> np.ndarray:
@@ -123,8 +164,10 @@ def laplacian5(g: np.ndarray) -> np.ndarray:
 def soft_kappa(polygon, holes, feather) -> float:
     """``κ = Σ max(−Δ₅ m̂, 0)`` of a soft light at scale 1, so that its paper
     integral Laplacian is ``P = amplitude · κ`` (the sum over the pixels
-    where the paper's Laplacian ``−Δ₅ g`` is positive, as P is over Ω′ for a mesa)."""
-    prof = soft_profile(polygon, holes, feather)
+    where the paper's Laplacian ``−Δ₅ g`` is positive, as P is over Ω′ for a
+    mesa; a light too large for :data:`QUERY_PIXELS` is measured coarser,
+    which κ, a sum of second differences, hardly depends on)."""
+    prof = query_profile(polygon, holes, feather)
     if prof is None:
         return 1.0
     lap = laplacian5(prof[2])

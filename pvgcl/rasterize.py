@@ -51,7 +51,7 @@ import numpy as np
 from .errors import InputError
 from ._validate import (MAX_COORDINATE, MAX_PIXELS, MAX_SIDE, RASTERIZE_BYTES_PER_PIXEL, as_number,
                         check_job_memory)
-from .light import laplacian5, soft_profile
+from .light import laplacian5, query_profile, soft_profile
 
 #: Primitive kinds, and which level each belongs to.
 PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")
@@ -590,9 +590,11 @@ def light_share_at(region, x: float, y: float) -> float:
     for a soft light (0 outside its support), 1 or 0 (in Ω or not) for a mesa."""
     if region.profile == "mesa":
         return float(region.contains(x, y))
-    prof = soft_profile(region.polygon, region.holes, region.feather)
-    y0, x0, m = prof if prof is not None else (0, 0, np.zeros((0, 0), np.float32))
-    row, col = int(round(y)) - y0, int(round(x)) - x0
+    prof = query_profile(region.polygon, region.holes, region.feather)
+    if prof is None:
+        return 0.0
+    y0, x0, m, s = prof
+    row, col = int(round((y + 0.5) * s - 0.5)) - y0, int(round((x + 0.5) * s - 0.5)) - x0
     if 0 <= row < m.shape[0] and 0 <= col < m.shape[1]:
         return float(m[row, col])
     return 0.0

@@ -400,6 +400,11 @@ class Region(_Primitive):
         feather = o["feather"] if o["feather"] is not None else default_feather(o["polygon"])
         return ("soft", o["polygon"], o["holes"], o["amplitude"], feather)
     @property
+    def feather_as_given(self):
+        """σ as set, or None when the default (:func:`default_feather`) applies."""
+        return self._feather
+
+    @property
     def delta_as_given(self):
         """δ as set, or None when the default (:func:`default_delta`) applies
         (what a file stores)."""

@@ -16,7 +16,7 @@ CORNERS = np.array([[5, 5], [58, 5], [5, 58], [58, 58]], float)
 @pytest.fixture(scope="module")
 def pvg_and_render():
     pvg, _ = photo_pvg(64)
-    pvg.add_region([(20, 20), (40, 20), (40, 40), (20, 40)], laplacian=(5, 5, 5),
+    pvg.add_region([(20, 20), (40, 20), (40, 40), (20, 40)], laplacian=(5, 5, 5), profile="mesa",
                    kind="highlight", origin={"polygon": [(20, 20), (40, 20), (40, 40), (20, 40)],
                                              "laplacian": (5, 5, 5)})
     return pvg, pvgcl.render(pvg)

@@ -142,13 +142,19 @@ def _move_regions(pvg, out, map_points, length_scale):
         origin = None
         if r.origin is not None:
             o = r.origin
-            origin = {"polygon": next(moved), "holes": [next(moved) for _ in o["holes"]],
-                      "laplacian": o["laplacian"], "opacity": o["opacity"],
-                      "delta": None if o["delta"] is None else o["delta"] * length_scale}
+            origin = dict(o, polygon=next(moved), holes=[next(moved) for _ in o["holes"]])
+            for key in ("delta", "feather"):
+                if origin.get(key) is not None:
+                    origin[key] = origin[key] * length_scale
+        if r.profile == "soft":
+            strength = {"amplitude": r.amplitude, "feather": None if r.feather_as_given is None
+                        else r.feather_as_given * length_scale}
+        else:
+            strength = {"laplacian": r.laplacian}
         explicit = r.delta_as_given is not None
-        out.add_region(polygon, r.laplacian, kind=r.kind, blend=r.blend, opacity=r.opacity,
+        out.add_region(polygon, kind=r.kind, blend=r.blend, opacity=r.opacity,
                        holes=holes, delta=r.delta * length_scale if explicit else None,
-                       label=r.label, origin=origin)
+                       label=r.label, origin=origin, profile=r.profile, **strength)
 
 
 def _regenerate_fields(pvg, out, grid, keep_fine):

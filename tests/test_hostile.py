@@ -286,7 +286,7 @@ def test_vectorizing_a_huge_image_is_refused_from_its_header(tmp_path):
 def test_api_misuse_gives_clear_errors(call, message):
     pvg = HierarchicalPVG(64, 48)
     pvg.add_curve([(5, 5), (60, 40)], left=(1, 0, 0), right=(0, 0, 1))
-    pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2))
+    pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2), profile="mesa")
     pvg.set_field("fine", np.zeros((48, 64, 3)))
     with pytest.raises(InputError) as info:
         call(pvg)

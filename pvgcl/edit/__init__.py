@@ -5,3 +5,5 @@ the input is left untouched.
 """
 from .deform import deform, generate_residual
 from .geometry import transform
+from .transfer import transfer_colors
+from .recolor import recolor, parse_color

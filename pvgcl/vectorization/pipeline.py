@@ -3,7 +3,7 @@
 Stages (names as in :attr:`Vectorizer.timings`)
 -----------------------------------------------
 ``read``          validate ``I`` (and ``I_r``, the label map) with :mod:`pvgcl.io.images`
-``parsing``       CelebAMask-HQ label map: given, or :func:`coarse_parse`
+``parsing``       CelebAMask-HQ label map: given, or :func:`parse_face`
 ``skin``          soft skin mask (retouch area and region support)
 ``illumination``  highlight image ``I_h`` and shadow image ``I_s`` (paper §3.2)
 ``retouch``       ``I_r``: given (e.g. an FFHQR retouch), or :func:`auto_retouch`
@@ -54,7 +54,7 @@ from ..model import HierarchicalPVG
 from ..rasterize import rasterize_base
 from . import compensate, curves, dcmask, edges, retouch
 from .fields import top_fields
-from .parsing import coarse_parse
+from .parsing import parse_face
 from .regions import add_regions, extract_regions
 
 #: The stages in the order they run.
@@ -150,6 +150,9 @@ class Vectorizer:
     progress : callable, optional
         ``progress(stage_name, fraction)`` after every stage, ``fraction`` in
         (0, 1]; for long dataset runs.
+    face_model, face_detector : path, optional
+        Face-parsing ONNX and YuNet detector ONNX for
+        :func:`~pvgcl.vectorization.parsing.parse_face` (both optional).
 
     Attributes
     ----------
@@ -171,9 +174,12 @@ class Vectorizer:
     ['compensate', 'curves', 'dc_mask']
     """
 
-    def __init__(self, device=None, edge_model=None, progress=None):
+    def __init__(self, device=None, edge_model=None, progress=None, face_model=None,
+                 face_detector=None):
         self.ctx = get_context(device)
         self.edge_model = edge_model
+        self.face_model = face_model
+        self.face_detector = face_detector
         if progress is not None and not callable(progress):
             raise InputError("progress must be a callable progress(stage_name, fraction)")
         self.progress = progress
@@ -202,7 +208,7 @@ class Vectorizer:
             FFHQR retouch); default: :func:`auto_retouch`.
         parsing : path or array_like, optional
             CelebAMask-HQ face-parsing label map (any size, resized with
-            nearest neighbour); default: the coarse built-in parser.
+            nearest neighbour); default: :func:`~.parsing.parse_face`.
         return_intermediates : bool
             Also return the :class:`Intermediates`.
 
@@ -244,7 +250,7 @@ class Vectorizer:
             "eps": float(inter.eps),
             "dc_pixel_ratio": float(inter.dirichlet.mean()),
             "retouched": "given" if retouched is not None else "auto",
-            "parsing": "given" if parsing is not None else "coarse",
+            "parsing": "given" if parsing is not None else ("model" if self.face_model else "built-in"),
             "edge_model": self.edge_model is not None,
             "device": self.ctx.name,
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
@@ -255,7 +261,7 @@ class Vectorizer:
 
     # ------------------------------------------------------------ stages
     def _parsing(self, inter):
-        inter.labels = coarse_parse(inter.image)
+        inter.labels = parse_face(inter.image, model=self.face_model, detector=self.face_detector)
 
     def _skin(self, inter):
         inter.skin = retouch.skin_mask(inter.image, inter.labels)

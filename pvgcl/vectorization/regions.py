@@ -44,7 +44,8 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..filters import median_filter
+from .._validate import check_map
+from ..filters import disk, median_filter
 from ..light import soft_profile
 
 #: The paper keeps "no more than ten" middle-level PRs so a user can edit them.
@@ -128,10 +129,6 @@ class RegionSpec:
     area: float = 0.0
     mass: float = 0.0
     label: str | None = None
-
-
-def _disk(radius: int) -> np.ndarray:
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
 
 
 def work_shape(shape) -> tuple:
@@ -417,13 +414,9 @@ def _check_inputs(image, support, labels, max_regions):
         raise InputError("image must be a finite real array")
     shape = img.shape[:2]
     if support is not None:
-        support = np.asarray(support)
-        if support.shape != shape:
-            raise InputError(f"support mask must be an H×W array matching the image "
-                             f"{shape[0]}×{shape[1]}, got shape {support.shape}")
-    if labels is not None and np.shape(labels) != shape:
-        raise InputError(f"labels must be an H×W array matching the image, got shape "
-                         f"{np.shape(labels)}")
+        support = check_map(support, "support mask", shape) > 0.5
+    if labels is not None:
+        check_map(labels, "labels", shape)
     try:
         max_regions = int(max_regions)
     except (TypeError, ValueError):
@@ -484,7 +477,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     else:
         sup = cv2.resize(support.astype(np.float32), (wshape[1], wshape[0]),
                          interpolation=cv2.INTER_AREA) > 0.5
-        support_w = cv2.erode(_filled(sup), _disk(SUPPORT_EROSION)) > 0
+        support_w = cv2.erode(_filled(sup), disk(SUPPORT_EROSION)) > 0
     labels_w = None
     if labels is not None:
         labels_w = cv2.resize(np.asarray(labels).astype(np.uint8), (wshape[1], wshape[0]),

@@ -280,12 +280,7 @@ class Region(_Primitive):
                  profile="soft"):
         super().__init__()
         self._polygon = self._check_polygon(polygon, "polygon")
-<<<<<<< HEAD
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
-=======
         self._holes = self._check_holes(holes)
-        self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
->>>>>>> main
         self._kind = _choice(kind, REGION_KINDS, "kind")
         self._profile = _choice(profile, PROFILES, "profile")
         self._blend = _choice(blend, BLEND_MODES, "blend")

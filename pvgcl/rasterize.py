@@ -49,15 +49,10 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-<<<<<<< HEAD
-from ._validate import (MAX_COORDINATE, MAX_PIXELS, MAX_SIDE, RASTERIZE_BYTES_PER_PIXEL, as_number,
-                        check_job_memory)
-from .light import laplacian5, query_profile, soft_profile
-=======
 from ._validate import (JOB_BASE_BYTES, MAX_COORDINATE, MAX_PIXELS, MAX_SIDE,
                         RASTERIZE_BYTES_PER_PIXEL, as_number, check_job_memory, check_memory)
-from .model import HierarchicalPVG, default_delta
->>>>>>> main
+from .light import laplacian5, query_profile, soft_profile
+from .model import HierarchicalPVG
 
 #: Primitive kinds, and which level each belongs to.
 PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")

@@ -214,7 +214,7 @@ class MultigridSolver:
         self.launcher.observer = observer
 
     # ------------------------------------------------------------------ mask
-    def set_mask(self, mask, values):
+    def set_mask(self, mask, values, index=None):
         """Upload the Dirichlet mask and values; rebuild the coarse masks.
 
         Parameters
@@ -226,11 +226,19 @@ class MultigridSolver:
             Dirichlet values: an image (read on the mask), or those of the n
             mask pixels in row-major order (``values_image[mask]``); None:
             none, for guesses that carry them (``solve(merge=False)``).
+        index : (n,) int, optional
+            ``np.flatnonzero(mask)``, when the caller has it already.
         """
         mask = check_inputs(mask, None)[0]
         if mask.shape != self.shape:
             raise InputError(f"mask has shape {mask.shape}, solver was built for {self.shape}")
-        index = np.flatnonzero(mask).astype(np.int32)
+        if index is None:
+            index = np.flatnonzero(mask).astype(np.int32)
+        else:
+            index = np.asarray(index, dtype=np.int32)
+            if index.shape != (np.count_nonzero(mask),):
+                raise InputError(f"index must hold the {np.count_nonzero(mask)} mask pixels, "
+                                 f"got shape {index.shape}")
         pinned = len(index) == 0
         if pinned:
             mask, _, _ = pin_islands(mask, np.zeros(mask.shape + (NCH,), np.float32))

@@ -39,7 +39,10 @@ here); the render grid is :mod:`pvgcl.render_grid`'s.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -349,15 +352,217 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
         ``mask`` (H×W bool), ``values`` and ``laplacian`` (H×W×3 float32) of
         the render grid ``(round(height·scale), round(width·scale))``.
     """
-    kinds = parse_levels(levels)
-    base = rasterize_base(pvg, scale, sides=scaled_shape(pvg, scale) != pvg.shape)
-    mask, values = base[:2]
-    offsets = top_boundary(pvg, kinds, scale, base=base if len(base) == 3 else None)
-    if offsets is not None:
-        add_on_mask(values, offsets, mask)
-    f = apply_middle(top_laplacian(pvg, kinds, scale), pvg, kinds, scale)
-    zero_on_mask(f, mask)
-    return DiscreteSystem(mask, values, f)
+    return SystemBuilder(pvg, levels, scale).update().system()
+
+
+#: Versions of built right-hand sides: unique across builders.
+_VERSIONS = itertools.count(1)
+
+
+@dataclass
+class BaseState:
+    """The base level of one render scale, shared by its builders."""
+
+    version: int = -1           # the PVG's base version it holds
+    mask: np.ndarray = None     # (H, W) bool Dirichlet pixels
+    values: np.ndarray = None   # (H, W, 3) float32 curve colours on them
+    index: np.ndarray = None    # int32 row-major indices of the mask's pixels
+
+
+@dataclass
+class SystemUpdate:
+    """The current system of a :class:`SystemBuilder` and what changed.
+
+    Attributes
+    ----------
+    mask, index : the Dirichlet mask and its pixels' row-major indices
+    mask_version : int
+        The PVG's base version the mask is of.
+    values : (n, 3) float32
+        The mask pixels' values (curve colours plus the rendered fields'
+        offsets), in ``index`` order.
+    values_version : ValuesVersion
+        What ``values`` are of (equal versions, equal values).
+    f : (H·W·3,) float32
+        The right-hand side, interleaved (not zeroed on the mask: the solver
+        ignores it there).
+    f_version : int
+        Changes whenever ``f`` is rebuilt.
+    f_box, f_box_since : tuple or None, int or None
+        The box ``(y0, y1, x0, x1)`` outside which ``f`` equals the ``f`` of
+        version ``f_box_since`` (None: unknown, or no previous ``f``).
+    rasterized : list of str
+        Levels rebuilt by this update, among "top", "middle", "base".
+    times : dict
+        Seconds spent on "base", "top" and "middle".
+    """
+
+    mask: np.ndarray
+    index: np.ndarray
+    mask_version: int
+    values: np.ndarray
+    values_version: object
+    f: np.ndarray
+    f_version: int
+    f_box: tuple = None
+    f_box_since: int = None
+    rasterized: list = field(default_factory=list)
+    times: dict = field(default_factory=dict)
+
+    def system(self) -> DiscreteSystem:
+        """The update as a :class:`DiscreteSystem` (new arrays)."""
+        h, w = self.mask.shape
+        values = np.zeros((h, w, 3), np.float32)
+        values.reshape(-1, 3)[self.index] = self.values
+        f = self.f.reshape(h, w, 3).copy()
+        zero_on_mask(f, self.mask)
+        return DiscreteSystem(self.mask.copy(), values, f)
+
+
+class SystemBuilder:
+    """The system of ``pvg`` for ``levels`` at ``scale``, rebuilt incrementally.
+
+    :meth:`update` re-rasterizes only the levels whose change counter moved
+    (``pvg.version("base" | "middle" | "top")``): the base level (in a worker
+    thread, while this one does the others), the top level's Laplacian and
+    curve-pixel offsets, and the middle level's regions, which are applied
+    onto a copy of the top level with each region's pattern cached by its
+    geometry and P (an edit re-rasterizes only the regions it changed).
+
+    Parameters
+    ----------
+    pvg : HierarchicalPVG
+    levels : see :func:`parse_levels`
+    scale : float
+    base : BaseState, optional
+        The base level of this scale, shared with the other builders of it.
+    """
+
+    def __init__(self, pvg, levels=None, scale: float = 1.0, base: BaseState = None):
+        self.pvg = pvg
+        self.kinds = parse_levels(levels) if not isinstance(levels, frozenset) else levels
+        self.scale = float(scale)
+        self.shape = scaled_shape(pvg, self.scale)
+        self.base = BaseState() if base is None else base
+        self._top = None            # TopState of the cached top level
+        self._f = None              # FState of the built f
+        self._values = None         # ValuesState of the built values
+        self._f_host = None         # buffer f is built in (a fresh one costs its page faults)
+        self._patterns = {}         # region pattern cache (apply_middle)
+
+    def update(self) -> SystemUpdate:
+        """Rebuild what changed since the last update; the current system."""
+        pvg = self.pvg
+        vb, vt, vm = pvg.version("base"), pvg.version("top"), pvg.version("middle")
+        times = dict.fromkeys(("base", "top", "middle"), 0.0)
+        rasterized = []
+        job = (_BASE_WORKER.submit(_timed, _rasterize_base, pvg, self.scale, vb)
+               if self.base.version != vb else None)
+        # off the PVG's own grid the offsets are made for the render's curve pixels
+        top_for = vt if self.shape == pvg.shape else (vt, vb)
+        if self._top is None or self._top.made_for != top_for:
+            t = time.perf_counter()
+            self._top = _TopState(top_for, top_laplacian(pvg, self.kinds, self.scale),
+                                  top_boundary(pvg, self.kinds, self.scale))
+            times["top"] = time.perf_counter() - t
+            rasterized.append("top")
+        box = since = None
+        if self._f is None or self._f.made_for != (vt, vm):
+            t = time.perf_counter()
+            box, since = self._build_f(vt, vm)
+            times["middle"] = time.perf_counter() - t
+            rasterized.append("middle")
+        if job is not None:
+            state, times["base"] = job.result()
+            self.base.version, self.base.mask, self.base.values, self.base.index = state
+            rasterized.append("base")
+        values_for = ValuesVersion(self.base.version, None if self._top.offsets is None
+                                   else (top_for, self.kinds))
+        if self._values is None or self._values.version != values_for:
+            self._values = _ValuesState(values_for, self._mask_values())
+        base = self.base
+        return SystemUpdate(base.mask, base.index, base.version, self._values.values,
+                            self._values.version, self._f.f, self._f.version, box, since,
+                            rasterized, times)
+
+    def _build_f(self, vt, vm):
+        """Build f; returns the box where it differs from the previous f and
+        that f's version (both None when unknown)."""
+        pvg, top_f = self.pvg, self._top.laplacian
+        steps = []
+        if rendered_regions(pvg, self.kinds):
+            # apply_middle writes into f: the cached top level stays intact
+            if self._f_host is None or self._f_host.shape != top_f.shape:
+                self._f_host = np.empty_like(top_f)
+            np.copyto(self._f_host, top_f)
+            f = apply_middle(self._f_host, pvg, self.kinds, self.scale, cache=self._patterns,
+                             log=steps)
+        else:
+            f = top_f                       # nothing to apply: f is the top level
+            self._patterns.clear()          # (as apply_middle prunes unused patterns)
+        old = self._f
+        box = since = None
+        if old is not None and old.made_for[0] == vt:
+            # With the same top level, the regions that changed bound where f did.
+            box, since = changed_box_between(old.steps, steps), old.version
+        # f is float32 and contiguous: a view, no copy
+        flat = np.ascontiguousarray(f, dtype=np.float32).ravel()
+        self._f = _FState((vt, vm), flat, steps, next(_VERSIONS))
+        return box, since
+
+    def _mask_values(self) -> np.ndarray:
+        """The mask pixels' values: curve colours plus the top level's offsets."""
+        index = self.base.index
+        values = self.base.values.reshape(-1, 3)[index]
+        if self._top.offsets is not None:
+            values += self._top.offsets.reshape(-1, 3)[index]
+        return values
+
+
+@dataclass
+class _TopState:
+    made_for: object        # the top version (and base version off the PVG's grid)
+    laplacian: np.ndarray   # (H, W, 3) float32
+    offsets: np.ndarray     # (H, W, 3) float32 or None
+
+
+@dataclass
+class _FState:
+    made_for: tuple         # (top version, middle version)
+    f: np.ndarray           # flat float32
+    steps: list             # apply_middle's log of the steps that built f
+    version: int
+
+
+@dataclass(frozen=True)
+class ValuesVersion:
+    """What Dirichlet values are of: the base version and, when the top
+    level adds offsets, the top level's version and the rendered kinds."""
+
+    base: int
+    offsets: object = None
+
+
+@dataclass
+class _ValuesState:
+    version: ValuesVersion
+    values: np.ndarray      # (n, 3) float32
+
+
+#: One worker: rasterizes the base level while the caller does the others.
+_BASE_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pvgcl-base")
+
+
+def _rasterize_base(pvg, scale, version):
+    """``(version, mask, values, index)`` of the base level at ``scale``."""
+    mask, values = rasterize_base(pvg, scale)
+    return version, mask, values, np.flatnonzero(mask).astype(np.int32)
+
+
+def _timed(fn, *args):
+    """``(fn(*args), seconds it took)``."""
+    t = time.perf_counter()
+    return fn(*args), time.perf_counter() - t
 
 
 # The two masked updates below go through OpenCV's per-pixel masks: numpy's

@@ -8,7 +8,9 @@
     pvgcl render in.pvg -o out.png [--levels base+top] [--scale 2] [--device 0:0]
     pvgcl info in.pvg                       size, primitive counts, DC pixel ratio
     pvgcl svg in.pvg -o out.svg             base curves and middle regions as SVG
-    pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / SSIM / KL / Hellinger
+    pvgcl metric ref.png test.png [...]     FLIP / IS-FLIP / IS-FLIP-ct / SSIM / KL / Hellinger
+    pvgcl transfer in.pvg ref.(pvg|png) -o out.pvg   semantic colour transfer
+    pvgcl recolor in.pvg --part hair --color C -o out.pvg   recolour one part
     pvgcl devices                           OpenCL platforms and devices
     pvgcl bench [--device all|P:D ...]      compare devices: render, FLIP, vectorize, kernels
 
@@ -163,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_metric_parser(sub)
     from .benchmark.cli import add_bench_parser
     add_bench_parser(sub)
+    from .edit.cli import add_recolor_parser, add_transfer_parser
+    add_transfer_parser(sub)
+    add_recolor_parser(sub)
     from .dataset.cli import add_batch_parser
     add_batch_parser(sub)
     return parser

@@ -24,6 +24,14 @@ MAX_NETWORK_RADIUS = 5
 _LOCAL = (16, 4, 1)
 
 
+def disk(radius: float) -> np.ndarray:
+    """Disc structuring element of radius ``round(radius)`` (at least 1) px:
+    ``(2r+1)×(2r+1)`` uint8, OpenCV's ``MORPH_ELLIPSE``."""
+    import cv2
+    r = max(1, int(round(radius)))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
 def _round_up(value: int, multiple: int) -> int:
     return (value + multiple - 1) // multiple * multiple
 
@@ -79,7 +87,7 @@ def median_filter(image, radius: int, ctx=None) -> np.ndarray:
     # kernel is branch-free: ~6-16× faster for r <= 3, ~3.6× at r = 5.
     # Both return an element of the window, so the results are identical.
     name = ("median_filter_network"
-            if not ctx.is_gpu and radius <= MAX_NETWORK_RADIUS else "median_filter")
+            if not ctx.gpu_code_paths and radius <= MAX_NETWORK_RADIUS else "median_filter")
     # A fresh Kernel object per call: cheap, and safe if threads share the context.
     kernel = cl.Kernel(ctx.program("median", (f"-DRADIUS={radius}",)), name)
     src = ctx.to_device(data)

@@ -51,7 +51,8 @@ from .base_level import (LEFT_SIDE, RIGHT_SIDE, SAMPLE_STEP, SIDE_OFFSET,  # noq
                            rasterize_base, side_normals)
 from .levels import (FIELD_KIND_OF, LEVEL_KINDS, PRIMITIVE_KINDS, REGION_KIND_OF,  # noqa: F401
                      parse_levels)
-from .model import default_delta
+from .errors import InputError
+from .model import HierarchicalPVG, default_delta
 from .render_grid import (MAX_RENDER_COORDINATE, POLY_SHIFT, scaled_shape,  # noqa: F401
                           to_render_coords)
 from .top_level import top_boundary, top_laplacian
@@ -352,6 +353,8 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
         ``mask`` (H×W bool), ``values`` and ``laplacian`` (H×W×3 float32) of
         the render grid ``(round(height·scale), round(width·scale))``.
     """
+    if not isinstance(pvg, HierarchicalPVG):
+        raise InputError(f"rasterize() needs a HierarchicalPVG, got {type(pvg).__name__}")
     return SystemBuilder(pvg, levels, scale).update().system()
 
 

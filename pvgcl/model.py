@@ -738,7 +738,7 @@ class HierarchicalPVG:
         A soft light counts where its profile ``m̂`` is at least ``min_share``
         of its peak; a mesa where the point lies in Ω.
         """
-        from .rasterize import light_share_at
+        from .middle_level import light_share_at
         hits = []
         for region in self._regions:
             share = light_share_at(region, x, y)

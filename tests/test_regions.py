@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from pvgcl import HierarchicalPVG, InputError, rasterize
-from pvgcl.rasterize import soft_pattern
+from pvgcl.middle_level import soft_pattern
 from pvgcl.solver.reference import reference_solve
 from pvgcl.vectorization.regions import MAX_REGIONS, add_regions, extract_regions
 

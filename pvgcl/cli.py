@@ -65,7 +65,11 @@ def info_lines(pvg, path=None):
     counts = pvg.counts()
     lines = []
     if path is not None:
-        lines.append(f"file:      {path} ({os.path.getsize(path) / 1024:.1f} KiB)")
+        from .io.pvgfile import level_bytes
+        sizes = level_bytes(path)
+        lines.append(f"file:      {path} ({os.path.getsize(path) / 1024:.1f} KiB: "
+                     + ", ".join(f"{level} {n / 1024:.1f} KiB" for level, n in sizes.items())
+                     + ")")
     lines += [
         f"size:      {pvg.width}×{pvg.height}",
         f"base:      {counts['dc']} diffusion curves ({counts['dc_in_mask']} in the DC mask), "

@@ -359,3 +359,20 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     path.chmod(0o640)
     save(sample_pvg(), path)  # replacing keeps the existing file's mode
     assert path.stat().st_mode & 0o777 == 0o640
+
+
+def test_bytes_per_level_add_up_to_the_file(tmp_path):
+    from pvgcl.io.pvgfile import level_bytes
+    path = tmp_path / "a.pvg"
+    save(sample_pvg(), path)
+    sizes = level_bytes(path)
+    assert sum(sizes.values()) == path.stat().st_size
+    with zipfile.ZipFile(path) as zf:
+        fields = sum(i.compress_size for i in zf.infolist() if i.filename.startswith("fields/"))
+    assert sizes["top"] > fields and sizes["base"] > 0 and sizes["middle"] > 0
+
+
+@pytest.mark.parametrize("quality", [0, 101, 9.5, True])
+def test_quality_is_checked(tmp_path, quality):
+    with pytest.raises(pvgcl.InputError, match="quality must be an integer from 1 to 100"):
+        save(sample_pvg(), tmp_path / "a.pvg", quality=quality)

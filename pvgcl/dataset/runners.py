@@ -50,6 +50,21 @@ def run_local(tasks, settings, workers, on_record, on_interrupt):
     others are vectorized.
     """
     context = multiprocessing.get_context("spawn")
+    # spawned workers take the environment of the moment they start: the thread
+    # limits must be read by OpenMP/BLAS/PoCL as they load
+    saved = {k: os.environ.get(k) for k in worker.THREAD_VARIABLES}
+    os.environ.update(worker.thread_environment(settings.get("threads") or 1))
+    try:
+        return _run_pool(context, tasks, settings, workers, on_record, on_interrupt)
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _run_pool(context, tasks, settings, workers, on_record, on_interrupt):
     pending, suspects = deque(tasks), deque()
     attempts: dict = {}
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import threading
 import time
 import zipfile
@@ -106,7 +107,18 @@ def process(task, settings: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - a bad image is one report line, never an abort
         record["error"] = _message(exc)
     record["seconds"] = round(time.perf_counter() - start, 4)
+    record["max_rss_mib"] = round(_max_rss() / 2 ** 20, 1)
     return record
+
+
+def _max_rss() -> int:
+    """This process's peak resident memory in bytes (0 where unknown)."""
+    try:
+        import resource
+    except ImportError:
+        return 0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak if sys.platform == "darwin" else peak * 1024  # KiB on Linux
 
 
 def _vectorize(task, settings: dict) -> dict:

@@ -331,6 +331,29 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
     return pvg
 
 
+def level_bytes(path) -> dict:
+    """Bytes of a ``.pvg`` per level: ``{"base", "middle", "top", "other"}``.
+
+    ``base`` and ``middle`` are the curves' and regions' manifest entries,
+    deflated on their own as the file deflates the manifest; ``top`` is the
+    field members plus their manifest entries; ``other`` the rest (metadata,
+    zip headers), so the four add up to the file size.
+    """
+    with zipfile.ZipFile(path) as zf:
+        check_members(zf, path)
+        manifest = read_manifest(zf)
+        members = sum(i.compress_size for i in zf.infolist() if i.filename.startswith("fields/"))
+
+    def deflated(*keys):
+        text = json.dumps([manifest.get(k) for k in keys], separators=(",", ":"))
+        return len(zlib.compress(text.encode("utf-8"), MANIFEST_COMPRESSION))
+
+    sizes = {"base": deflated("curves"), "middle": deflated("regions"),
+             "top": members + deflated("fields", "top")}
+    sizes["other"] = max(0, Path(path).stat().st_size - sum(sizes.values()))
+    return sizes
+
+
 def _load_fields_v1(zf, pvg, fields):
     height, width = pvg.shape
     for name, spec in fields.items():

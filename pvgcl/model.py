@@ -22,7 +22,6 @@ read-only views for the same reason.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -165,6 +164,12 @@ class Curve(_Primitive):
         self._changed()
 
     @property
+    def side_labels_as_given(self) -> tuple:
+        """``(left, right)`` as set, None where a side falls back to
+        :attr:`label` (what a file stores)."""
+        return tuple(self._side_labels)
+
+    @property
     def in_mask(self) -> bool:
         return self._in_mask
 
@@ -245,7 +250,7 @@ class Region(_Primitive):
                  holes=None, delta=None, label=None, origin=None):
         super().__init__()
         self._polygon = self._check_polygon(polygon, "polygon")
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._holes = self._check_holes(holes)
         self._laplacian = _readonly(as_triple(laplacian, "laplacian", MAX_REGION_LAPLACIAN))
         self._kind = _choice(kind, REGION_KINDS, "kind")
         self._blend = _choice(blend, BLEND_MODES, "blend")
@@ -260,6 +265,14 @@ class Region(_Primitive):
         if len(pts) < 3:
             raise InputError(f"a region {name} needs at least 3 points, got {len(pts)}")
         return _readonly(pts)
+
+    @classmethod
+    def _check_holes(cls, holes) -> tuple:
+        if holes is None:
+            return ()
+        if isinstance(holes, (str, bytes)) or not hasattr(holes, "__iter__"):
+            raise InputError(f"holes must be a list of N×2 polygons, got {type(holes).__name__}")
+        return tuple(cls._check_polygon(h, "hole") for h in holes)
 
     @staticmethod
     def _check_opacity(value):
@@ -298,6 +311,12 @@ class Region(_Primitive):
         if self._delta is not None:
             return self._delta
         return default_delta(self._polygon)
+
+    @property
+    def delta_as_given(self):
+        """δ as set, or None when the default (:func:`default_delta`) applies
+        (what a file stores)."""
+        return self._delta
 
     @property
     def blend(self):
@@ -341,7 +360,7 @@ class Region(_Primitive):
     def set_polygon(self, polygon, holes=None, delta=None):
         """Replace the geometry (``holes=None`` keeps no holes)."""
         self._polygon = self._check_polygon(polygon, "polygon")
-        self._holes = tuple(self._check_polygon(h, "hole") for h in (holes or ()))
+        self._holes = self._check_holes(holes)
         self._delta = self._check_delta(delta)
         self._changed()
 
@@ -465,13 +484,6 @@ class Field(_Primitive):
 
     def __repr__(self):
         return f"Field({self.name!r}, enabled={self._enabled}, coefficient={self._coefficient:g})"
-
-
-@dataclass(frozen=True)
-class _Versions:
-    base: int = 0
-    middle: int = 0
-    top: int = 0
 
 
 class HierarchicalPVG:

@@ -49,9 +49,9 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from ._validate import (MAX_COORDINATE, MAX_PIXELS, MAX_SIDE, RASTERIZE_BYTES_PER_PIXEL, as_number,
-                        check_job_memory)
-from .model import default_delta
+from ._validate import (JOB_BASE_BYTES, MAX_COORDINATE, MAX_PIXELS, MAX_SIDE,
+                        RASTERIZE_BYTES_PER_PIXEL, as_number, check_job_memory, check_memory)
+from .model import HierarchicalPVG, default_delta
 
 #: Primitive kinds, and which level each belongs to.
 PRIMITIVE_KINDS = ("dc", "hpr", "spr", "fpr", "rpr")
@@ -69,7 +69,9 @@ SAMPLE_STEP = 0.5
 CLIP_MARGIN = 2.0
 #: Sampling work allowed per pixel of the render (an ordinary portrait's
 #: curves need well under 1), plus a floor for small renders.
-MAX_SAMPLES_PER_PIXEL = 8
+MAX_SAMPLES_PER_PIXEL = 4
+#: Peak memory per sample of the base rasterization (measured ~85 B).
+BYTES_PER_SAMPLE = 100
 SAMPLE_BUDGET_FLOOR = 1 << 20
 #: Longest miter at a sharp corner, in units of SIDE_OFFSET.
 MAX_MITER = 2.0
@@ -175,7 +177,7 @@ def to_render_coords(points, scale: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------- base
-def _side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
+def side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
     """Mitred left normals ``(dy, −dx)`` at each vertex, length ≤ MAX_MITER."""
     seg = np.diff(pts, axis=0)
     seg /= np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)[:, None]
@@ -260,7 +262,7 @@ def _all_side_polylines(curves, scale: float):
     last = end[closed] - 1
     for rows in (pts, left, right):
         rows[:, last] = rows[:, start[closed]]
-    # mitred normals per vertex (as _side_normals): closed curves use their
+    # mitred normals per vertex (as side_normals): closed curves use their
     # vertices without the repeated last one and repeat normal 0 there
     idx = np.arange(len(cid))
     local = idx - start[cid]
@@ -344,6 +346,7 @@ def _sample_polylines(pts: np.ndarray, lengths: np.ndarray, shape):
         raise InputError(f"the curves need {total} samples on this {shape[1]}×{shape[0]} "
                          f"render, more than the limit of {budget} ({MAX_SAMPLES_PER_PIXEL} "
                          "per pixel): too many or too long curves inside the image")
+    check_memory(JOB_BASE_BYTES + BYTES_PER_SAMPLE * total, f"rasterizing {total} curve samples")
     a = np.repeat(np.arange(len(nxt)), count)
     start = np.cumsum(count) - count
     t = (np.arange(total) - np.repeat(start - first, count)) / np.repeat(n, count)
@@ -835,6 +838,8 @@ def rasterize(pvg, levels=None, scale: float = 1.0) -> DiscreteSystem:
         ``mask`` (H×W bool), ``values`` and ``laplacian`` (H×W×3 float32) of
         the render grid ``(round(height·scale), round(width·scale))``.
     """
+    if not isinstance(pvg, HierarchicalPVG):
+        raise InputError(f"rasterize() needs a HierarchicalPVG, got {type(pvg).__name__}")
     kinds = parse_levels(levels)
     base = rasterize_base(pvg, scale, sides=scaled_shape(pvg, scale) != pvg.shape)
     mask, values = base[:2]

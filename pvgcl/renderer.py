@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import RENDER_BYTES_PER_PIXEL, check_job_memory
+from ._validate import MAX_ITERATIONS, RENDER_BYTES_PER_PIXEL, as_number, check_job_memory
 from .device import get_context
 from .errors import InputError
 from .model import HierarchicalPVG
@@ -99,7 +99,8 @@ class Renderer:
             raise InputError(f"Renderer needs a HierarchicalPVG, got {type(pvg).__name__}")
         self.pvg = pvg
         self.ctx = get_context(device)
-        self.tol, self.max_iter = tol, max_iter
+        self.tol = as_number(tol, "tol", 0.0, 1.0, low_open=True)
+        self.max_iter = as_number(max_iter, "max_iter", 1, MAX_ITERATIONS, integer=True)
         self._grids: dict = {}
         self._tops: dict = {}
         self._systems: dict = {}
@@ -240,8 +241,7 @@ class Renderer:
                 and system.solved_for[0] == values_key
             # The half-resolution correction of a warm start pays after edits
             # of f (a region's or field's change is mostly smooth), not after
-            # a curve edit, whose error sits at the curve (measured: 5-6 → 3-4
-            # iterations after adding a region, 5 → 5 after a colour change).
+            # a curve edit, whose error sits at the curve (docs/performance.md).
             res = solver.solve(system.f_dev, x0=system.state if warm else None, download=False,
                                out=system.state, tol=self.tol, max_iter=self.max_iter,
                                clamp=CLAMP, warm_correction="base" not in rasterized,

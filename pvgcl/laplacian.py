@@ -36,6 +36,32 @@ def laplacian_numpy(u: np.ndarray) -> np.ndarray:
     return lap
 
 
+_STENCIL = np.array([[0, 1, 0], [1, -4, 1], [0, 1, 0]], dtype=np.float64)
+
+
+def laplacian_host(u: np.ndarray) -> np.ndarray:
+    """The same operator on the host with OpenCV (a 3×3 filter, replicated border).
+
+    Replicating the border makes each outside neighbour equal to the pixel
+    itself, which drops it from the stencil: the Neumann convention.  For
+    images already on the host this is cheaper than a round trip to the
+    device (the stencil does 5 operations per pixel; a transfer costs more).
+
+    Parameters
+    ----------
+    u : (H, W) or (H, W, C) float32 or float64 array, C ≤ 4 per call
+
+    Returns
+    -------
+    ndarray of ``u``'s shape and float dtype
+    """
+    import cv2
+    u = np.asarray(u)
+    if u.dtype not in (np.float32, np.float64):
+        u = u.astype(np.float32)
+    return cv2.filter2D(u, -1, _STENCIL.astype(u.dtype), borderType=cv2.BORDER_REPLICATE)
+
+
 def laplacian(u: np.ndarray, ctx=None) -> np.ndarray:
     """5-point Neumann Laplacian of an H×W×C image, computed by OpenCL.
 

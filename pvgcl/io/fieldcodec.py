@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError, PVGFormatError
+from ..laplacian import laplacian_host as laplacian
 
 #: Step of the lossless 16-bit ``sum`` image when it is not on the 8-bit grid.
 FINE_STEP = 1.0 / 4080.0
@@ -56,16 +57,6 @@ DEFAULT_QUALITY = 90
 SPLIT_RMS_LIMIT = 1.0 / 255.0
 #: The ``fine`` image is scaled by at most this into its 8 bits.
 MAX_FINE_SCALE = 4.0
-_LAPLACIAN_KERNEL = np.array([[0, 1, 0], [1, -4, 1], [0, 1, 0]], dtype=np.float64)
-
-
-def laplacian(p: np.ndarray) -> np.ndarray:
-    """Neumann 5-point Laplacian of ``p`` (H×W×C), in ``p``'s float dtype.
-
-    Replicating the border makes each outside neighbour equal to the pixel
-    itself, which drops it from the stencil: the renderer's convention.
-    """
-    return cv2.filter2D(p, -1, _LAPLACIAN_KERNEL.astype(p.dtype), borderType=cv2.BORDER_REPLICATE)
 
 
 # ------------------------------------------------------------------ planes
@@ -123,7 +114,7 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
     if quality < 100:
         data = _webp(q, quality)
         decoded = decode_plane(spec, data, p.shape)
-        rms = float(np.sqrt(np.mean(np.square(cv2.subtract(decoded, p), dtype=np.float64))))
+        rms = cv2.norm(decoded, p, cv2.NORM_L2) / np.sqrt(p.size)
         if rms <= SPLIT_RMS_LIMIT:  # else (not a photo's detail): lossless after all
             return dict(spec, lossy_rms=rms), data
     return spec, _webp(q, 100)
@@ -155,7 +146,10 @@ def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
         raise PVGFormatError(f"unknown image codec {codec!r}")
     if codec == "png16":  # fine steps: keep the precision
         return ((stored.astype(np.float64) - offset) * step).astype(np.float32)
-    return (stored.astype(np.float32) - offset.astype(np.float32)) * np.float32(step)
+    image = stored.astype(np.float32)
+    image -= offset.astype(np.float32)
+    image *= np.float32(step)
+    return image
 
 
 def _read_webp(data: bytes, shape) -> np.ndarray:

@@ -422,7 +422,8 @@ def _load_fields_v2(zf, pvg, fields, top):
         with _context(f"field {name!r}"):
             _require_keys(spec, ("mean",))
             p = potentials[name]
-            f = fieldcodec.laplacian(p) + _mean(spec["mean"])
+            f = fieldcodec.laplacian(p)
+            f += _mean(spec["mean"]).astype(np.float32)
             boundary = spec.get("boundary")
             if isinstance(boundary, dict) and "rule" in boundary:
                 from ..vectorization.fields import nearest_fill

@@ -80,20 +80,27 @@ def _temporary_files(folder):
     return [p for p in Path(folder).rglob(".*.tmp")]
 
 
-def test_a_killed_run_resumes_and_redoes_only_the_rest(tmp_path):
-    folder, names = _folder(tmp_path, n=5, bad=False)
-    out = tmp_path / "out"
+def _start_batch(folder, out, wait_for):
+    """`pvgcl batch` in a subprocess, returned once ``wait_for`` images are done."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     run = subprocess.Popen([sys.executable, "-m", "pvgcl", "batch", str(folder), "-o", str(out),
                             "--workers", "1", "--quiet"], env=env, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL)
+                           stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # kill -9 once two images are done
-        if (out / "report.jsonl").exists() and (out / "report.jsonl").read_text().count('"ok"') >= 2:
+    while time.monotonic() < deadline:
+        report = out / "report.jsonl"
+        if report.exists() and report.read_text().count('"ok"') >= wait_for:
             break
         time.sleep(0.05)
+    return run
+
+
+def test_a_killed_run_resumes_and_redoes_only_the_rest(tmp_path):
+    folder, names = _folder(tmp_path, n=5, bad=False)
+    out = tmp_path / "out"
+    run = _start_batch(folder, out, wait_for=2)
     run.send_signal(signal.SIGKILL)
-    run.wait()
+    run.communicate()
     done = sorted(out.rglob("*.pvg"))
     assert 2 <= len(done) < 5
     before = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in done}
@@ -170,3 +177,40 @@ def test_one_run_per_output_folder(tmp_path):
 def test_vectorizer_is_exported():
     from pvgcl.vectorization import Vectorizer
     assert pvgcl.Vectorizer is Vectorizer
+
+
+def crash_on_poison(task, settings):
+    """A worker job that kills its process on one image (runs in spawned workers)."""
+    if Path(task.input).name == "poison.png":
+        os._exit(3)
+    return {"input": task.input, "output": task.output, "status": "ok", "error": None}
+
+
+def test_a_worker_that_dies_costs_only_its_image(tmp_path):
+    from pvgcl.dataset.inputs import Task
+    from pvgcl.dataset.runners import run_local
+    tasks = [Task(input=str(tmp_path / name), rel=name, output=str(tmp_path / (name + ".pvg")))
+             for name in ("a.png", "poison.png", "b.png", "c.png")]
+    records = []
+    left = run_local(tasks, {"threads": 1}, 2, records.append, lambda: None, job=crash_on_poison)
+    assert left == []
+    status = {Path(r["input"]).name: (r["status"], r["error"]) for r in records}
+    assert len(records) == 4
+    assert status["poison.png"][0] == "failed" and "worker process died" in status["poison.png"][1]
+    assert all(status[n] == ("ok", None) for n in ("a.png", "b.png", "c.png"))
+
+
+def test_ctrl_c_stops_after_the_images_in_progress(tmp_path):
+    folder, names = _folder(tmp_path, n=4, bad=False)
+    out = tmp_path / "out"
+    run = _start_batch(folder, out, wait_for=1)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=120)
+    assert run.returncode == 130, err
+    assert b"stopping after the images in progress" in err
+    summary = _records(out)[-1]["summary"]
+    assert summary["interrupted"] is True and summary["counts"]["failed"] == 0
+    assert _temporary_files(out) == []
+    done = summary["counts"]["ok"]
+    assert len(list(out.rglob("*.pvg"))) == done < 4
+    assert vectorize_dataset([folder], out, workers=1, progress=False)["counts"]["ok"] == 4 - done

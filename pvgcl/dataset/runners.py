@@ -41,13 +41,14 @@ class _Interrupts:
         return True
 
 
-def run_local(tasks, settings, workers, on_record, on_interrupt):
+def run_local(tasks, settings, workers, on_record, on_interrupt, job=worker.process):
     """Run ``tasks`` on ``workers`` local processes (spawned, one Vectorizer each).
 
     A worker that dies (a crash, out of memory, a signal) breaks the pool:
     the images it had in flight are retried one at a time in a new pool, so
     the image that kills a worker is found and recorded as failed while the
-    others are vectorized.
+    others are vectorized.  ``job(task, settings) -> record`` runs in the
+    workers (an importable function).
     """
     context = multiprocessing.get_context("spawn")
     # spawned workers take the environment of the moment they start: the thread
@@ -55,7 +56,7 @@ def run_local(tasks, settings, workers, on_record, on_interrupt):
     saved = {k: os.environ.get(k) for k in worker.THREAD_VARIABLES}
     os.environ.update(worker.thread_environment(settings.get("threads") or 1))
     try:
-        return _run_pool(context, tasks, settings, workers, on_record, on_interrupt)
+        return _run_pool(context, tasks, settings, workers, on_record, on_interrupt, job)
     finally:
         for key, value in saved.items():
             if value is None:
@@ -64,7 +65,7 @@ def run_local(tasks, settings, workers, on_record, on_interrupt):
                 os.environ[key] = value
 
 
-def _run_pool(context, tasks, settings, workers, on_record, on_interrupt):
+def _run_pool(context, tasks, settings, workers, on_record, on_interrupt, job):
     pending, suspects = deque(tasks), deque()
     attempts: dict = {}
 
@@ -81,7 +82,7 @@ def _run_pool(context, tasks, settings, workers, on_record, on_interrupt):
             queue = suspects if suspects else pending
             while queue and len(inflight) < limit and not interrupts.stop:
                 task = queue.popleft()
-                inflight[pool.submit(worker.process, task, settings)] = task
+                inflight[pool.submit(job, task, settings)] = task
             if not inflight:
                 break
             try:

@@ -69,6 +69,7 @@ def _rates(records, elapsed):
     return {"images": len(done), "wall_ips": len(done) / elapsed, "steady_ips": steady,
             "worker_peak_mib": sorted(peaks.values()),
             "vectorize_s": np.median([r["timings"]["total"] for r in done]),
+            "cpu_s": np.median([r["cpu_s"] for r in done]),
             "save_s": np.median([r["timings"]["save"] for r in done])}
 
 
@@ -102,7 +103,7 @@ def shell_loop(paths, out: Path):
     subprocess.run(["bash", "-c", script], check=True, env=env, stdout=subprocess.DEVNULL)
     elapsed = time.perf_counter() - start
     return {"images": len(paths), "wall_ips": len(paths) / elapsed, "steady_ips": None,
-            "worker_peak_mib": [], "vectorize_s": None, "save_s": None}
+            "worker_peak_mib": [], "vectorize_s": None, "save_s": None, "cpu_s": None}
 
 
 def throughput(args, tmp: Path):
@@ -116,16 +117,21 @@ def throughput(args, tmp: Path):
     print("  shell loop ...", file=sys.stderr)
     rows["shell loop over pvgcl vectorize"] = shell_loop(paths[:args.loop], tmp / "loop")
     base = rows["--workers 1"]["steady_ips"]
-    print(f"\n{len(paths)} images of {MPX_SIDE}×{MPX_SIDE}, save included\n")
+    cpu = rows["--workers 2"]["cpu_s"]
+    print(f"\n{len(paths)} images of {MPX_SIDE}×{MPX_SIDE}, save included; CPU s per image is "
+          f"the worker's process time (all its threads) per image: on an idle machine with "
+          f"{os.cpu_count()} cores, {os.cpu_count()} single-threaded workers would do about "
+          f"{os.cpu_count() / cpu:.2f} images/s at the --workers 2 CPU cost\n")
     print("| run | images | wall images/s | steady images/s | vs --workers 1 (steady) "
-          "| median vectorize s | median save s | worker peak RSS MiB |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| median vectorize s | median save s | CPU s per image | worker peak RSS MiB |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, r in rows.items():
         steady = r["steady_ips"] or r["wall_ips"]
         fmt = (lambda v: "—" if v is None else f"{v:.3f}")
         print(f"| {name} | {r['images']} | {r['wall_ips']:.2f} | "
               f"{'—' if r['steady_ips'] is None else f'{steady:.2f}'} | "
               f"{steady / base:.2f}× | {fmt(r['vectorize_s'])} | {fmt(r['save_s'])} | "
+              f"{fmt(r['cpu_s'])} | "
               f"{', '.join(f'{m:.0f}' for m in r['worker_peak_mib']) or '—'} |")
 
 

@@ -95,7 +95,7 @@ def process(task, settings: dict) -> dict:
     """Vectorize one task's image and save its ``.pvg``; returns its report record."""
     record = {"input": task.input, "output": task.output, "status": "failed", "error": None,
               "worker": f"{os.uname().nodename}:{os.getpid()}"}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     try:
         if not settings.get("overwrite") and os.path.exists(task.output) \
                 and is_complete(task.output):
@@ -107,6 +107,7 @@ def process(task, settings: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - a bad image is one report line, never an abort
         record["error"] = _message(exc)
     record["seconds"] = round(time.perf_counter() - start, 4)
+    record["cpu_s"] = round(time.process_time() - cpu, 4)  # all threads of the worker
     record["max_rss_mib"] = round(_max_rss() / 2 ** 20, 1)
     return record
 

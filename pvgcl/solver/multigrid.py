@@ -25,7 +25,7 @@ import numpy as np
 
 from ..device import get_context
 from ..errors import InputError
-from .contract import NCH, build_options
+from .contract import NCH, SIGNATURES, build_options
 from .hierarchy import WG_SIZE, allocate_levels, build_masks, relaid_levels, roundup
 from .pcg import PCG, Stop
 from .plan import Launcher
@@ -122,16 +122,12 @@ class MultigridSolver:
         if H < 1 or W < 1:
             raise InputError(f"shape must be positive, got {(H, W)}")
         self.shape = self.capacity = (H, W)    # capacity: the shape allocated for
-        red_wg = int(min(256, self.ctx.max_work_group_size))
-        self.red_wg = 1 << (red_wg.bit_length() - 1)  # a power of two
-        self.wg = min(WG_SIZE, self.red_wg)
         if vector_width is None:
-            vector_width = GPU_VECTOR_WIDTH if self.ctx.is_gpu else CPU_VECTOR_WIDTH
+            vector_width = GPU_VECTOR_WIDTH if self.ctx.gpu_code_paths else CPU_VECTOR_WIDTH
         if vector_width not in (4, 8, 16):
             raise InputError(f"vector_width must be 4, 8 or 16, got {vector_width!r}")
         self.vw = int(vector_width)
-        program = self.ctx.program("multigrid", build_options(self.vw, self.red_wg),
-                                   inline_vector_ops=inline_vector_ops)
+        program = self._build(inline_vector_ops)
         self.launcher = Launcher(self.ctx.queue, program)
         self.levels = self._allocated_levels = allocate_levels(self.ctx, self.shape, self.vw,
                                                               self.wg)
@@ -149,6 +145,23 @@ class MultigridSolver:
         self.mask_version = 0           # counts set_mask calls
         self.strategies = Strategies(
             lambda: MultigridSolver(self.ctx, self.shape, vector_width=self.vw))
+
+    def _build(self, inline_vector_ops):
+        """Build the program with the largest power-of-two reduction size (at
+        most 256) that the device and every kernel accept; sets ``red_wg``
+        and the 2-D work-group size ``wg``."""
+        limit = self.ctx.max_work_group_size
+        while True:
+            self.red_wg = 1 << (int(min(256, limit)).bit_length() - 1)
+            self.wg = min(WG_SIZE, self.red_wg)
+            program = self.ctx.program("multigrid", build_options(self.vw, self.red_wg),
+                                       inline_vector_ops=inline_vector_ops)
+            # a kernel may accept smaller work-groups than the device (GPU
+            # register use, CL_KERNEL_WORK_GROUP_SIZE): rebuild for them
+            limit = self.ctx.kernel_work_group_limit(
+                cl.Kernel(program, name) for name in SIGNATURES)
+            if limit >= self.red_wg:
+                return program
 
     @property
     def red_items(self) -> int:

@@ -303,7 +303,7 @@ def test_api_misuse_gives_clear_errors(call, message):
     """Each call raises InputError with the message (no TypeError, OverflowError, …)."""
     pvg = HierarchicalPVG(64, 48)
     pvg.add_curve([(5, 5), (60, 40)], left=(1, 0, 0), right=(0, 0, 1))
-    pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2))
+    pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2), profile="mesa")
     pvg.set_field("fine", np.zeros((48, 64, 3)))
     with pytest.raises(InputError) as info:
         call(pvg)

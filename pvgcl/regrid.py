@@ -6,8 +6,9 @@ on any other grid: a Laplacian is a second difference, so interpolating it
 blurs every detail, and the offsets belong to the curve pixels of the old
 grid.  What survives a change of grid is what the field *encodes*:
 
-- its **potential** ``φ`` with ``Δφ = f − m`` (exact, by the DCT of
-  :func:`pvgcl.io.pvgfile.field_potential`), an image like any other;
+- its **potential** ``φ`` with ``Δφ = f − m`` (the field's own
+  :attr:`~pvgcl.model.Field.potential` when it holds, else the exact DCT
+  solve of :func:`pvgcl.io.pvgfile.field_potential`), an image like any other;
 - for the fine field (``fPR``), its offsets: the image ``I − I_rh`` on the
   whole grid (:mod:`pvgcl.vectorization.fields`);
 - for the residual field (``rPR``), whose offsets ``I_rh − values`` are
@@ -30,6 +31,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from .laplacian import laplacian_host
 
 
 #: Back-projection steps of :class:`Resize`'s enlargement (one takes the
@@ -157,6 +160,7 @@ def field_sources(pvg, names=None) -> dict:
     Cached per PVG until its base or top level changes (the residual's
     offsets are relative to the curves' colours).
     """
+    from .io.fieldcodec import potential_of
     from .io.pvgfile import field_potential
     from .rasterize import rasterize_base
 
@@ -169,8 +173,8 @@ def field_sources(pvg, names=None) -> dict:
     for name, field in pvg.fields.items():
         if (names is not None and name not in names) or name in store:
             continue
-        phi, mean = field_potential(field.laplacian, dtype=np.float32)
-        source = FieldSource(np.ascontiguousarray(phi, dtype=np.float32), mean)
+        phi, mean = potential_of(field, lambda f: field_potential(f, dtype=np.float32))
+        source = FieldSource(np.ascontiguousarray(phi, dtype=np.float32), np.asarray(mean))
         if field.boundary is not None and name == "fine":
             source.boundary = field.boundary
         elif field.boundary is not None:
@@ -199,18 +203,7 @@ def _relative_target(phi, boundary, mask, values, sides):
                     nearest_fill(detail, right if right.any() else mask))
 
 
-def five_point_laplacian(image) -> np.ndarray:
-    """The renderer's 5-point Neumann Laplacian (:func:`pvgcl.laplacian.laplacian_numpy`)
-    by OpenCV: a replicated border pixel adds ``u − u = 0``, i.e. the outside
-    neighbour is dropped.  (H, W, 3) float32."""
-    return cv2.filter2D(np.ascontiguousarray(image, dtype=np.float32), -1, _FIVE_POINT,
-                        borderType=cv2.BORDER_REPLICATE)
-
-
-_FIVE_POINT = np.array([[0, 1, 0], [1, -4, 1], [0, 1, 0]], np.float32)
-
-
-def regrid_field(source: FieldSource, grid, base=None, laplacian=True):
+def regrid_field(source: FieldSource, grid, base=None, laplacian=True, with_potential=False):
     """One field on the new grid: its Laplacian and curve-pixel offsets.
 
     Parameters
@@ -222,6 +215,9 @@ def regrid_field(source: FieldSource, grid, base=None, laplacian=True):
         with ``sides=True``); without it no offsets are made.
     laplacian : bool
         Make the Laplacian.
+    with_potential : bool
+        Also return the resampled potential (when the Laplacian has no
+        constant part, it is the new field's :attr:`~pvgcl.model.Field.potential`).
 
     Returns
     -------
@@ -230,12 +226,13 @@ def regrid_field(source: FieldSource, grid, base=None, laplacian=True):
     boundary : (h, w, 3) float32 or None
         The offsets, meaningful on the new curve pixels (zero off them for
         a residual field; the fine field's offsets cover the whole grid).
+    potential : (h, w, 3) float32 or None, only with ``with_potential``
     """
     warped = None
     lap = boundary = None
     if laplacian:
         warped = grid.smooth(source.phi)
-        lap = five_point_laplacian(warped)
+        lap = laplacian_host(warped)
         lap += (source.mean * grid.laplacian_factor(source.phi.shape[:2])).astype(np.float32)
     if base is not None and source.boundary is not None:
         boundary = grid.smooth(source.boundary)
@@ -243,6 +240,9 @@ def regrid_field(source: FieldSource, grid, base=None, laplacian=True):
         if warped is None:
             warped = grid.smooth(source.phi)
         boundary = _relative_boundary(source, grid, warped, *base)
+    if with_potential:
+        exact = laplacian and not np.any(source.mean)
+        return lap, boundary, warped if exact else None
     return lap, boundary
 
 

@@ -61,7 +61,7 @@ def remap_pvg(pvg, map_points, grid, *, fine="warp", length_scale=1.0,
         for name, f in pvg.fields.items():
             if fine == "warp" or name != "fine":
                 out.set_field(name, f.laplacian, boundary=f.boundary, enabled=f.enabled,
-                              coefficient=f.coefficient)
+                              coefficient=f.coefficient, potential=f.potential)
     else:
         _regenerate_fields(pvg, out, grid, keep_fine=fine == "warp")
     out.metadata = copy.deepcopy(pvg.metadata)
@@ -168,13 +168,14 @@ def _regenerate_fields(pvg, out, grid, keep_fine):
     base = rasterize_base(out, 1.0, sides=True)
     for name in names:
         field = pvg.fields[name]
-        laplacian, boundary = regrid_field(sources[name], grid, base)
+        laplacian, boundary, potential = regrid_field(sources[name], grid, base,
+                                                      with_potential=True)
         if boundary is not None and sources[name].relative:
             # relative offsets are defined on the curve pixels: extend them
             # as the vectorizer does, so small later curve moves keep them
             boundary = nearest_fill(boundary, base[0])
         out.set_field(name, laplacian, boundary=boundary, enabled=field.enabled,
-                      coefficient=field.coefficient)
+                      coefficient=field.coefficient, potential=potential)
 
 
 def transform(pvg, matrix, shape=None, *, fine="warp") -> HierarchicalPVG:

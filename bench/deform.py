@@ -15,8 +15,8 @@ else a centred face prior) to give the *target photo*:
   window (σ = 70 % of the face width).
 
 The original is vectorized; the handles are the displacement sampled on a
-grid over the face (spacing 1/8 of the face width) plus the feature points
-and two rings of 8 points around each (~200–260 handles in all); then three results are compared with the target photo
+grid over the image (spacing 1/8 of the face width) plus the feature points
+and two rings of 8 points around each (~150–400 handles in all); then three results are compared with the target photo
 (mean FLIP at the default 67 ppd: pvgcl's FLIP, or flip-evaluator with ``--oracle``):
 
 - ``deform``: ``pvgcl.edit.deform(pvg, handles)`` rendered;
@@ -165,9 +165,11 @@ def handles_for(disp, features, box, shape):
     h, w = shape
     fw = box[2]
     step = GRID_STEP * fw
+    # a grid over the whole image, through the face centre (far from the face
+    # the samples are ~0: pins)
     cx, cy = box[0] + box[2] / 2, box[1] + box[3] / 2
-    xs = np.arange(cx - 1.0 * fw, cx + 1.0 * fw + 1, step)
-    ys = np.arange(cy - 1.0 * fw, cy + 1.0 * fw + 1, step)
+    xs = np.concatenate([np.arange(cx, -1, -step)[::-1], np.arange(cx + step, w, step)])
+    ys = np.concatenate([np.arange(cy, -1, -step)[::-1], np.arange(cy + step, h, step)])
     grid = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
     # rings around each feature, where the displacement varies fastest
     angles = np.linspace(0, 2 * np.pi, RING_POINTS, endpoint=False)

@@ -206,7 +206,7 @@ def render_timings(pvg, ctx, repeats: int, rng) -> dict:
       rendering PVG after PVG), no previous solution;
     - ``warm_region``: re-render after adding one random region
       (:func:`pvgcl.solver.synthetic.add_random_region`), removed again
-      after each run.
+      after each run (after one untimed edit that builds the window solver).
 
     Returns
     -------
@@ -236,6 +236,12 @@ def render_timings(pvg, ctx, repeats: int, rng) -> dict:
     out = {"first": timed(first, repeats), "cold": timed(cold, repeats)}
     out["cold_stats"] = out["cold"].result[1]
     renderer = Renderer(pvg, device=ctx)
+    renderer.render()
+    # one edit untimed: the first local edit also builds the solver's window
+    # solver (once per solver), which the timed edits would pay unevenly
+    region = add_random_region(pvg, rng)
+    renderer.render()
+    pvg.remove_region(region)
     renderer.render()
     times, iterations = [], []
     for _ in range(max(int(repeats), 1)):

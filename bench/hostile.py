@@ -177,6 +177,8 @@ def cases(d: Path, f: dict):
         ("vectorize black_8192", ["vectorize", str(f["black_8192"]), "-o", str(d / "v.pvg")]),
         ("vectorize --preview over user dc.png",
          ["vectorize", str(f["preview_user_dc"]), "-o", str(d / "v.pvg"), "--preview", str(d / "prev")]),
+        ("vectorize --preview over a user's dc.png",
+         ["vectorize", str(f["photo"]), "-o", str(d / "v.pvg"), "--preview", str(d / "prev")]),
         ("vectorize --preview a file",
          ["vectorize", str(f["photo"]), "-o", str(d / "v.pvg"), "--preview", str(f["photo2"])]),
         ("vectorize --edge-model dir",

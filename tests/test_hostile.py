@@ -589,7 +589,8 @@ def _mutate(manifest, path, action, value):
     return manifest
 
 
-@settings(max_examples=80, deadline=None, derandomize=True,
+@settings(max_examples=int(os.environ.get("PVGCL_FUZZ_EXAMPLES", 80)), deadline=None,
+          derandomize="PVGCL_FUZZ_EXAMPLES" not in os.environ,
           suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_load_of_mutated_manifests_fails_only_with_a_format_error(tmp_path_factory, data):

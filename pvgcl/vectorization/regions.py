@@ -1,46 +1,40 @@
-"""Stage 5: highlight and shadow Poisson regions (hPR, sPR; paper §5.1).
+"""Stage 5: highlight and shadow lights (hPR, sPR; paper §5.1).
 
-The highlight image ``I_h`` and the shadow image ``I_s`` (Shen & Zheng's
-specular component of ``I`` and of ``1 − I``, :mod:`pvgcl.illumination`) are
-turned into a handful of large, editable regions:
+Each region stands for one light of the photo, fitted as a soft light
+(:mod:`pvgcl.light`: a polygon, a falloff σ and a peak amplitude), so that
+removing it gives the light-free skin beneath, scaling it scales that light
+and moving it moves it.  On a working grid of :data:`WORK_SIDE` pixels on the
+longer side (lights are smooth; tracing at full resolution would only add
+vertices and time):
 
-1. Both maps are reduced to a working grid of :data:`WORK_SIDE` pixels on the
-   longer side (regions are large and smooth: tracing them at full resolution
-   would only add vertices and time) and median filtered there, which softens
-   their boundaries as the paper asks.
-2. Each map is thresholded inside the *support* (the facial skin; see
-   :func:`extract_regions`) at the :data:`THRESHOLD_QUANTILE` quantile of its
-   values there, but never below :data:`MIN_CONTRAST` above their median, so
-   an image without highlights (or shadows) yields no region.
-3. A morphological opening removes specks and a closing merges blobs closer
-   than :data:`MERGE_RADIUS`; components smaller than
-   :data:`MIN_AREA_FRACTION` of the support are dropped.
-4. Outer boundaries and holes come from ``cv2.findContours`` with
-   ``RETR_CCOMP`` and are simplified with ``cv2.approxPolyDP``.
-5. The integral Laplacian P is fitted to the data.  A region with P = 1
-   renders (Dirichlet zero far away) as a dome ``r`` (its pattern is
-   ``−1/|Ω′|`` on Ω′ and ``+1/|Ω∖Ω′|`` on the ring, renderer convention), so
-   P is the least-squares amplitude ``P = Σ_Ω r·e / Σ_Ω r²`` of the dome that
-   best matches the region's excess ``e = max(c − median, 0)`` over the
-   map's median on the support (``c`` the median filtered map; ``+I_h``
-   brightens, ``−I_s`` darkens, so shadows get
-   P < 0).  The literal ``P = −Σ_{Ω′} Δc`` of Eq. 7 measures only the
-   flux of ``c`` through ``∂Ω′``: it vanishes on plateau-shaped maps
-   (saturated shadows of a beard or under the chin), whose rise lies in the
-   ring, and so the fit is used instead.  ``r`` comes from a fast sine
-   transform solve on the region's padded window.  Highlights are white light, so
-   their P is equal on the three channels; a shadow darkens each channel in
-   proportion to the colour it falls on (shading multiplies albedo), so a
-   shadow's P is scaled per channel by the region's mean colour relative to
-   its grey level.
-6. At most :data:`MAX_REGIONS` regions survive, ranked by their mass
-   ``Σ_Ω e``; the strongest region of each kind is always kept
-   so that a portrait with both highlights and shadows gets both kinds.
+1. **Light-free skin** ``B``: a robust, large-scale smoothing of the image
+   inside the support (the facial skin): a normalised Gaussian convolution of
+   width :data:`BASE_SCALE` × the support's size, repeated
+   :data:`BASE_ITERATIONS` times with the pixels far from the last estimate
+   (the lights themselves, by more than :data:`ROBUST_K` robust standard
+   deviations) left out, so that ``B`` interpolates beneath them.
+2. **Light layers**: highlights are added light, ``I − B``; shadows darken
+   the albedo, so their layer is the relative darkening ``1 − Y(I)/Y(B)``
+   (``Y`` the luma).  Both are median filtered (skin texture is not light).
+3. **Blobs**: connected components of each layer above a threshold
+   (:data:`ROBUST_K` robust deviations, at least :data:`MIN_CONTRAST`), opened
+   and closed; those smaller than :data:`MIN_AREA_FRACTION` of the support go.
+4. **Fit** per blob (least squares, on the support near the blob): the
+   polygon is a level set of the blob at a share of its peak among
+   :data:`LEVELS`, the falloff σ a multiple of the level set's radius among
+   :data:`FEATHERS`; for each pair the best amplitude is solved in closed
+   form, and the pair with the smallest residual wins.  A highlight's
+   amplitude is per channel, kept near grey (the illuminant) within
+   :data:`MAX_CHROMA`; a shadow's is ``−s · B̄`` (``B̄`` the skin colour
+   beneath, ``s`` the fitted darkening), since shading scales each channel
+   of the albedo in proportion.
+5. At most :data:`MAX_REGIONS` regions survive, ranked by their light
+   ``Σ |g|``, the strongest of each kind always kept.
 
-:func:`add_regions` puts them into a PVG with ``origin=`` set to the
-extracted state, so that the top-level residual field (which already holds
-the highlights and shadows) is compensated and an unedited PVG still renders
-the photo (see :mod:`pvgcl.rasterize`).
+:func:`add_regions` puts them into a PVG with ``origin=`` the extracted
+state, so that the top-level residual field (which already holds the
+photo's light) is compensated and an unedited PVG still renders the photo
+(see :mod:`pvgcl.rasterize`).
 """
 from __future__ import annotations
 
@@ -52,52 +46,62 @@ import numpy as np
 from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
-from ..model import default_delta
-from ..rasterize import region_pattern
+from ..light import soft_profile
 
 #: The paper keeps "no more than ten" middle-level PRs so a user can edit them.
 MAX_REGIONS = 10
-#: Longer side of the grid the regions are traced on, in pixels.
+#: Longer side of the grid the lights are fitted on, in pixels.
 WORK_SIDE = 256
-#: Median filter radius on the working grid (7×7 window, ~3 % of the side).
-MEDIAN_RADIUS = 3
-#: Quantile of a map's values on the support used as its threshold.
-THRESHOLD_QUANTILE = 0.85
-#: The threshold is at least this far above the map's median on the support
-#: (map units, i.e. colour units in [0, 1]): weaker variations are not light.
-MIN_CONTRAST = 0.03
-#: Opening radius on the working grid: removes specks and one-pixel bridges.
-OPEN_RADIUS = 1
-#: Closing radius on the working grid: merges blobs this close together.
-MERGE_RADIUS = 3
-#: Components (and holes) smaller than this fraction of the support are dropped.
-MIN_AREA_FRACTION = 0.004
+#: Median filter radius of the light layers on the working grid.
+MEDIAN_RADIUS = 2
+#: Width σ of the light-free smoothing, as a fraction of √(support area).
+BASE_SCALE = 0.3
+#: σ in coarse pixels of the light-free smoothing (it runs on a coarser grid).
+COARSE_BASE_SIGMA = 4.0
+#: Robust re-estimations of the light-free skin, each leaving out the
+#: brightest and the darkest TRIM of the skin (the lights).
+BASE_ITERATIONS = 3
+TRIM = 0.15
+#: Blob thresholds at least: highlights in colour units, shadows in
+#: relative darkening.
+MIN_CONTRAST = 0.02
+MIN_SHADE = 0.04
+#: Components smaller than this fraction of the support are dropped.
+MIN_AREA_FRACTION = 0.003
+#: Gaussian σ (working-grid pixels) of the layer where the blobs are looked
+#: for: wide enough that a broad light outranks a glint of the same peak.
+LAYER_SMOOTHING = 3.0
+#: Candidate polygons: level sets at these shares of a blob's peak.
+LEVELS = (0.3, 0.5, 0.7, 0.85)
+#: Candidate falloffs σ, in units of the level set's equivalent radius.
+FEATHERS = (0.3, 0.5, 0.75, 1.1)
+#: The data of a blob's fit reach this many equivalent radii beyond it.
+FIT_REACH = 1.5
+#: A highlight's channels stay within this share of their mean (near-white light).
+MAX_CHROMA = 0.25
+#: A shadow darkens the skin by at most this share.
+MAX_SHADE = 0.9
 #: approxPolyDP tolerance on the working grid, in pixels.
-SIMPLIFY_TOLERANCE = 0.7
+SIMPLIFY_TOLERANCE = 0.6
 #: The support is eroded by this many working-grid pixels: parsing borders
-#: bleed hair, lashes and background into the skin, where the maps are high.
-SUPPORT_EROSION = 2
-#: The dome of a unit region is solved on its window padded by this fraction
-#: of the window size (at least PAD_MIN pixels) with zero far away.
-PAD_FRACTION = 0.5
-PAD_MIN = 8
+#: bleed hair, lashes and background into the skin.
+SUPPORT_EROSION = 1
+#: Skin material test (:func:`same_material`): largest chroma misfit (a
+#: share of the skin's chroma) and the range of shading of the light-free skin.
+CHROMA_TOLERANCE = 0.4
+SHADING_RANGE = (0.5, 1.6)
+#: Blobs fitted per kind at most (the strongest by mass).
+MAX_CANDIDATES = 12
+#: Parts of the support at least this share of its largest part make the face (:func:`_filled`).
+MAIN_PART = 0.2
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
-
-#: Shading fallback (:func:`shading_map`): chromaticity tolerance (per
-#: channel of ``I / ΣI``) of the skin's own material, the least darkening
-#: below the skin's median that counts (luma units), and the least share of
-#: the support that must keep the skin's chromaticity.
-SHADING_CHROMA_TOLERANCE = 0.03
-SHADING_MIN_CONTRAST = 0.06
-SHADING_MIN_SUPPORT = 0.3
-
-_KIND_SIGN = {"highlight": 1.0, "shadow": -1.0}
+_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 
 
 @dataclass
 class RegionSpec:
-    """One extracted Poisson region, in the input image's pixel coordinates.
+    """One extracted light, in the input image's pixel coordinates.
 
     Attributes
     ----------
@@ -105,14 +109,14 @@ class RegionSpec:
     polygon : (N, 2) float64
         Outer boundary ``(x, y)``, implicitly closed.
     holes : list of (M, 2) float64
-    laplacian : (3,) float64
-        Integral Laplacian P (paper sign: > 0 brightens).
-    delta : float
-        Shrink distance δ in pixels (5 % of the bounding-box diagonal).
+    amplitude : (3,) float64
+        Peak change per channel in colour units (> 0 brightens).
+    feather : float
+        Falloff σ in input pixels.
     area : float
-        Area of Ω in pixels of the input image.
+        Area of the polygon in input pixels.
     mass : float
-        ``Σ_Ω max(c − median, 0)`` in colour units × input pixels, the ranking score.
+        ``Σ |g|`` in colour units × input pixels, the ranking score.
     label : str or None
         Facial part under most of the region, when a label map was given.
     """
@@ -120,8 +124,8 @@ class RegionSpec:
     kind: str
     polygon: np.ndarray
     holes: list = field(default_factory=list)
-    laplacian: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    delta: float = 1.0
+    amplitude: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    feather: float = 1.0
     area: float = 0.0
     mass: float = 0.0
     label: str | None = None
@@ -134,146 +138,247 @@ def work_shape(shape) -> tuple:
     return max(1, round(height * factor)), max(1, round(width * factor))
 
 
-def _to_work(arr: np.ndarray, wshape) -> np.ndarray:
-    if arr.shape[:2] == wshape:
-        return arr.astype(np.float32, copy=True)
-    return cv2.resize(arr.astype(np.float32), (wshape[1], wshape[0]), interpolation=cv2.INTER_AREA)
+def _normalized_blur(image, weight, sigma):
+    """``G_σ * (w·I) / G_σ * w``: a Gaussian mean of ``image`` over the pixels
+    ``weight`` keeps.  A wide σ is applied on a grid coarser by a factor that
+    keeps it at :data:`COARSE_BASE_SIGMA` coarse pixels (the result is
+    smooth at that scale anyway)."""
+    h, w = weight.shape
+    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
+    stack = np.concatenate([image * weight[..., None], weight[..., None]], axis=2)
+    if factor > 1:
+        small = (max(1, w // factor), max(1, h // factor))
+        stack = cv2.resize(stack, small, interpolation=cv2.INTER_AREA)
+    stack = cv2.GaussianBlur(stack, (0, 0), sigma * stack.shape[1] / w)
+    if factor > 1:
+        stack = cv2.resize(stack, (w, h), interpolation=cv2.INTER_LINEAR)
+    return stack[..., :3] / np.maximum(stack[..., 3:], 1e-6)
 
 
-def _threshold(values: np.ndarray, min_contrast: float = MIN_CONTRAST):
-    """``(threshold, median)`` of a map's values on the support."""
-    median, upper = np.quantile(values, [0.5, THRESHOLD_QUANTILE])
-    return float(max(upper, median + min_contrast)), float(median)
-
-
-def _binary(comp: np.ndarray, support: np.ndarray, thresh: float, min_area: float) -> np.ndarray:
-    """Thresholded, cleaned and merged component mask on the working grid."""
-    binary = ((comp >= thresh) & support).astype(np.uint8)
-    binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, disk(OPEN_RADIUS))
-    binary = cv2.morphologyEx(binary, cv2.MORPH_CLOSE, disk(MERGE_RADIUS))
-    # Small holes are noise inside one highlight; fill them before tracing.
-    inverse = 1 - binary
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(inverse, connectivity=4)
-    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < min_area)
-    if small.size:
-        binary[np.isin(lab, small) & (inverse > 0)] = 1
-    return binary
-
-
-def _polygons(binary: np.ndarray, min_area: float):
-    """``(outer, [holes])`` per component, working-grid coordinates."""
-    contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-    if hierarchy is None:
-        return []
-    hierarchy = hierarchy[0]
-    out = []
-    for i, contour in enumerate(contours):
-        if hierarchy[i][3] != -1:          # a hole: handled with its parent
-            continue
-        if cv2.contourArea(contour) + 0.5 * len(contour) < min_area:
-            continue
-        outer = _simplify(contour)
-        if outer is None:
-            continue
-        holes = []
-        child = hierarchy[i][2]
-        while child != -1:
-            hole = _simplify(contours[child])
-            if hole is not None and cv2.contourArea(contours[child]) >= min_area:
-                holes.append(hole)
-            child = hierarchy[child][0]
-        out.append((outer, holes))
-    return out
-
-
-def _simplify(contour):
-    approx = cv2.approxPolyDP(contour, SIMPLIFY_TOLERANCE, closed=True)
-    pts = approx.reshape(-1, 2).astype(np.float64)
-    return pts if len(pts) >= 3 else None
-
-
-def _candidates(kind, comp, support, image_w, labels_w, scale_xy, min_area,
-                min_contrast=MIN_CONTRAST):
-    """All regions of one kind on the working grid, with P and mass."""
-    values = comp[support]
-    if values.size == 0:
-        return []
-    thresh, level = _threshold(values, min_contrast)
-    binary = _binary(comp, support, thresh, min_area)
-    if not binary.any():
-        return []
-    sign = _KIND_SIGN[kind]
-    wshape = comp.shape
-    sx, sy = scale_xy
-    specs = []
-    for outer, holes in _polygons(binary, min_area):
-        delta_w = default_delta(outer)
-        unit = region_pattern(outer, holes, (1.0, 1.0, 1.0), delta_w, wshape)
-        if unit is None:
-            continue
-        window = unit.window
-        omega = unit.support
-        excess = np.clip(comp[window][omega] - level, 0.0, None).astype(np.float64)
-        dome = unit_response(unit.pattern[..., 0])[omega]
-        p = sign * float(dome @ excess) / max(float(dome @ dome), 1e-30)
-        # A dome that does not brighten (highlight) or darken (shadow) the
-        # region would be an edit, not the photo's light.
-        if p * sign <= 0:
-            continue
-        mass = float(excess.sum()) * sx * sy
-        if kind == "shadow":
-            colour = image_w[window][omega].mean(axis=0).astype(np.float64)
-            grey = float(colour.mean())
-            tint = colour / grey if grey > 1e-6 else np.ones(3)
-        else:
-            tint = np.ones(3)
-        label = None
-        if labels_w is not None:
-            ids = labels_w[window][omega]
-            ids = ids[np.isin(ids, list(PART_NAMES))]
-            if ids.size:
-                label = PART_NAMES[int(np.bincount(ids).argmax())]
-        specs.append(RegionSpec(
-            kind=kind,
-            polygon=_to_image(outer, sx, sy),
-            holes=[_to_image(h, sx, sy) for h in holes],
-            laplacian=p * tint,
-            delta=0.0,
-            area=float(omega.sum()) * sx * sy,
-            mass=mass,
-            label=label,
-        ))
-    for spec in specs:
-        spec.delta = default_delta(spec.polygon)
-    return specs
-
-
-def unit_response(pattern: np.ndarray) -> np.ndarray:
-    """Solve ``Δ₅ r = pattern`` on a padded window with ``r = 0`` beyond it.
+def light_free(image_w: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """The light-free skin ``B`` of a working-grid image (step 1 of the module).
 
     Parameters
     ----------
-    pattern : (h, w) array
-        Right-hand side in the renderer's convention (``Σ neighbours − 4u``).
+    image_w : (h, w, 3) float32 in [0, 1]
+    support : (h, w) bool, not empty
 
     Returns
     -------
-    (h, w) float64
-        ``r`` on the unpadded window.
+    (h, w, 3) float32
+        ``B`` (meaningful on and near the support).
     """
-    from scipy.fft import dstn
+    sigma = max(2.0, BASE_SCALE * float(np.sqrt(support.sum())))
+    luma = image_w @ _LUMA
+    weight = support.astype(np.float32)
+    base = image_w
+    for _ in range(BASE_ITERATIONS):
+        base = _normalized_blur(image_w, weight, sigma)
+        resid = luma - base @ _LUMA
+        lo, hi = np.quantile(resid[support], [TRIM, 1.0 - TRIM])
+        # the lights are the extremes: at most TRIM of the skin each way, and
+        # nothing within MIN_CONTRAST of the estimate
+        keep = (resid >= min(lo, -MIN_CONTRAST)) & (resid <= max(hi, MIN_CONTRAST))
+        weight = (support & keep).astype(np.float32)
+    return base.astype(np.float32)
 
-    h, w = pattern.shape
-    py = max(PAD_MIN, int(PAD_FRACTION * h))
-    px = max(PAD_MIN, int(PAD_FRACTION * w))
-    f = np.zeros((h + 2 * py, w + 2 * px))
-    f[py:py + h, px:px + w] = pattern
-    n, m = f.shape
-    # Eigenvalues of the 5-point Dirichlet Laplacian in the DST-I basis.
-    ly = 2.0 * np.cos(np.pi * np.arange(1, n + 1) / (n + 1)) - 2.0
-    lx = 2.0 * np.cos(np.pi * np.arange(1, m + 1) / (m + 1)) - 2.0
-    coeff = dstn(f, type=1, norm="ortho") / (ly[:, None] + lx[None, :])
-    return dstn(coeff, type=1, norm="ortho")[py:py + h, px:px + w]
+
+def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """Support pixels whose colour is the light-free skin under some light.
+
+    White light adds the same to every channel, so it leaves a colour's
+    chroma ``I − mean(I)`` as it is; shading scales it.  A pixel is skin
+    when its chroma is the light-free skin's, scaled by a factor in
+    :data:`SHADING_RANGE`, within :data:`CHROMA_TOLERANCE` of the skin's
+    chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
+    Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
+    on a coarse skin mask fail it.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    ci = image_w - image_w.mean(axis=2, keepdims=True)
+    cb = base - base.mean(axis=2, keepdims=True)
+    norm = np.maximum((cb * cb).sum(axis=2), 1e-6)
+    ratio = (ci * cb).sum(axis=2) / norm
+    misfit = np.sqrt(((ci - ratio[..., None] * cb) ** 2).sum(axis=2) / norm)
+    luma = (image_w @ _LUMA) / np.maximum(base @ _LUMA, 1e-3)
+    lo, hi = SHADING_RANGE
+    return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) & (luma >= lo)
+
+
+def _level_polygon(layer, blob, level):
+    """The outer polygon of ``layer ≥ level`` within ``blob`` (largest piece), or None."""
+    binary = ((layer >= level) & blob).astype(np.uint8)
+    contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return None
+    contour = max(contours, key=cv2.contourArea)
+    approx = cv2.approxPolyDP(contour, SIMPLIFY_TOLERANCE, closed=True).reshape(-1, 2)
+    if len(approx) < 3:
+        return None
+    return approx.astype(np.float64)
+
+
+def _fit_blob(kind, layer, blob, data, base, support, wshape):
+    """The best soft light for one blob (step 4): ``(polygon, σ, amplitude,
+    profile)`` in working-grid units, or None.
+
+    ``data`` is the (h, w, 3) change the light must explain (``I − B``).
+    Each level set is fitted on its own neighbourhood (:data:`FIT_REACH`
+    radii around it, on the support) with each falloff; the level set whose
+    light explains the largest share of what an affine background leaves
+    there wins: a compact light on a broad bright area is fitted as itself,
+    the area around it left to later lights."""
+    peak = float(layer[blob].max())
+    best, best_score = None, -np.inf
+    for share in LEVELS:
+        polygon = _level_polygon(layer, blob, share * peak)
+        if polygon is None:
+            continue
+        area = max(cv2.contourArea(polygon.astype(np.float32)), 1.0)
+        radius = max(1.0, float(np.sqrt(area / np.pi)))
+        weight = _fit_area(polygon, FIT_REACH * radius + 2, support)
+        chosen = None
+        for factor in FEATHERS:
+            sigma = max(0.8, factor * radius)
+            prof = soft_profile(polygon, (), sigma, 1.0, wshape)
+            fit = None if prof is None else _amplitude_fit(kind, prof, data, base, weight)
+            if fit is not None and (chosen is None or fit[1] < chosen[1]):
+                chosen = (fit[0], fit[1], fit[2], sigma, prof)
+        if chosen is None:
+            continue
+        amp, left, before, sigma, prof = chosen
+        score = (before - left) / max(before, 1e-12)
+        if score > best_score:
+            best, best_score = (polygon, sigma, amp, prof), score
+    return best
+
+
+def _fit_area(polygon, reach, support):
+    """The support within ``reach`` pixels of the polygon's bounding box, as float32 weights."""
+    h, w = support.shape
+    lo = np.floor(polygon.min(axis=0) - reach).astype(int)
+    hi = np.ceil(polygon.max(axis=0) + reach).astype(int) + 1
+    weight = np.zeros((h, w), np.float32)
+    weight[max(0, lo[1]):min(h, hi[1]), max(0, lo[0]):min(w, hi[0])] = 1.0
+    return weight * support
+
+
+def _amplitude_fit(kind, prof, data, base, weight):
+    """Least-squares amplitude of one candidate profile: ``(amplitude (3,),
+    residual energy, residual energy of the affine background alone)``;
+    None when the light has the wrong sign.
+
+    The data are fitted as ``amplitude·m̂ + c₀ + c₁x + c₂y`` per channel on
+    the fit area: the affine part takes the smooth light the light-free skin
+    left around the blob (a bright forehead beneath a highlight), so the
+    amplitude is the blob's own."""
+    y0, x0, m = prof
+    box = _bounds(weight)
+    if box is None:
+        return None
+    (r0, r1), (c0, c1) = box
+    rows, cols = np.mgrid[r0:r1, c0:c1]
+    w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
+    mm = np.zeros((r1 - r0, c1 - c0), np.float32)
+    # the profile on the fit area (both are windows of the working grid)
+    ya, yb = max(y0, r0), min(y0 + m.shape[0], r1)
+    xa, xb = max(x0, c0), min(x0 + m.shape[1], c1)
+    if yb <= ya or xb <= xa:
+        return None
+    mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
+    scale = max(r1 - r0, c1 - c0)
+    design = np.stack([mm.ravel(), np.ones(w.size), (cols.ravel() - c0) / scale,
+                       (rows.ravel() - r0) / scale], axis=1).astype(np.float64)
+    d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
+    wx = design * w[:, None]
+    normal = design.T @ wx
+    if abs(np.linalg.det(normal)) < 1e-12 or normal[0, 0] < 1e-9:
+        return None
+    rhs = wx.T @ d
+    coef = np.linalg.solve(normal, rhs)
+    energy = float(w @ (d * d).sum(axis=1))
+    plane = np.linalg.solve(normal[1:, 1:], rhs[1:])
+    before = energy - float(np.einsum("ij,ij->", plane, rhs[1:]))
+    left = energy - float(np.einsum("ij,ij->", coef, rhs))
+    amp = coef[0].copy()
+    if kind == "highlight":
+        mean = float(amp.mean())
+        if mean <= 0:
+            return None
+        amp = mean + np.clip(amp - mean, -MAX_CHROMA * mean, MAX_CHROMA * mean)
+    else:
+        wm = w * design[:, 0]
+        colour = (wm @ base[r0:r1, c0:c1].reshape(-1, 3)) / max(float(wm.sum()), 1e-12)
+        shade = -float(amp @ colour) / max(float(colour @ colour), 1e-12)
+        if shade <= 0:
+            return None
+        amp = -min(shade, MAX_SHADE) * colour
+    return amp, left, before
+
+
+def _bounds(weight):
+    """Rows and columns ``((r0, r1), (c0, c1))`` of the non-zero part of ``weight``."""
+    rows = np.flatnonzero(weight.any(axis=1))
+    cols = np.flatnonzero(weight.any(axis=0))
+    if rows.size == 0:
+        return None
+    return (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)
+
+
+def _layer(kind, data, luma_base):
+    """The light layer of ``data`` (``I − B`` or what is left of it): the
+    added luma for highlights, the relative darkening for shadows."""
+    luma = data @ _LUMA
+    return (luma if kind == "highlight" else -luma / luma_base).astype(np.float32)
+
+
+def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
+    """The fitted lights of one kind on the working grid, as RegionSpecs.
+
+    Greedy: the strongest blob left in the layer is fitted, its light taken
+    out of the data, and so on, until no blob is above the floor."""
+    data = data.astype(np.float32, copy=True)
+    luma_base = np.maximum(base @ _LUMA, 1e-3)
+    floor = MIN_CONTRAST if kind == "highlight" else MIN_SHADE
+    sx, sy = scale_xy
+    specs = []
+    for _ in range(MAX_CANDIDATES):
+        layer = cv2.GaussianBlur(_layer(kind, data, luma_base), (0, 0), LAYER_SMOOTHING)
+        layer = np.where(support, layer, -1.0)
+        peak_at = np.unravel_index(int(np.argmax(layer)), layer.shape)
+        peak = float(layer[peak_at])
+        if peak < floor:
+            break
+        _, lab = cv2.connectedComponents((layer >= max(floor, LEVELS[0] * peak)).astype(np.uint8),
+                                         connectivity=8)
+        blob = lab == lab[peak_at]
+        if blob.sum() < min_area:
+            support = support & ~blob          # a speck: not a light, never again
+            continue
+        fit = _fit_blob(kind, layer, blob, data, base, support, layer.shape)
+        if fit is None:
+            support = support & ~blob
+            continue
+        polygon, sigma, amplitude, (y0, x0, m) = fit
+        data[y0:y0 + m.shape[0], x0:x0 + m.shape[1]] -= m[..., None] * amplitude.astype(np.float32)
+        specs.append(RegionSpec(
+            kind=kind, polygon=_to_image(polygon, sx, sy), holes=[], amplitude=amplitude,
+            feather=float(sigma * np.sqrt(sx * sy)),
+            area=float(cv2.contourArea(polygon.astype(np.float32))) * sx * sy,
+            mass=float(np.abs(amplitude).mean() * m.sum()) * sx * sy,
+            label=_part_label(labels_w, blob)))
+    return specs
+
+
+def _part_label(labels_w, blob):
+    if labels_w is None:
+        return None
+    ids = labels_w[blob]
+    ids = ids[np.isin(ids, list(PART_NAMES))]
+    return PART_NAMES[int(np.bincount(ids).argmax())] if ids.size else None
 
 
 def _to_image(points: np.ndarray, sx: float, sy: float) -> np.ndarray:
@@ -301,22 +406,53 @@ def _select(specs, max_regions):
     return sorted(chosen, key=lambda s: (s.kind == "highlight", -s.mass))
 
 
-def extract_regions(highlight, shadow, image, support=None, labels=None,
-                    max_regions=MAX_REGIONS, ctx=None) -> list:
-    """Highlight and shadow Poisson regions of a portrait (paper §5.1).
+def _check_inputs(image, support, labels, max_regions):
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputError(f"image must be H×W×3, got shape {img.shape}")
+    if img.dtype.kind not in "fui" or not np.isfinite(img).all():
+        raise InputError("image must be a finite real array")
+    shape = img.shape[:2]
+    if support is not None:
+        support = check_map(support, "support mask", shape) > 0.5
+    if labels is not None:
+        check_map(labels, "labels", shape)
+    try:
+        max_regions = int(max_regions)
+    except (TypeError, ValueError):
+        raise InputError(f"max_regions must be an integer, got {max_regions!r}") from None
+    if max_regions < 0:
+        raise InputError(f"max_regions must be ≥ 0, got {max_regions}")
+    return img, support, max_regions
+
+
+def _filled(mask: np.ndarray) -> np.ndarray:
+    """The convex hull of the main parts of ``mask`` (uint8): a parser's skin
+    has holes and bays where light, glasses or wrinkles confused it, and a
+    face is nearly convex; :func:`same_material` then takes out what is not
+    skin (eyes, brows, lips, hair, background)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask.astype(np.uint8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    main = 1 + np.flatnonzero(areas >= MAIN_PART * areas.max())
+    points = cv2.findNonZero(np.isin(lab, main).astype(np.uint8))
+    hull = np.zeros(mask.shape, np.uint8)
+    cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
+    return hull
+
+
+def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, ctx=None) -> list:
+    """The photo's highlights and shadows as soft lights (see the module docstring).
 
     Parameters
     ----------
-    highlight, shadow : (H, W) float array
-        ``I_h`` and ``I_s`` in [0, 1] (:func:`pvgcl.illumination.highlights`
-        and :func:`~pvgcl.illumination.shadows`).
     image : (H, W, 3) float array
-        The portrait ``I`` in [0, 1]; its colours tint the shadows.
+        The portrait ``I`` in [0, 1].
     support : (H, W) bool array, optional
-        Where regions may lie, normally the facial skin (skin, nose, ears,
-        neck).  Outside it the specular maps respond to eyes, teeth, hair
-        and background, which are not the illumination of the face.
-        ``None`` allows the whole image.
+        Where lights may lie, normally the facial skin (skin, nose, ears,
+        neck): elsewhere eyes, teeth, hair and background are other
+        materials, not the face's illumination.  ``None``: the whole image.
     labels : (H, W) int array, optional
         CelebAMask-HQ label ids; names each region after the part under it.
     max_regions : int
@@ -330,105 +466,40 @@ def extract_regions(highlight, shadow, image, support=None, labels=None,
         Shadows first, then highlights (blending order), each kind by
         decreasing mass.
     """
-    img = np.asarray(image)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise InputError(f"image must be H×W×3, got shape {img.shape}")
+    img, support, max_regions = _check_inputs(image, support, labels, max_regions)
     shape = img.shape[:2]
-    h_map = check_map(highlight, "highlight image", shape)
-    s_map = check_map(shadow, "shadow image", shape)
-    try:
-        max_regions = int(max_regions)
-    except (TypeError, ValueError):
-        raise InputError(f"max_regions must be an integer, got {max_regions!r}") from None
-    if max_regions < 0:
-        raise InputError(f"max_regions must be ≥ 0, got {max_regions}")
     wshape = work_shape(shape)
     sx, sy = shape[1] / wshape[1], shape[0] / wshape[0]
+    image_w = cv2.resize(np.clip(img.astype(np.float32), 0, 1), (wshape[1], wshape[0]),
+                         interpolation=cv2.INTER_AREA)
     if support is None:
         support_w = np.ones(wshape, dtype=bool)
     else:
-        sup = check_map(np.asarray(support, dtype=np.float32), "support mask", shape)
-        support_w = _to_work(sup, wshape) > 0.5
-        support_w = cv2.erode(support_w.astype(np.uint8), disk(SUPPORT_EROSION)) > 0
+        sup = cv2.resize(support.astype(np.float32), (wshape[1], wshape[0]),
+                         interpolation=cv2.INTER_AREA) > 0.5
+        support_w = cv2.erode(_filled(sup), disk(SUPPORT_EROSION)) > 0
     labels_w = None
     if labels is not None:
-        lab = np.asarray(labels)
-        if lab.shape != shape:
-            raise InputError(f"labels must be an H×W array matching the image, got shape {lab.shape}")
-        labels_w = cv2.resize(lab.astype(np.uint8), (wshape[1], wshape[0]),
+        labels_w = cv2.resize(np.asarray(labels).astype(np.uint8), (wshape[1], wshape[0]),
                               interpolation=cv2.INTER_NEAREST)
-    image_w = cv2.resize(img.astype(np.float32), (wshape[1], wshape[0]), interpolation=cv2.INTER_AREA)
+    if max_regions == 0 or support_w.sum() < 16:
+        return []
+    base = light_free(image_w, support_w)
+    skin = same_material(image_w, base, support_w)
+    if skin.sum() >= 16:
+        support_w = skin
+        base = light_free(image_w, support_w)
+    # skin texture is not light
+    change = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx) - base
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
-    maps = np.stack([_to_work(h_map, wshape), _to_work(s_map, wshape)], axis=2)
-    filtered = median_filter(maps, MEDIAN_RADIUS, ctx=ctx)
     specs = []
-    for index, kind in enumerate(("highlight", "shadow")):
-        specs += _candidates(kind, filtered[:, :, index], support_w, image_w, labels_w,
-                             (sx, sy), min_area)
-    if max_regions > 0 and not any(s.kind == "shadow" for s in specs):
-        specs += _fallback_shadows(filtered[:, :, 1], support_w, image_w, labels_w,
-                                   (sx, sy), min_area, ctx)
+    for kind in ("highlight", "shadow"):
+        specs += _candidates(kind, change, base, support_w, labels_w, (sx, sy), min_area)
     return _select(specs, max_regions)
 
 
-def shading_map(image_w: np.ndarray, support: np.ndarray):
-    """Darkness ``1 − Y`` of a working-grid image where its chromaticity is the support's.
-
-    Shading scales a surface's colour, so it keeps its chromaticity
-    ``I / ΣI``; pixels farther than :data:`SHADING_CHROMA_TOLERANCE` from
-    the support's median chromaticity (eyes, brows, lips, hair strands on a
-    coarse skin mask) are another material and are left out.
-
-    Returns
-    -------
-    darkness : (h, w) float32
-        ``1 − Y`` (Rec. 601 luma), in [0, 1].
-    same : (h, w) bool
-        Support pixels of the support's own material.
-    """
-    img = np.clip(image_w.astype(np.float32), 0.0, 1.0)
-    luma = img @ np.array([0.299, 0.587, 0.114], np.float32)
-    total = img.sum(axis=2, keepdims=True)
-    chroma = img / np.maximum(total, 1e-4)
-    same = support & (total[..., 0] > 0.05)
-    if same.sum() < 16:
-        return 1.0 - luma, np.zeros_like(support)
-    ref = np.median(chroma[same], axis=0)
-    same &= np.abs(chroma - ref).max(axis=2) <= SHADING_CHROMA_TOLERANCE
-    return (1.0 - luma).astype(np.float32), same
-
-
-def _fallback_shadows(s_filtered, support_w, image_w, labels_w, scale_xy, min_area, ctx):
-    """Shadow regions when ``I_s`` has none on the skin (see :func:`extract_regions`).
-
-    ``I_s`` is the specular part of ``1 − I``, so it only answers where a
-    shadow greys the colour; on saturated, evenly tinted skin (the
-    astronaut's) it is zero even under the chin.  Then, in order, until one
-    step finds a shadow: the skin's shading (its darkness where the colour
-    keeps the skin's chromaticity, at least :data:`SHADING_MIN_CONTRAST`
-    below the median), and ``I_s`` on the rest of the person (hair,
-    clothes: label ids other than background), eroded like the skin.
-    """
-    if support_w.any():
-        darkness, same = shading_map(image_w, support_w)
-        if same.sum() >= SHADING_MIN_SUPPORT * support_w.sum():
-            comp = median_filter(darkness, MEDIAN_RADIUS, ctx=ctx)
-            found = _candidates("shadow", comp, same, image_w, labels_w, scale_xy, min_area,
-                                SHADING_MIN_CONTRAST)
-            if found:
-                return found
-    if labels_w is None:
-        return []
-    person = (labels_w != 0) & ~support_w
-    person = cv2.erode(person.astype(np.uint8), disk(SUPPORT_EROSION)) > 0
-    if not person.any():
-        return []
-    area = max(4.0, MIN_AREA_FRACTION * float(person.sum()))
-    return _candidates("shadow", s_filtered, person, image_w, labels_w, scale_xy, area)
-
-
 def add_regions(pvg, specs) -> list:
-    """Add extracted regions to ``pvg``, each with ``origin=`` its extracted state.
+    """Add extracted lights to ``pvg``, each with ``origin=`` its extracted state.
 
     Returns
     -------
@@ -436,9 +507,9 @@ def add_regions(pvg, specs) -> list:
     """
     added = []
     for spec in specs:
-        origin = {"polygon": spec.polygon, "holes": list(spec.holes),
-                  "laplacian": spec.laplacian, "opacity": 1.0, "delta": spec.delta}
-        added.append(pvg.add_region(spec.polygon, spec.laplacian, kind=spec.kind,
-                                    holes=list(spec.holes), delta=spec.delta,
+        origin = {"profile": "soft", "polygon": spec.polygon, "holes": list(spec.holes),
+                  "amplitude": spec.amplitude, "feather": spec.feather, "opacity": 1.0}
+        added.append(pvg.add_region(spec.polygon, kind=spec.kind, holes=list(spec.holes),
+                                    amplitude=spec.amplitude, feather=spec.feather,
                                     label=spec.label, origin=origin))
     return added

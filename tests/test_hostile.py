@@ -303,7 +303,7 @@ def test_api_misuse_gives_clear_errors(call, message):
     """Each call raises InputError with the message (no TypeError, OverflowError, …)."""
     pvg = HierarchicalPVG(64, 48)
     pvg.add_curve([(5, 5), (60, 40)], left=(1, 0, 0), right=(0, 0, 1))
-    pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2))
+    pvg.add_region([(10, 10), (30, 10), (30, 30)], laplacian=(2, 2, 2), profile="mesa")
     pvg.set_field("fine", np.zeros((48, 64, 3)))
     with pytest.raises(InputError) as info:
         call(pvg)
@@ -589,7 +589,8 @@ def _mutate(manifest, path, action, value):
     return manifest
 
 
-@settings(max_examples=80, deadline=None, derandomize=True,
+@settings(max_examples=int(os.environ.get("PVGCL_FUZZ_EXAMPLES", 80)), deadline=None,
+          derandomize="PVGCL_FUZZ_EXAMPLES" not in os.environ,
           suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_load_of_mutated_manifests_fails_only_with_a_format_error(tmp_path_factory, data):

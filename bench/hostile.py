@@ -98,6 +98,10 @@ def build_files(d: Path) -> dict:
         pvg(f"region_polygon_{value}", regions=[_region([[1, 1], [v, 1], [1, 9]])])
         pvg(f"curve_colour_{value}", curves=[{"points": [[1, 1], [9, 9]], "left": [v, 0, 0],
                                               "right": [0, 0, 0]}])
+    soft = {"kind": "highlight", "profile": "soft", "amplitude": [0.1, 0.1, 0.1]}
+    pvg("soft_light_1e6_wide", regions=[dict(soft, polygon=[[0, 0], [1e6, 0], [0, 1e6]])])
+    pvg("soft_light_feather_1e6", regions=[dict(soft, polygon=[[1, 1], [40, 1], [1, 40]],
+                                                feather=1e6)])
     field = pvgcl.HierarchicalPVG(64, 48)
     field.set_field("fine", np.zeros((48, 64, 3)))
     pvgcl.save(field, d / "field.pvg")
@@ -162,6 +166,8 @@ def cases(d: Path, f: dict):
         ("render empty_8192", ["render", str(f["empty_8192"]), "-o", o]),
         ("render curves_100k", ["render", str(f["curves_100k"]), "-o", o]),
         ("render far_curve_1e6", ["render", str(f["far_curve_1e6"]), "-o", o]),
+        ("render soft_light_1e6_wide", ["render", str(f["soft_light_1e6_wide"]), "-o", o]),
+        ("render soft_light_feather_1e6", ["render", str(f["soft_light_feather_1e6"]), "-o", o]),
     ]
     for scale in ("1e308", "32", "16", "inf", "nan", "-1", "0", "1e-308"):
         out.append((f"render --scale {scale}", ["render", str(f["ok"]), "-o", o, "--scale", scale]))

@@ -24,6 +24,8 @@ from .errors import InputError
 #: Largest grid side, and pixel count, of a PVG, an image or a render.
 MAX_SIDE = 16384
 MAX_PIXELS = 64 * 1024 * 1024
+#: Smallest width or height of an input image, in pixels.
+MIN_SIDE = 16
 #: Largest absolute point coordinate of a curve or region, in PVG pixels
 #: (2²⁰: 64 times the largest grid side).
 MAX_COORDINATE = float(2 ** 20)
@@ -138,6 +140,22 @@ def check_size(width, height):
         raise InputError(f"size {_short(w)}×{_short(h)} exceeds the limit ({MAX_SIDE} px a "
                          f"side, {MAX_PIXELS} pixels in all)")
     return w, h
+
+
+def check_image_size(height: int, width: int, what: str, max_pixels: int = MAX_PIXELS) -> None:
+    """Refuse an input image (``what`` names it) that is empty, under
+    :data:`MIN_SIDE` or over :data:`MAX_SIDE` a side, or over ``max_pixels``."""
+    if height == 0 or width == 0:
+        raise InputError(f"{what} is empty ({width}×{height} pixels)")
+    if height < MIN_SIDE or width < MIN_SIDE:
+        raise InputError(f"{what} is {width}×{height} pixels; both sides must be at least "
+                         f"{MIN_SIDE} pixels")
+    if height > MAX_SIDE or width > MAX_SIDE:
+        raise InputError(f"{what} is {width}×{height} pixels; neither side may exceed "
+                         f"{MAX_SIDE} pixels")
+    if height * width > max_pixels:
+        raise InputError(f"{what} is {width}×{height} = {height * width} pixels; the limit is "
+                         f"{max_pixels} pixels (pvgcl.io.images.MAX_PIXELS)")
 
 
 # ------------------------------------------------------------------ arrays

@@ -34,6 +34,8 @@ import math
 import cv2
 import numpy as np
 
+from ._validate import JOB_BASE_BYTES, check_memory
+
 #: The Gaussian is truncated at this many σ (its tail beyond is < 1.2 %).
 TRUNCATE = 3.0
 #: σ in coarse pixels at least, when blurring on a coarser grid.
@@ -122,6 +124,9 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
         cx0, cy0 = max(0, fx0 // factor - 1), max(0, fy0 // factor - 1)
         cx1 = min(m.shape[1], -(-fx1 // factor) + 1)
         cy1 = min(m.shape[0], -(-fy1 // factor) + 1)
+        # the upsampled block spans whole coarse pixels: bounded before allocating
+        check_memory(JOB_BASE_BYTES + 4 * (cx1 - cx0) * (cy1 - cy0) * factor ** 2,
+                     f"a soft light of feather {sigma:g} px at factor {factor}")
         block = cv2.resize(m[cy0:cy1, cx0:cx1], ((cx1 - cx0) * factor, (cy1 - cy0) * factor),
                            interpolation=cv2.INTER_LINEAR)
         m = block[fy0 - cy0 * factor:fy1 - cy0 * factor, fx0 - cx0 * factor:fx1 - cx0 * factor]

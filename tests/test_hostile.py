@@ -246,6 +246,18 @@ def test_the_memory_limit_is_overridable(monkeypatch):
         pvgcl.render(pvg)
 
 
+@pytest.mark.parametrize("region", [dict(polygon=[(0, 0), (1e6, 0), (0, 1e6)]),
+                                    dict(polygon=[(10, 10), (200, 10), (10, 200)], feather=1e6)])
+def test_a_soft_light_far_larger_than_the_image_is_refused_before_allocating(region):
+    pvg = HierarchicalPVG(256, 256)
+    pvg.add_curve([(5, 5), (250, 250)], left=(1, 0, 0), right=(0, 0, 1))
+    pvg.add_region(kind="highlight", **region)
+    with peak_memory() as m, pytest.raises(InputError, match="a soft light of feather .* needs "
+                                                           "about .* GiB of memory"):
+        pvgcl.rasterize(pvg)
+    assert m.peak < 50 * MiB
+
+
 def test_render_at_a_large_scale_is_refused():
     pvg = HierarchicalPVG(512, 512)
     with pytest.raises(InputError, match="rendering 8192×8192 needs about"):

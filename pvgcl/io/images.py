@@ -26,12 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .._validate import MAX_PIXELS, MAX_SIDE
+from .._validate import MAX_PIXELS, MAX_SIDE, check_image_size
 from .atomic import atomic_write
 
-# MAX_PIXELS (64 Mi pixels) and MAX_SIDE (16384) are the model's size limits.
-#: Smallest accepted width or height, in pixels.
-MIN_SIDE = 16
+# MAX_SIDE (16384), MAX_PIXELS (64 Mi pixels) and the 16 px minimum: pvgcl._validate.
 #: How far outside [0, 1] a float input may stray (rounding noise) before it
 #: is refused; values within the tolerance are clipped.
 FLOAT_TOLERANCE = 1e-6
@@ -45,20 +43,6 @@ _CV2_FORMATS = ("PNG", "TIFF")
 # --------------------------------------------------------------------------
 # validation helpers
 # --------------------------------------------------------------------------
-def _check_size(height: int, width: int, what: str) -> None:
-    if height == 0 or width == 0:
-        raise InputError(f"{what} is empty ({width}×{height} pixels)")
-    if height < MIN_SIDE or width < MIN_SIDE:
-        raise InputError(f"{what} is {width}×{height} pixels; both sides must be at least "
-                         f"{MIN_SIDE} pixels")
-    if height > MAX_SIDE or width > MAX_SIDE:
-        raise InputError(f"{what} is {width}×{height} pixels; neither side may exceed "
-                         f"{MAX_SIDE} pixels")
-    if height * width > MAX_PIXELS:
-        raise InputError(f"{what} is {width}×{height} = {height * width} pixels; the limit is "
-                         f"{MAX_PIXELS} pixels (pvgcl.io.images.MAX_PIXELS)")
-
-
 def _check_layout(arr: np.ndarray, what: str) -> None:
     """Refuse shapes that are not H×W, H×W×1, H×W×3 or H×W×4."""
     if arr.size == 0:
@@ -126,7 +110,7 @@ def _validate_array(arr, what: str = "image") -> np.ndarray:
     if arr.dtype.kind in ("b", "c", "O", "U", "S", "V", "M", "m"):
         _to_unit_float(arr, what)  # raises with the dtype message
     _check_layout(arr, what)
-    _check_size(arr.shape[0], arr.shape[1], what)
+    check_image_size(arr.shape[0], arr.shape[1], what, MAX_PIXELS)
     return _to_rgb(_to_unit_float(arr, what), what)
 
 
@@ -265,7 +249,7 @@ def _read_tiff_cv2(path: Path) -> np.ndarray:
     if header is None:
         raise InputError(f"{str(path)!r} is not a readable image (unknown or corrupt format)")
     width, height, kind, bits = header
-    _check_size(height, width, f"image file {str(path)!r}")
+    check_image_size(height, width, f"image file {str(path)!r}", MAX_PIXELS)
     arr = _decode_cv2(path)
     if arr is None:
         raise InputError(f"image file {str(path)!r} is a TIFF of {bits}-bit {kind} samples, "
@@ -288,7 +272,7 @@ def _read_file(path: Path) -> tuple[np.ndarray, int]:
         return _read_tiff_cv2(path), 1
     with im:
         width, height = im.size
-        _check_size(height, width, f"image file {str(path)!r}")
+        check_image_size(height, width, f"image file {str(path)!r}", MAX_PIXELS)
         orientation = _orientation_of(im)
         arr = _decode_cv2(path) if im.format in _CV2_FORMATS else None
         if arr is None:
@@ -324,11 +308,11 @@ def image_shape(source) -> tuple:
         header = _tiff_header(path)            # a TIFF only OpenCV decodes
         if header is None:
             raise
-        _check_size(header[1], header[0], f"image file {str(path)!r}")
+        check_image_size(header[1], header[0], f"image file {str(path)!r}", MAX_PIXELS)
         return header[1], header[0]
     with im:
         width, height = im.size
-        _check_size(height, width, f"image file {str(path)!r}")
+        check_image_size(height, width, f"image file {str(path)!r}", MAX_PIXELS)
         if _orientation_of(im) >= 5:           # a quarter turn swaps the sides
             width, height = height, width
     return height, width

@@ -144,11 +144,13 @@ def flip_mean(ref, test) -> float:
 
 
 def _timed(fn, repeat=3):
+    """Least CPU time (this process, all threads) of ``repeat`` calls: on a shared
+    machine the wall time mostly measures the other users."""
     best = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         result = fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best, result
 
 
@@ -156,7 +158,7 @@ def format_rows(args, tmp: Path):
     from pvgcl.io import pvgfile
     vec = pvgcl.Vectorizer(device=args.device)
     print("\n| portrait | size | .pvg / PNG | v1 / PNG | FLIP base+top (memory → file) "
-          "| FLIP DC+rPR file vs memory | save s (v1) | load s (v1) |")
+          "| FLIP DC+rPR file vs memory | save CPU s (v1) | load CPU s (v1) |")
     print("|---|---|---|---|---|---|---|---|")
     ratios = []
     for source in sorted((args.data / "portraits").glob("*")):
@@ -167,8 +169,8 @@ def format_rows(args, tmp: Path):
         v2, v1 = tmp / "v2.pvg", tmp / "v1.pvg"
         save_s, _ = _timed(lambda: pvgcl.save(pvg, v2))
         load_s, back = _timed(lambda: pvgcl.load(v2))
-        save1_s, _ = _timed(lambda: save_v1(pvgfile, pvg, v1), repeat=1)
-        load1_s, _ = _timed(lambda: pvgcl.load(v1), repeat=1)
+        save1_s, _ = _timed(lambda: save_v1(pvgfile, pvg, v1))
+        load1_s, _ = _timed(lambda: pvgcl.load(v1))
         r0, r1 = pvgcl.Renderer(pvg, device=vec.ctx), pvgcl.Renderer(back, device=vec.ctx)
         bt0, bt1 = r0.render(levels="base+top"), r1.render(levels="base+top")
         d0, d1 = r0.render(levels="dc+rpr"), r1.render(levels="dc+rpr")
@@ -220,6 +222,8 @@ def main(argv=None):
     load = os.getloadavg()
     print(f"machine: {os.cpu_count()} cores, load average {load[0]:.1f} at the start "
           "(shared: compare the rows of one run)")
+    if not args.skip_format:
+        cv2.setNumThreads(1)  # the format's CPU times as one worker of a batch sees them
     with tempfile.TemporaryDirectory() as tmp:
         if not args.skip_throughput:
             throughput(args, Path(tmp))

@@ -120,9 +120,13 @@ def _client(scheduler, client, workers, settings):
     if client is not None:
         return client, None
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None,
-                               env=worker.thread_environment(settings.get("threads") or 1))
+        import dask
+        # Dask's statistical profiler samples every thread's stack every 10 ms:
+        # measurable CPU on a machine with one core per worker
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None,
+                                   env=worker.thread_environment(settings.get("threads") or 1))
         return Client(cluster), cluster
     return Client(scheduler), None
 

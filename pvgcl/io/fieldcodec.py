@@ -203,10 +203,13 @@ def boundary_rule(boundary, p, mask, values, nearest_fill):
     :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
     """
     b = np.asarray(boundary, dtype=np.float32)
-    difference = cv2.subtract(b, p)
-    c = np.asarray(cv2.mean(difference)[:3])
-    if cv2.norm(difference - c.astype(np.float32), cv2.NORM_INF) <= RULE_TOLERANCE:
-        return {"rule": "potential", "constant": c.tolist()}
+    # every 8th row first: where the rule fails there, the whole check is skipped
+    rows = cv2.subtract(b[::8], p[::8])
+    if np.ptp(rows.reshape(-1, 3), axis=0).max() <= 2 * RULE_TOLERANCE:
+        difference = cv2.subtract(b, p)
+        c = np.asarray(cv2.mean(difference)[:3])
+        if cv2.norm(difference - c.astype(np.float32), cv2.NORM_INF) <= RULE_TOLERANCE:
+            return {"rule": "potential", "constant": c.tolist()}
     if mask.any():
         source = cv2.subtract(p, values)
         on = (b[mask] - source[mask]).astype(np.float64).mean(0)

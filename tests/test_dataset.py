@@ -55,7 +55,11 @@ def test_batch_records_bad_files_and_vectorizes_the_rest(tmp_path, capsys):
     from pvgcl.cli import main
     folder, names = _folder(tmp_path)
     out = tmp_path / "out"
-    status = main(["batch", str(folder), "-o", str(out), "--workers", "1", "--quiet"])
+    retouched = tmp_path / "retouched"
+    retouched.mkdir()
+    cv2.imwrite(str(retouched / "p0.jpg"), cv2.GaussianBlur(_portrait(0), (0, 0), 1)[:, :, ::-1])
+    status = main(["batch", str(folder), "-o", str(out), "--workers", "1", "--quiet",
+                   "--retouched-dir", str(retouched), "--render", "base"])
     assert status == 1  # some failed
     rows = {Path(r["input"]).name: r for r in _records(out) if "input" in r}
     assert rows["broken.jpg"]["status"] == "failed" and "truncated or corrupt" in rows["broken.jpg"]["error"]
@@ -70,6 +74,9 @@ def test_batch_records_bad_files_and_vectorizes_the_rest(tmp_path, capsys):
         assert 0 < row["dc_pct"] < 100 and row["device"]
         # the output is the photo: base + top renders it
         assert _base_top_error(row["output"], _portrait(i)) <= 1 / 255
+        assert row["retouched"] == ("given" if i == 0 else "auto")
+        render = cv2.imread(str(Path(row["output"]).with_suffix(".base.png")))
+        assert render.shape == (SIDE, SIDE, 3)
     summary = _records(out)[-1]["summary"]
     assert summary["counts"] == {"ok": 2, "exists": 0, "failed": 2, "skipped": 1}
     assert sorted(g["count"] for g in summary["errors"]) == [1, 1]

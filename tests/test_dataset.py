@@ -38,6 +38,7 @@ def _folder(tmp_path, n=2, bad=True):
         (folder / "broken.jpg").write_bytes(jpeg.tobytes()[:400])   # corrupt
         (folder / "fake.png").write_text("not an image")             # a text file named .png
         (folder / "notes.txt").write_text("dataset notes")           # not an image suffix
+        cv2.imwrite(str(folder / "tiny.png"), np.zeros((8, 8, 3), np.uint8))  # too small
     return folder, names
 
 
@@ -65,6 +66,7 @@ def test_batch_records_bad_files_and_vectorizes_the_rest(tmp_path, capsys):
     assert rows["broken.jpg"]["status"] == "failed" and "truncated or corrupt" in rows["broken.jpg"]["error"]
     assert rows["fake.png"]["status"] == "failed" and "not a readable image" in rows["fake.png"]["error"]
     assert rows["notes.txt"]["status"] == "skipped"
+    assert rows["tiny.png"]["status"] == "failed" and "at least 16 pixels" in rows["tiny.png"]["error"]
     for i, name in enumerate(names):
         row = rows[Path(name).name]
         assert row["status"] == "ok" and row["error"] is None
@@ -78,8 +80,8 @@ def test_batch_records_bad_files_and_vectorizes_the_rest(tmp_path, capsys):
         render = cv2.imread(str(Path(row["output"]).with_suffix(".base.png")))
         assert render.shape == (SIDE, SIDE, 3)
     summary = _records(out)[-1]["summary"]
-    assert summary["counts"] == {"ok": 2, "exists": 0, "failed": 2, "skipped": 1}
-    assert sorted(g["count"] for g in summary["errors"]) == [1, 1]
+    assert summary["counts"] == {"ok": 2, "exists": 0, "failed": 3, "skipped": 1}
+    assert sorted(g["count"] for g in summary["errors"]) == [1, 1, 1]
     assert not (out / "broken.pvg").exists() and not (out / "fake.pvg").exists()
 
 
@@ -157,13 +159,13 @@ def test_inputs_folders_globs_lists_and_parallel_folders(tmp_path, monkeypatch):
     assert [t.rel for t in tasks] == ["p0.png", "sub/p1.png"]
     assert problems == [{"input": "missing.png", "status": "failed", "error": "no such file or folder"}]
     tasks, problems = expand_inputs(["photos/**/*.png"])
-    assert sorted(t.rel for t in tasks) == ["fake.png", "p0.png", "sub/p1.png"]
+    assert sorted(t.rel for t in tasks) == ["fake.png", "p0.png", "sub/p1.png", "tiny.png"]
     tasks, problems = expand_inputs([folder, folder / "p0.png"], exclude=folder / "sub")
-    assert sorted(t.rel for t in tasks) == ["broken.jpg", "fake.png", "p0.jpg", "p0.png"]
+    assert sorted(t.rel for t in tasks) == ["broken.jpg", "fake.png", "p0.jpg", "p0.png", "tiny.png"]
     assert [p["status"] for p in problems] == ["skipped"]
     assert assign_outputs(tasks, tmp_path / "out") == []
     outputs = sorted(Path(t.output).name for t in tasks)
-    assert outputs == ["broken.pvg", "fake.pvg", "p0.jpg.pvg", "p0.png.pvg"]
+    assert outputs == ["broken.pvg", "fake.pvg", "p0.jpg.pvg", "p0.png.pvg", "tiny.pvg"]
     assert find_companion(retouched, "sub/p1.png") == str(retouched / "sub" / "p1.jpg")
     assert find_companion(retouched, "p0.png") is None
 

@@ -61,8 +61,8 @@ sys.path.insert(0, str(ROOT))
 import pvgcl  # noqa: E402
 from pvgcl.edit import deform  # noqa: E402
 from pvgcl.edit.displacement import handle_displacement  # noqa: E402
+from pvgcl.edit.geometry import remap_pvg  # noqa: E402
 from pvgcl.io.images import read_image, write_image  # noqa: E402
-from pvgcl.model import HierarchicalPVG  # noqa: E402
 from pvgcl.regrid import Remap  # noqa: E402
 from pvgcl.vectorization import Vectorizer  # noqa: E402
 
@@ -184,16 +184,12 @@ def handles_for(disp, features, box, shape):
 
 def curves_only(original, deformed):
     """The deformed curves over the original regions and fields."""
-    out = HierarchicalPVG(original.width, original.height)
+    out = remap_pvg(original, np.copy, None)          # an exact copy
+    for c in out.curves:
+        out.remove_curve(c)
     for c in deformed.curves:
         out.add_curve(c.points, c.left, c.right, label=c.label, in_mask=c.in_mask,
                       side_labels=c.side_labels)
-    for r in original.regions:
-        out.add_region(r.polygon, r.laplacian, kind=r.kind, blend=r.blend, opacity=r.opacity,
-                       holes=r.holes, delta=r.delta, label=r.label, origin=r.origin)
-    for name, f in original.fields.items():
-        out.set_field(name, f.laplacian, boundary=f.boundary, enabled=f.enabled,
-                      coefficient=f.coefficient)
     return out
 
 

@@ -137,23 +137,25 @@ def _move_regions(pvg, out, map_points, length_scale):
             polygons += [r.origin["polygon"], *r.origin["holes"]]
     moved = iter(m[:-1] for m, _ in subdivided(
         [(np.vstack([p, p[:1]]), None, True) for p in polygons], map_points))
+
+    def scaled(length):
+        return None if length is None else length * length_scale
+
     for r in pvg.regions:
         polygon, holes = next(moved), [next(moved) for _ in r.holes]
         origin = None
         if r.origin is not None:
-            o = r.origin
-            origin = dict(o, polygon=next(moved), holes=[next(moved) for _ in o["holes"]])
+            o = dict(r.origin)
+            o["polygon"], o["holes"] = next(moved), [next(moved) for _ in o["holes"]]
             for key in ("delta", "feather"):
-                if origin.get(key) is not None:
-                    origin[key] = origin[key] * length_scale
-        if r.profile == "soft":
-            strength = {"amplitude": r.amplitude, "feather": None if r.feather_as_given is None
-                        else r.feather_as_given * length_scale}
+                if key in o:
+                    o[key] = scaled(o[key])
+            origin = o
+        if r.profile == "mesa":
+            strength = {"laplacian": r.laplacian, "delta": scaled(r.delta_as_given)}
         else:
-            strength = {"laplacian": r.laplacian}
-        explicit = r.delta_as_given is not None
-        out.add_region(polygon, kind=r.kind, blend=r.blend, opacity=r.opacity,
-                       holes=holes, delta=r.delta * length_scale if explicit else None,
+            strength = {"amplitude": r.amplitude, "feather": scaled(r.feather_as_given)}
+        out.add_region(polygon, kind=r.kind, blend=r.blend, opacity=r.opacity, holes=holes,
                        label=r.label, origin=origin, profile=r.profile, **strength)
 
 

@@ -89,7 +89,8 @@ def is_flip(reference, test, ppd: float = DEFAULT_PPD, mask=None, device=None):
     return error_map, _masked_mean(error_map, mask)
 
 
-def is_flip_ct(input, result, reference, ppd: float = DEFAULT_PPD, mask=None, device=None):
+def is_flip_ct(input, result, reference, ppd: float = DEFAULT_PPD, mask=None, device=None,
+               reference_mask=None):
     """IS-FLIP-ct (Eq. 10) for a colour transfer of ``input`` towards ``reference``.
 
     Parameters
@@ -102,6 +103,11 @@ def is_flip_ct(input, result, reference, ppd: float = DEFAULT_PPD, mask=None, de
         The colour reference (``R``); any size.
     ppd, mask, device
         As for :func:`is_flip`.
+    reference_mask : array_like of bool, shape (H', W'), optional
+        With ``mask``: region-to-region matching, ``M`` maps the histogram
+        of ``input`` inside ``mask`` onto that of ``reference`` inside
+        ``reference_mask`` (the face onto the face, for Table 2's
+        face-region scores); outside ``mask``, ``M`` is ``input``.
 
     Returns
     -------
@@ -113,7 +119,14 @@ def is_flip_ct(input, result, reference, ppd: float = DEFAULT_PPD, mask=None, de
     colour_reference = as_rgb(reference, "reference")
     mask = as_mask(mask, source.shape)
     ppd = as_ppd(ppd)
-    matched = match_histograms(source, colour_reference)
+    if reference_mask is not None:
+        if mask is None:
+            raise InputError("reference_mask needs mask (the input's matching region)")
+        reference_mask = as_mask(reference_mask, colour_reference.shape, "reference_mask")
+        matched = source.copy()
+        matched[mask] = match_histograms(source[mask][None], colour_reference[reference_mask][None])[0]
+    else:
+        matched = match_histograms(source, colour_reference)
     flip_map, _ = flip(matched, result, ppd=ppd, device=device)
     delta_i = illumination_difference(source, result)
     error_map = _combine(delta_i, flip_map)

@@ -1,0 +1,216 @@
+"""Table 2's colour-transfer columns on the shared CelebA-HQ portraits.
+
+Every portrait of ``../shared/data/portraits`` that has a label map in
+``../shared/data/parsing`` is vectorized (with that label map, the paper's
+setting, or with ``--parser builtin`` the built-in parser) and paired with
+the next one (cyclically) as the colour reference.  Methods:
+
+- ``raster OMT``  the paper's baseline: exact OMT (POT ``ot.emd``, CIE Lab,
+  squared distance) between the pixels of the photo and of the reference
+  (200 000 sampled with a fixed seed, reduced to ≤ 256 weighted Lab cells),
+  applied to every pixel by the same smooth barycentric map as
+  :func:`pvgcl.transfer_colors`;
+- ``hist match``  per-channel histogram matching of the photos
+  (:func:`pvgcl.metrics.match_histograms`, MATLAB's ``imhistmatch``; it is
+  also ``M(I, R)`` inside IS-FLIP-ct, so its FLIP term there is 0);
+- ``transfer``    :func:`pvgcl.transfer_colors` on the PVGs, rendered.
+
+Scores on the face region of the input's label map (skin, nose, eyes,
+brows, mouth, lips): IS-FLIP-ct(I, J, R) (Eq. 10) and FLIP(I, J), mean and
+variance over the pairs; the ratio of transfer's IS-FLIP-ct to raster
+OMT's (paper: 5.25 / 6.02 = 0.87, target ≤ 0.87).  Two readings of "on the
+face region": ``image`` — the raster methods and IS-FLIP-ct's ``M(I, R)``
+work on the whole images, the means are taken on the face; ``face`` — they
+work on the face regions (I's face onto R's face), as when only faces are
+compared (the paper: "we calculate IS-FLIP and FLIP for the facial
+regions").  Also the time of
+``transfer_colors`` given both PVGs (median of 5, per pair, with the
+portrait's size) and, in the same run, of the raster OMT.  ``--sheet``
+writes one row per pair: photo | reference | raster OMT | hist match |
+transfer, full images and a face crop at full resolution.
+
+Run from the repository root::
+
+    python bench/colour_transfer.py [--data ../shared/data] [--parser given|builtin]
+                                    [--sheet sheet.png]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import pvgcl  # noqa: E402
+from pvgcl.edit.transfer import (lab_to_rgb, omt_displacements, quantise,  # noqa: E402
+                                 rgb_to_lab, smooth_map, transfer_colors)
+from pvgcl.io.images import read_image, read_label_map  # noqa: E402
+from pvgcl.metrics import flip, is_flip_ct, match_histograms  # noqa: E402
+from pvgcl.metrics.cli import face_mask  # noqa: E402
+
+PAPER_RATIO = 0.87
+#: Pixels mapped at a time by the raster OMT (bounds the N × clusters matrix),
+#: and the pixels sampled (fixed seed) for its distributions.
+CHUNK = 1 << 16
+SAMPLES = 200_000
+#: Side of each panel of the sheet.
+PANEL = 256
+
+
+def _sample(lab, rng):
+    pick = rng.choice(len(lab), size=min(len(lab), SAMPLES), replace=False)
+    return quantise(lab[pick], np.ones(len(pick)))
+
+
+def raster_omt(image, reference, mask=None, reference_mask=None) -> np.ndarray:
+    """OMT colour transfer of the pixels (the paper's raster baseline): of
+    the whole images, or of ``mask``'s pixels onto ``reference_mask``'s."""
+    rng = np.random.default_rng(0)
+    lab = rgb_to_lab(image)
+    src_lab = lab.reshape(-1, 3) if mask is None else lab[mask]
+    ref_lab = rgb_to_lab(reference)
+    ref_lab = ref_lab.reshape(-1, 3) if reference_mask is None else ref_lab[reference_mask]
+    src, src_w = _sample(src_lab, rng)
+    dst, dst_w = _sample(ref_lab, rng)
+    colour_map = smooth_map(src, omt_displacements(src, src_w, dst, dst_w), src_w)
+    out = np.empty_like(src_lab)
+    for start in range(0, len(src_lab), CHUNK):
+        out[start:start + CHUNK] = colour_map(src_lab[start:start + CHUNK])
+    result = image.astype(np.float32).copy()
+    if mask is None:
+        return lab_to_rgb(out).reshape(image.shape).astype(np.float32)
+    result[mask] = lab_to_rgb(out)
+    return result
+
+
+def face_histogram_match(image, reference, mask, reference_mask) -> np.ndarray:
+    """``M(I, R)`` of the face region onto the reference's face region."""
+    out = image.astype(np.float32).copy()
+    out[mask] = match_histograms(image[mask][None], reference[reference_mask][None])[0]
+    return out
+
+
+def pairs_of(data: Path):
+    maps = sorted((data / "parsing").glob("*.png"))
+    items = []
+    for path in maps:
+        name = path.stem.rsplit("_", 1)[0]
+        photo = next(iter(sorted((data / "portraits").glob(name + ".*"))), None)
+        if photo is not None:
+            items.append((name, photo, path))
+    return items
+
+
+def face_crop(image, mask) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    cy, cx = int(ys.mean()), int(xs.mean())
+    half = PANEL // 2
+    h, w = image.shape[:2]
+    y0, x0 = np.clip(cy - half, 0, h - PANEL), np.clip(cx - half, 0, w - PANEL)
+    return image[y0:y0 + PANEL, x0:x0 + PANEL]
+
+
+def to_u8(image) -> np.ndarray:
+    return (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    ap.add_argument("--parser", choices=("given", "builtin"), default="given",
+                    help="label the curves with the shared label maps (default) or the "
+                         "built-in parser (the face mask of the scores is always the map's)")
+    ap.add_argument("--sheet", default=None, help="write the image sheet here (PNG)")
+    args = ap.parse_args(argv)
+    items = pairs_of(Path(args.data))
+    if len(items) < 2:
+        print(f"need at least 2 portraits with label maps under {args.data}")
+        return 1
+    vec = pvgcl.Vectorizer()
+    print(f"device: {vec.ctx.name}; parser: {args.parser}; machine shared and loaded")
+    photos, pvgs, masks = [], [], []
+    for name, photo, labels in items:
+        img = read_image(photo)
+        pvg = vec.run(img, parsing=labels if args.parser == "given" else None)
+        photos.append(img)
+        pvgs.append(pvg)
+        masks.append(face_mask(read_label_map(labels, img.shape[:2])))
+    methods = ("raster OMT", "hist match", "transfer")
+    regions = ("image", "face")
+    scores = {(r, m): {"isflip_ct": [], "flip": []} for r in regions for m in methods}
+    t_transfer, t_raster, rows = [], [], []
+    print("IS-FLIP-ct and FLIP (%) on the face; 'image': M(I, R) and the raster methods on the "
+          "whole images, 'face': on the face regions")
+    for i, (name, _, _) in enumerate(items):
+        j = (i + 1) % len(items)
+        img, ref, mask, ref_mask = photos[i], photos[j], masks[i], masks[j]
+        times = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # parts absent from one side are skipped
+            for _ in range(5):
+                t0 = time.perf_counter()
+                edited = transfer_colors(pvgs[i], pvgs[j])
+                times.append(time.perf_counter() - t0)
+        t_transfer.append(statistics.median(times))
+        transferred = np.clip(pvgcl.render(edited, device=vec.ctx), 0, 1)
+        t0 = time.perf_counter()
+        omt = raster_omt(img, ref)
+        t_raster.append(time.perf_counter() - t0)
+        results = {
+            "image": {"raster OMT": omt, "hist match": match_histograms(img, ref),
+                      "transfer": transferred},
+            "face": {"raster OMT": raster_omt(img, ref, mask, ref_mask),
+                     "hist match": face_histogram_match(img, ref, mask, ref_mask),
+                     "transfer": transferred}}
+        print(f"{name} <- {items[j][0]} ({img.shape[1]}²): transfer {t_transfer[-1]:.3f} s, "
+              f"raster OMT {t_raster[-1]:.2f} s")
+        for region in regions:
+            line = f"    {region:6s}"
+            for m in methods:
+                ct = is_flip_ct(img, results[region][m], ref, mask=mask, device=vec.ctx,
+                                reference_mask=ref_mask if region == "face" else None)[1]
+                fl = flip(img, results[region][m], mask=mask, device=vec.ctx)[1]
+                scores[region, m]["isflip_ct"].append(ct)
+                scores[region, m]["flip"].append(fl)
+                line += f"  {m}: ct {100 * ct:5.2f} F {100 * fl:5.2f}"
+            print(line)
+        if args.sheet:
+            shown = [results["image"]["raster OMT"], results["face"]["raster OMT"],
+                     results["image"]["hist match"], transferred]
+            small = [cv2.resize(to_u8(p), (PANEL, PANEL), interpolation=cv2.INTER_AREA)
+                     for p in [img, ref] + shown]
+            crops = [to_u8(face_crop(p, mask)) for p in [img] + shown]
+            rows.append(np.hstack(small + crops))
+    print("\nmean (%) and variance over the pairs, face region:")
+    for region in regions:
+        for m in methods:
+            ct = np.array(scores[region, m]["isflip_ct"])
+            fl = np.array(scores[region, m]["flip"])
+            print(f"  {region:6s} {m:12s} IS-FLIP-ct {100 * ct.mean():5.2f} % (var {ct.var():.2e})"
+                  f"   FLIP {100 * fl.mean():5.2f} % (var {fl.var():.2e})")
+        ratio = (np.mean(scores[region, "transfer"]["isflip_ct"])
+                 / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
+        print(f"  {region}: transfer / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
+              f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
+    print(f"transfer_colors given both PVGs: median {statistics.median(t_transfer):.3f} s, "
+          f"max {max(t_transfer):.3f} s; raster OMT (whole image) median "
+          f"{statistics.median(t_raster):.2f} s (same run)")
+    if args.sheet and rows:
+        width = max(r.shape[1] for r in rows)
+        sheet = np.vstack([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows])
+        cv2.imwrite(args.sheet, cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+        print(f"sheet: {args.sheet} (photo | reference | raster OMT image | raster OMT face | "
+              f"hist match | transfer, then face crops of photo and the four results)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -97,7 +97,7 @@ def add_transfer_parser(subparsers):
     p.add_argument("input", help="input .pvg")
     p.add_argument("reference", help="reference .pvg, or a portrait image (vectorized first)")
     p.add_argument("--parts", default=None,
-                   help="comma-separated parts, e.g. hair,skin (default: every part)")
+                   help="comma-separated parts, e.g. hair,skin,background (default: every part but the background)")
     p.add_argument("--strength", type=float, default=1.0,
                    help="0 (no change) to 1 (full transfer; default)")
     _common(p)

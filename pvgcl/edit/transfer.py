@@ -60,6 +60,10 @@ MIN_SIGMA = 1.0
 MAD_TO_SIGMA = 1.4826
 MIN_SPREAD = np.array([5.0, 4.0, 4.0])
 MEMBER_RADIUS, MEMBER_FALLOFF = 3.5, 1.5
+#: Parts left out unless named: a background's colours are unrelated to the
+#: portrait's, and mass transport of a plain wall onto a patterned one (a
+#: wall of roses) paints blotches.
+UNMOVED_BY_DEFAULT = ("background",)
 #: The part that every portrait's PVG has when it has a face.
 FACE_PART = "skin"
 #: Curve labels of one material move by one map, so that where they meet
@@ -72,14 +76,6 @@ _GROUP_OF = {label: group for group, labels in PART_GROUPS.items() for label in 
 def part_of(label: str) -> str:
     """The transfer part of a curve side label (:data:`PART_GROUPS`)."""
     return _GROUP_OF.get(label, label)
-
-
-def copy_pvg(pvg: HierarchicalPVG) -> HierarchicalPVG:
-    """An independent copy of a PVG (``pvg.copy()`` where the model has it)."""
-    if hasattr(pvg, "copy"):
-        return pvg.copy()
-    import copy
-    return copy.deepcopy(pvg)
 
 
 def rgb_to_lab(rgb) -> np.ndarray:
@@ -209,8 +205,11 @@ def smooth_map(centres, displacement, weights):
         spacing = 0.0
     sigma = max(MIN_SIGMA, MAP_SIGMA * spacing)
 
+    centre_norms = (centres ** 2).sum(1)
+
     def apply(lab):
-        d2 = ((lab[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+        d2 = np.maximum((lab ** 2).sum(1)[:, None] + centre_norms[None, :] - 2 * lab @ centres.T,
+                        0.0)
         logits = np.log(weights)[None, :] - d2 / (2 * sigma ** 2)
         logits -= logits.max(axis=1, keepdims=True)
         g = np.exp(logits)
@@ -246,7 +245,7 @@ def _check_strength(strength) -> float:
 
 def _chosen_parts(parts, source_sides, reference_sides) -> list:
     if parts is None:
-        wanted = list(source_sides)
+        wanted = [p for p in source_sides if p not in UNMOVED_BY_DEFAULT]
     elif isinstance(parts, str):
         wanted = [p.strip() for p in parts.split(",") if p.strip()]
     else:
@@ -279,7 +278,8 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     parts : iterable of str or comma-separated str, optional
         The semantic parts (curve side labels: ``"hair"``, ``"skin"``,
         ``"lip"``, ``"eye"``, ``"brow"``, ``"background"``, …) to transfer;
-        default every part of ``pvg``.  ``"skin"`` covers nose, ears and
+        default every part of ``pvg`` but the background
+        (:data:`UNMOVED_BY_DEFAULT`).  ``"skin"`` covers nose, ears and
         neck and ``"lip"`` the mouth (:data:`PART_GROUPS`; naming a member
         names its group).  A part absent from either PVG is skipped with a
         warning.
@@ -306,7 +306,7 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     source_sides, reference_sides = part_sides(pvg), part_sides(ref)
     if FACE_PART not in reference_sides:
         raise InputError("the reference has no face: none of its curves borders skin")
-    out = copy_pvg(pvg)
+    out = pvg.copy()
     if strength == 0.0:
         return out
     curves = out.curves
@@ -332,17 +332,18 @@ def member_distribution(pvg, sides) -> tuple:
 
 def move_sides(curves, sides, colour_map, model, strength=1.0) -> None:
     """Apply a Lab colour map to curve sides, each colour by its membership
-    of the part (``model``, :class:`PartColours`) times ``strength``."""
-    by_curve: dict = {}
-    for i, side in sides:
-        by_curve.setdefault(i, []).append(side)
-    for i, which in by_curve.items():
-        curve = curves[i]
-        new = {}
-        for side in which:
-            old = curve.left if side == 0 else curve.right
-            lab = rgb_to_lab(old)
-            mapped = lab_to_rgb(colour_map(lab))
-            share = strength * model.membership(lab)[:, None]
-            new["left" if side == 0 else "right"] = np.clip(old + share * (mapped - old), 0, 1)
-        curve.set_colors(**new)
+    of the part (``model``, :class:`PartColours`) times ``strength``.  All
+    the sides' colours are mapped in one batch."""
+    olds = [curves[i].left if side == 0 else curves[i].right for i, side in sides]
+    old = np.concatenate(olds)
+    lab = rgb_to_lab(old)
+    mapped = lab_to_rgb(colour_map(lab))
+    share = strength * model.membership(lab)[:, None]
+    new = np.clip(old + share * (mapped - old), 0, 1)
+    updates: dict = {}
+    start = 0
+    for (i, side), part in zip(sides, olds):
+        updates.setdefault(i, {})["left" if side == 0 else "right"] = new[start:start + len(part)]
+        start += len(part)
+    for i, colours in updates.items():
+        curves[i].set_colors(**colours)

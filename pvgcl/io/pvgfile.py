@@ -137,6 +137,28 @@ def _colors_json(colors: np.ndarray):
     return colors.tolist()
 
 
+def _light_json(state: dict) -> dict:
+    """A region's (or origin's) strength and falloff keys: ``profile`` plus
+    ``amplitude``/``feather`` (soft) or ``laplacian``/``delta`` (mesa)."""
+    if state["profile"] == "mesa":
+        return {"profile": "mesa", "laplacian": state["laplacian"].tolist(), "delta": state["delta"]}
+    return {"profile": "soft", "amplitude": state["amplitude"].tolist(), "feather": state["feather"]}
+
+
+def _region_json(r) -> dict:
+    """A region's manifest entry; files of version 1 have no ``profile`` (mesa)."""
+    origin = None
+    if r.origin is not None:
+        o = r.origin
+        origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
+                  "opacity": o["opacity"], **_light_json(o)}
+    own = {"profile": r.profile, "laplacian": r._laplacian, "delta": r.delta_as_given,
+           "amplitude": r.amplitude, "feather": r.feather_as_given}
+    return {"polygon": r.polygon.tolist(), "holes": [h.tolist() for h in r.holes],
+            **_light_json(own), "delta": r.delta_as_given, "kind": r.kind, "blend": r.blend, "opacity": r.opacity,
+            "label": r.label, "origin": origin}
+
+
 def _numbers(array: np.ndarray) -> list:
     """``array.tolist()``, whole numbers written without ``.0`` (reads back the same)."""
     if np.all(np.mod(array, 1) == 0) and np.abs(array).max(initial=0) < 2 ** 53:
@@ -153,24 +175,7 @@ def _manifest(pvg: HierarchicalPVG, arrays: dict, quality: int = fieldcodec.DEFA
         "side_labels": list(c.side_labels_as_given),
         "in_mask": c.in_mask,
     } for c in pvg.curves]
-    regions = []
-    for r in pvg.regions:
-        origin = None
-        if r.origin is not None:
-            o = r.origin
-            origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
-                      "laplacian": o["laplacian"].tolist(), "opacity": o["opacity"], "delta": o["delta"]}
-        regions.append({
-            "polygon": r.polygon.tolist(),
-            "holes": [h.tolist() for h in r.holes],
-            "laplacian": r.laplacian.tolist(),
-            "kind": r.kind,
-            "blend": r.blend,
-            "opacity": r.opacity,
-            "delta": r.delta_as_given,
-            "label": r.label,
-            "origin": origin,
-        })
+    regions = [_region_json(r) for r in pvg.regions]
     fields, top = _top_level(pvg, arrays, quality)
     return {
         "format": FORMAT_NAME,
@@ -319,10 +324,14 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
                           in_mask=c.get("in_mask", True), side_labels=c.get("side_labels"))
     for i, r in enumerate(regions):
         with _context(f"region {i}"):
-            _require_keys(r, ("polygon", "laplacian", "kind"))
-            pvg.add_region(r["polygon"], r["laplacian"], kind=r["kind"], blend=r.get("blend"),
+            profile = r.get("profile", "mesa")          # version-1 files: the paper's mesa
+            _require_keys(r, ("polygon", "amplitude" if profile == "soft" else "laplacian", "kind"))
+            strength = {"amplitude": r["amplitude"], "feather": r.get("feather")} \
+                if profile == "soft" else {"laplacian": r["laplacian"]}
+            pvg.add_region(r["polygon"], kind=r["kind"], blend=r.get("blend"),
                            opacity=r.get("opacity", 1.0), holes=r.get("holes") or None,
-                           delta=r.get("delta"), label=r.get("label"), origin=r.get("origin"))
+                           delta=r.get("delta"), label=r.get("label"), origin=r.get("origin"),
+                           profile=profile, **strength)
     for name in fields:
         if name not in FIELD_NAMES:
             raise PVGFormatError(f"unknown field {name!r}; fields are {', '.join(FIELD_NAMES)}")
@@ -331,6 +340,29 @@ def _load_zip(zf: zipfile.ZipFile, path) -> HierarchicalPVG:
     else:
         _load_fields_v2(zf, pvg, fields, manifest.get("top"))
     return pvg
+
+
+def level_bytes(path) -> dict:
+    """Bytes of a ``.pvg`` per level: ``{"base", "middle", "top", "other"}``.
+
+    ``base`` and ``middle`` are the curves' and regions' manifest entries,
+    deflated on their own as the file deflates the manifest; ``top`` is the
+    field members plus their manifest entries; ``other`` the rest (metadata,
+    zip headers), so the four add up to the file size.
+    """
+    with zipfile.ZipFile(path) as zf:
+        check_members(zf, path)
+        manifest = read_manifest(zf)
+        members = sum(i.compress_size for i in zf.infolist() if i.filename.startswith("fields/"))
+
+    def deflated(*keys):
+        text = json.dumps([manifest.get(k) for k in keys], separators=(",", ":"))
+        return len(zlib.compress(text.encode("utf-8"), MANIFEST_COMPRESSION))
+
+    sizes = {"base": deflated("curves"), "middle": deflated("regions"),
+             "top": members + deflated("fields", "top")}
+    sizes["other"] = max(0, Path(path).stat().st_size - sum(sizes.values()))
+    return sizes
 
 
 def _load_fields_v1(zf, pvg, fields):
@@ -399,7 +431,8 @@ def _load_fields_v2(zf, pvg, fields, top):
         with _context(f"field {name!r}"):
             _require_keys(spec, ("mean",))
             p = potentials[name]
-            f = fieldcodec.laplacian(p) + _mean(spec["mean"])
+            f = fieldcodec.laplacian(p)
+            f += _mean(spec["mean"]).astype(np.float32)
             boundary = spec.get("boundary")
             if isinstance(boundary, dict) and "rule" in boundary:
                 from ..vectorization.fields import nearest_fill

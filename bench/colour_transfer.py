@@ -7,7 +7,7 @@ the next one (cyclically) as the colour reference.  Methods:
 
 - ``raster OMT``  the paper's baseline: exact OMT (POT ``ot.emd``, CIE Lab,
   squared distance) between the pixels of the photo and of the reference
-  (200 000 sampled with a fixed seed, reduced to ≤ 256 weighted Lab cells),
+  (200 000 sampled with a fixed seed, reduced to ≤ 128 weighted Lab cells),
   applied to every pixel by the same smooth barycentric map as
   :func:`pvgcl.transfer_colors`;
 - ``hist match``  per-channel histogram matching of the photos

@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..model import HierarchicalPVG
 
 #: Most weighted samples per distribution given to the exact OT solver.
-MAX_CLUSTERS = 256
+MAX_CLUSTERS = 128
 #: Samples whose weight (length × membership) is below this share of the
 #: largest are left out of a distribution.
 MIN_MEMBER_WEIGHT = 1e-3

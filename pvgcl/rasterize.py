@@ -568,25 +568,8 @@ def _timed(fn, *args):
     return fn(*args), time.perf_counter() - t
 
 
-# The two masked updates below go through OpenCV's per-pixel masks: numpy's
-# boolean indexing of (H, W, 3) arrays by an (H, W) mask gathers and scatters
-# 3-vectors, 4-15× slower (15 ms for the offsets of a 1024² render).
-def add_on_mask(values: np.ndarray, offsets: np.ndarray, mask: np.ndarray):
-    """``values[mask] += offsets[mask]`` in place (the same float32 sums).
-
-    Parameters
-    ----------
-    values, offsets : (H, W, 3) float32
-    mask : (H, W) bool
-    """
-    if not (values.dtype == offsets.dtype == np.float32 and values.flags.c_contiguous):
-        values[mask] += offsets[mask]
-        return
-    out = cv2.add(values, offsets, dst=values, mask=_cv_mask(mask))
-    if out is not values:                   # OpenCV could not write in place
-        values[...] = out
-
-
+# Through OpenCV's per-pixel masks: numpy's boolean indexing of (H, W, 3)
+# arrays by an (H, W) mask gathers and scatters 3-vectors, 4-15× slower.
 def zero_on_mask(f: np.ndarray, mask: np.ndarray):
     """``f[mask] = 0`` in place for an (H, W, 3) float32 ``f`` and (H, W) bool ``mask``."""
     if not (f.dtype == np.float32 and f.flags.c_contiguous):

@@ -457,19 +457,32 @@ def read_label_map(source, shape) -> np.ndarray:
                              f"{type(source).__name__}")
         arr = source
     else:
-        im = _open_header(path)
-        with im:
-            w0, h0 = im.size
-            if w0 * h0 > MAX_PIXELS or max(w0, h0) > MAX_SIDE:
-                raise InputError(f"{what} is {w0}×{h0} pixels, larger than the limit")
-            orientation = _orientation_of(im)
-            try:
-                im.load()
-            except OSError as exc:
-                raise InputError(f"{what} is truncated or corrupt ({exc})") from None
-            # Palette ("P") maps keep their indices: those are the label ids.
-            arr = np.asarray(im)
-        arr = np.ascontiguousarray(_orient(arr, orientation))
+        arr = _read_label_file(path, what)
+    labels = _label_ids(_one_channel(arr, what), what)
+    if labels.shape != (height, width):
+        labels = cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
+    return np.ascontiguousarray(labels)
+
+
+def _read_label_file(path, what) -> np.ndarray:
+    """The label map file's array, oriented (palette maps keep their indices)."""
+    im = _open_header(path)
+    with im:
+        w0, h0 = im.size
+        if w0 * h0 > MAX_PIXELS or max(w0, h0) > MAX_SIDE:
+            raise InputError(f"{what} is {w0}×{h0} pixels, larger than the limit")
+        orientation = _orientation_of(im)
+        try:
+            im.load()
+        except OSError as exc:
+            raise InputError(f"{what} is truncated or corrupt ({exc})") from None
+        # Palette ("P") maps keep their indices: those are the label ids.
+        arr = np.asarray(im)
+    return np.ascontiguousarray(_orient(arr, orientation))
+
+
+def _one_channel(arr, what) -> np.ndarray:
+    """The H×W channel of a label map array (a colour one must be gray)."""
     if arr.size == 0:
         raise InputError(f"{what} is empty (shape {arr.shape})")
     if arr.ndim == 3 and arr.shape[2] in (3, 4):
@@ -483,6 +496,11 @@ def read_label_map(source, shape) -> np.ndarray:
         arr = arr[:, :, 0]
     if arr.ndim != 2:
         raise InputError(f"{what} has shape {arr.shape}; expected an H×W array of label ids")
+    return arr
+
+
+def _label_ids(arr, what) -> np.ndarray:
+    """The label ids of an H×W array as uint8, checked to be whole numbers 0–18."""
     kind = arr.dtype.kind
     if kind == "f":
         if not np.isfinite(arr).all() or not np.array_equal(arr, np.round(arr)):
@@ -495,7 +513,4 @@ def read_label_map(source, shape) -> np.ndarray:
         raise InputError(f"{what} holds negative values (min {lo}); label ids are 0–18")
     if hi > MAX_LABEL:
         raise InputError(f"{what} holds label {int(hi)}; CelebAMask-HQ ids are 0–{MAX_LABEL}")
-    labels = arr.astype(np.uint8)
-    if labels.shape != (height, width):
-        labels = cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
-    return np.ascontiguousarray(labels)
+    return arr.astype(np.uint8)

@@ -109,7 +109,7 @@ def extract_curves(image_rh, edges, dc_mask, labels, *, min_length=None,
     dc_mask : (H, W) float array or None
         ``I_m`` (:func:`~.dcmask.dc_mask`); None marks every curve in-mask.
     labels : (H, W) int array or None
-        CelebAMask-HQ label ids (e.g. :func:`~.parsing.coarse_parse`); None
+        CelebAMask-HQ label ids (e.g. :func:`pvgcl.vectorization.parsing.parse_face`); None
         labels every curve ``"skin"``.
     min_length : float, optional
         Shortest kept curve, pixels (default :func:`default_min_length`).

@@ -304,8 +304,7 @@ class Vectorizer:
         inter.dirichlet, inter.values = mask, values
 
     def _regions(self, inter):
-        specs = extract_regions(inter.highlight, inter.shadow, inter.image,
-                                support=np.asarray(inter.skin) > SKIN_THRESHOLD,
+        specs = extract_regions(inter.image, support=np.asarray(inter.skin) > SKIN_THRESHOLD,
                                 labels=inter.labels, ctx=self.ctx)
         add_regions(inter.pvg, specs)
         inter.region_specs = specs

@@ -197,11 +197,11 @@ def save_v1(pvgfile, pvg, path):
                                                                      pvgfile.BOUNDARY_STEP)
             fields[name]["boundary"] = {"array": f"fields/{name}_boundary.npy",
                                         "step": pvgfile.BOUNDARY_STEP}
-    manifest = pvgfile._manifest(pvg, {})
+    manifest = pvgfile.manifest_of(pvg, {})
     manifest.update(version=1, fields=fields)
     manifest.pop("top", None)
     with open(path, "wb") as handle:
-        pvgfile._write_zip(handle, json.dumps(manifest), arrays)
+        pvgfile.write_zip(handle, json.dumps(manifest), arrays)
     del zipfile
 
 

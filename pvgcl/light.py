@@ -34,6 +34,8 @@ import math
 import cv2
 import numpy as np
 
+from .render_grid import POLY_SHIFT, to_render_coords
+
 #: The Gaussian is truncated at this many σ (its tail beyond is < 1.2 %).
 TRUNCATE = 3.0
 #: σ in coarse pixels at least, when blurring on a coarser grid.
@@ -41,14 +43,6 @@ COARSE_SIGMA = 3.0
 #: The polygon's coverage of a coarse blur pixel is averaged over this many
 #: fill pixels a side.
 FILL_SUPERSAMPLING = 4
-#: cv2.fillPoly fractional bits for sub-pixel polygon vertices.
-_POLY_SHIFT = 4
-
-
-def _render_coords(points, scale):
-    return (np.asarray(points, dtype=np.float64) + 0.5) * scale - 0.5
-
-
 def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     """The normalised profile ``m̂`` of a soft light on its window.
 
@@ -74,7 +68,7 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     if factor > FILL_SUPERSAMPLING:           # a multiple of the supersampling
         factor -= factor % FILL_SUPERSAMPLING
     reach = int(math.ceil(TRUNCATE * sigma)) + 2 * factor + 1
-    outer = _render_coords(polygon, scale)
+    outer = to_render_coords(polygon, scale)
     lo = np.floor(outer.min(axis=0)).astype(int) - reach
     hi = np.ceil(outer.max(axis=0)).astype(int) + reach + 1
     if shape is not None:                  # no pixel beyond `reach` can affect the render
@@ -94,12 +88,12 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     canvas = np.zeros((size[1] // fill, size[0] // fill), dtype=np.uint8)
 
     def fixed(ring):
-        at = (_render_coords(ring, scale) - lo - (fill - 1) / 2) / fill
-        return np.rint(at * (1 << _POLY_SHIFT)).astype(np.int32)
+        at = (to_render_coords(ring, scale) - lo - (fill - 1) / 2) / fill
+        return np.rint(at * (1 << POLY_SHIFT)).astype(np.int32)
 
-    cv2.fillPoly(canvas, [fixed(polygon)], 255, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
+    cv2.fillPoly(canvas, [fixed(polygon)], 255, lineType=cv2.LINE_8, shift=POLY_SHIFT)
     for hole in holes:
-        cv2.fillPoly(canvas, [fixed(hole)], 0, lineType=cv2.LINE_8, shift=_POLY_SHIFT)
+        cv2.fillPoly(canvas, [fixed(hole)], 0, lineType=cv2.LINE_8, shift=POLY_SHIFT)
     m = canvas.astype(np.float32) * np.float32(1 / 255)
     if sub > 1:
         m = cv2.resize(m, (size[0] // factor, size[1] // factor), interpolation=cv2.INTER_AREA)
@@ -110,6 +104,16 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     if peak <= 0:
         return None
     m *= np.float32(1.0 / peak)
+    return _visible_part(m, lo, size, factor, shape)
+
+
+def _visible_part(m, lo, size, factor, shape):
+    """``(y0, x0, m)`` of the part of a profile ``m`` (on a grid ``factor``
+    times coarser than the render, its corner at render pixel ``lo``, ``size``
+    render pixels) inside the render ``shape`` (None: all of it), upsampled
+    to render pixels; None when nothing of it is left."""
+    if shape is not None:
+        h, w = shape
     # the part of the canvas the caller sees, in canvas pixels
     fx0, fy0 = (max(0, -lo[0]), max(0, -lo[1])) if shape is not None else (0, 0)
     fx1, fy1 = (min(size[0], w - lo[0]), min(size[1], h - lo[1])) if shape is not None \

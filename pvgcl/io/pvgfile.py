@@ -166,7 +166,8 @@ def _numbers(array: np.ndarray) -> list:
     return array.tolist()
 
 
-def _manifest(pvg: HierarchicalPVG, arrays: dict, quality: int = fieldcodec.DEFAULT_QUALITY) -> dict:
+def manifest_of(pvg: HierarchicalPVG, arrays: dict, quality: int = fieldcodec.DEFAULT_QUALITY) -> dict:
+    """The JSON manifest of ``pvg``; the array members it names go into ``arrays``."""
     curves = [{
         "points": _numbers(c.points),
         "left": _colors_json(c.left),
@@ -246,16 +247,17 @@ def save(pvg: HierarchicalPVG, path, *, quality: int = fieldcodec.DEFAULT_QUALIT
         raise InputError(f"quality must be an integer from 1 to 100, got {quality!r}")
     arrays: dict = {}
     try:
-        text = json.dumps(_manifest(pvg, arrays, int(quality)), allow_nan=False,
+        text = json.dumps(manifest_of(pvg, arrays, int(quality)), allow_nan=False,
                           separators=(",", ":"))
     except (TypeError, ValueError) as exc:
         raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
     except RecursionError:
         raise InputError("the PVG's metadata nests too deeply to be stored as JSON") from None
-    atomic_write(path, lambda handle: _write_zip(handle, text, arrays))
+    atomic_write(path, lambda handle: write_zip(handle, text, arrays))
 
 
-def _write_zip(handle, manifest_text: str, arrays: dict):
+def write_zip(handle, manifest_text: str, arrays: dict):
+    """Write the ``.pvg`` container: the manifest and the array members, to ``handle``."""
     with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         zf.writestr(MANIFEST, manifest_text, compresslevel=MANIFEST_COMPRESSION)
         for member, array in arrays.items():

@@ -549,11 +549,11 @@ def _valid_container():
     pvg.set_field("residual", np.full((10, 12, 3), 0.01), boundary=np.zeros((10, 12, 3)))
     pvg.metadata = {"vectorizer": {"eps": 0.1}}
     buffer = io.BytesIO()
-    from pvgcl.io.pvgfile import _write_zip
-    from pvgcl.io.pvgfile import _manifest as manifest_of
+    from pvgcl.io.pvgfile import write_zip
+    from pvgcl.io.pvgfile import manifest_of
     arrays = {}
     manifest = manifest_of(pvg, arrays)
-    _write_zip(buffer, json.dumps(manifest), arrays)
+    write_zip(buffer, json.dumps(manifest), arrays)
     with zipfile.ZipFile(io.BytesIO(buffer.getvalue())) as zf:
         members = [(n, zf.read(n)) for n in zf.namelist() if n != "manifest.json"]
     return manifest, members

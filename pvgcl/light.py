@@ -105,14 +105,15 @@ def soft_profile(polygon, holes, feather, scale: float = 1.0, shape=None):
     if peak <= 0:
         return None
     m *= np.float32(1.0 / peak)
-    return _visible_part(m, lo, size, factor, shape)
+    return _visible_part(m, lo, size, factor, shape, sigma)
 
 
-def _visible_part(m, lo, size, factor, shape):
+def _visible_part(m, lo, size, factor, shape, sigma):
     """``(y0, x0, m)`` of the part of a profile ``m`` (on a grid ``factor``
     times coarser than the render, its corner at render pixel ``lo``, ``size``
     render pixels) inside the render ``shape`` (None: all of it), upsampled
-    to render pixels; None when nothing of it is left."""
+    to render pixels; None when nothing of it is left.  ``sigma`` (render
+    pixels) names the light in a memory error."""
     if shape is not None:
         h, w = shape
     # the part of the canvas the caller sees, in canvas pixels

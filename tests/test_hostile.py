@@ -246,6 +246,18 @@ def test_the_memory_limit_is_overridable(monkeypatch):
         pvgcl.render(pvg)
 
 
+@pytest.mark.parametrize("region", [dict(polygon=[(0, 0), (1e6, 0), (0, 1e6)]),
+                                    dict(polygon=[(10, 10), (200, 10), (10, 200)], feather=1e6)])
+def test_a_soft_light_far_larger_than_the_image_is_refused_before_allocating(region):
+    pvg = HierarchicalPVG(256, 256)
+    pvg.add_curve([(5, 5), (250, 250)], left=(1, 0, 0), right=(0, 0, 1))
+    pvg.add_region(kind="highlight", **region)
+    with peak_memory() as m, pytest.raises(InputError, match="a soft light of feather .* needs "
+                                                           "about .* GiB of memory"):
+        pvgcl.rasterize(pvg)
+    assert m.peak < 50 * MiB
+
+
 def test_render_at_a_large_scale_is_refused():
     pvg = HierarchicalPVG(512, 512)
     with pytest.raises(InputError, match="rendering 8192×8192 needs about"):
@@ -549,11 +561,11 @@ def _valid_container():
     pvg.set_field("residual", np.full((10, 12, 3), 0.01), boundary=np.zeros((10, 12, 3)))
     pvg.metadata = {"vectorizer": {"eps": 0.1}}
     buffer = io.BytesIO()
-    from pvgcl.io.pvgfile import _write_zip
-    from pvgcl.io.pvgfile import _manifest as manifest_of
+    from pvgcl.io.pvgfile import write_zip
+    from pvgcl.io.pvgfile import manifest_of
     arrays = {}
     manifest = manifest_of(pvg, arrays)
-    _write_zip(buffer, json.dumps(manifest), arrays)
+    write_zip(buffer, json.dumps(manifest), arrays)
     with zipfile.ZipFile(io.BytesIO(buffer.getvalue())) as zf:
         members = [(n, zf.read(n)) for n in zf.namelist() if n != "manifest.json"]
     return manifest, members

@@ -72,10 +72,10 @@ def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     # labels each pixel with its nearest zero pixel: make the mask the zeros.
     _, labels = cv2.distanceTransformWithLabels((~mask).astype(np.uint8), cv2.DIST_L2,
                                                 cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL)
-    # labels number the zero pixels 1..K in raster order
-    source = np.flatnonzero(mask.ravel())
-    flat = values.reshape(-1, values.shape[2])
-    return flat[source[labels.ravel() - 1]].reshape(values.shape)
+    # labels number the zero pixels 1..K in raster order: gather the K seeds'
+    # values first, then index that small table (half the time of one big gather)
+    seeds = values.reshape(-1, values.shape[2])[np.flatnonzero(mask.ravel())]
+    return np.take(seeds, labels.ravel() - 1, axis=0).reshape(values.shape)
 
 
 def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:

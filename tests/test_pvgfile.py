@@ -376,3 +376,17 @@ def test_bytes_per_level_add_up_to_the_file(tmp_path):
 def test_quality_is_checked(tmp_path, quality):
     with pytest.raises(pvgcl.InputError, match="quality must be an integer from 1 to 100"):
         save(sample_pvg(), tmp_path / "a.pvg", quality=quality)
+
+
+def test_fields_far_beyond_colours_still_round_trip(tmp_path):
+    """A potential spanning more than 16 colour units leaves 16-bit PNG for 32-bit integers."""
+    rng = np.random.default_rng(4)
+    pvg = HierarchicalPVG(40, 30)
+    pvg.add_curve([(1, 1), (30, 20)], left=(1, 0, 0), right=(0, 0, 1))
+    big = np.cumsum(rng.normal(0, 3, (30, 40, 3)), axis=1)  # tens of colour units
+    pvg.set_field("residual", laplacian_numpy(big))
+    save(pvg, tmp_path / "big.pvg")
+    with zipfile.ZipFile(tmp_path / "big.pvg") as zf:
+        assert json.loads(zf.read("manifest.json"))["top"]["sum"]["codec"] == "npy32"
+    back = load(tmp_path / "big.pvg")
+    assert np.abs(_solve(back, "base+top") - _solve(pvg, "base+top")).max() <= FINE_STEP / 2 + 1e-4

@@ -123,11 +123,34 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
 def _png16(p: np.ndarray, step: float):
     low = np.floor(_channel_range(p)[0] / step)
     q = np.rint(p / step - low)
-    if q.max() > 65535:
+    if q.max() <= 65535:
+        ok, data = cv2.imencode(".png", q.astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        return {"codec": "png16", "step": step, "offset": (-low).tolist()}, data.tobytes()
+    if q.max() > np.iinfo(np.int32).max:
         raise InputError("a field is too large to store; it is not made of colours or "
                          "their Laplacians")
-    ok, data = cv2.imencode(".png", q.astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 1])
-    return {"codec": "png16", "step": step, "offset": (-low).tolist()}, data.tobytes()
+    # far beyond colours (an edited or synthetic field): 32-bit integers, deflated by the zip
+    buffer = io.BytesIO()
+    np.lib.format.write_array(buffer, q.astype("<i4"), allow_pickle=False)
+    return {"codec": "npy32", "step": step, "offset": (-low).tolist()}, buffer.getvalue()
+
+
+def _read_npy32(data: bytes, shape) -> np.ndarray:
+    handle = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(handle)
+        if version != (1, 0):
+            raise PVGFormatError(f"a field array has .npy version {version}; expected 1.0")
+        array_shape, fortran, dtype = np.lib.format.read_array_header_1_0(handle)
+    except ValueError as exc:
+        raise PVGFormatError(f"a field array is not a valid .npy array: {exc}") from None
+    if dtype != np.dtype("<i4") or fortran or tuple(array_shape) != tuple(shape):
+        raise PVGFormatError(f"a field array is {dtype} {tuple(array_shape)}"
+                             f"{' (Fortran order)' if fortran else ''}; expected int32 {tuple(shape)}")
+    body = data[handle.tell():]
+    if len(body) != int(np.prod(shape)) * 4:
+        raise PVGFormatError("a field array is truncated")
+    return np.frombuffer(body, dtype="<i4").reshape(shape)
 
 
 def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
@@ -142,9 +165,11 @@ def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
         stored = _read_webp(data, shape)
     elif codec == "png16":
         stored = _read_png16(data, shape)
+    elif codec == "npy32":
+        stored = _read_npy32(data, shape)
     else:
         raise PVGFormatError(f"unknown image codec {codec!r}")
-    if codec == "png16":  # fine steps: keep the precision
+    if codec != "webp":  # fine steps: keep the precision
         return ((stored.astype(np.float64) - offset) * step).astype(np.float32)
     image = stored.astype(np.float32)
     image -= offset.astype(np.float32)

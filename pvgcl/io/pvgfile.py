@@ -259,8 +259,10 @@ def _write_zip(handle, manifest_text: str, arrays: dict):
     with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         zf.writestr(MANIFEST, manifest_text, compresslevel=MANIFEST_COMPRESSION)
         for member, array in arrays.items():
-            if isinstance(array, bytes):  # an image codec's output: already compressed
-                zf.writestr(member, array, compress_type=zipfile.ZIP_STORED)
+            if isinstance(array, bytes):  # an image codec's output (deflated if not compressed)
+                raw = array[:6] == b"\x93NUMPY"
+                zf.writestr(member, array,
+                            compress_type=zipfile.ZIP_DEFLATED if raw else zipfile.ZIP_STORED)
                 continue
             buffer = io.BytesIO()
             np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)

@@ -10,7 +10,7 @@ with a DCT (:func:`pvgcl.io.pvgfile.field_potential`).  Two images are coded:
           When it lies on the 8-bit grid (a photo from an 8-bit file), as
           8-bit WebP lossless (libwebp's predictors and entropy coder, about
           0.75× the photo's PNG); otherwise as 16-bit PNG with step
-          :data:`FINE_STEP`.
+          :data:`FINE_STEP` (32-bit integers beyond 16 colour units).
 ``fine``  ``p_fine`` (only when both fields are present), scaled into 8 bits
           (step ≤ 1/255) and coded as lossy WebP at ``quality``; when its RMS
           error exceeds :data:`SPLIT_RMS_LIMIT` (fields that are not a

@@ -575,7 +575,10 @@ class Field(_Primitive):
                              f"its laplacian {self._laplacian.shape}")
         self._enabled = bool(enabled)
         self._coefficient = self._check_coefficient(coefficient)
-        self._potential = None if potential is None else self._check(potential, "potential")
+        if potential is None or potential is boundary:  # the same image: one read-only copy
+            self._potential = None if potential is None else self._boundary
+        else:
+            self._potential = self._check(potential, "potential")
         if self._potential is not None and self._potential.shape != self._laplacian.shape:
             raise InputError(f"field potential shape {self._potential.shape} differs from "
                              f"its laplacian {self._laplacian.shape}")

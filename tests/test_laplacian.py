@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from pvgcl.laplacian import laplacian, laplacian_numpy
@@ -27,3 +28,16 @@ def test_sums_to_zero_and_kills_constants():
     u = np.random.default_rng(1).random((16, 17))
     assert abs(laplacian_numpy(u).sum()) < 1e-10
     assert not laplacian_numpy(np.full((5, 6, 3), 0.3)).any()
+
+
+@pytest.mark.parametrize("shape", [(37, 53), (16, 17, 3), (20, 31, 4)])
+def test_host_laplacian_matches_the_reference(shape):
+    from pvgcl.laplacian import laplacian_host
+    u = np.random.default_rng(1).random(shape)
+    A = neumann_matrix(*shape[:2])  # the independent assembly above
+    flat = u.reshape(shape[0] * shape[1], -1)
+    expect = (A @ flat).reshape(shape)
+    assert np.abs(laplacian_host(u) - expect).max() <= 1e-12  # float64 in, float64 out
+    u32 = u.astype(np.float32)
+    assert laplacian_host(u32).dtype == np.float32
+    assert np.abs(laplacian_host(u32) - expect).max() <= 1e-5

@@ -1,9 +1,9 @@
 """Stage 6: the top-level fields, fine details (fPR) and residuals (rPR).
 
 The paper (§5.2) defines ``rPR = ΔI_rh`` and ``fPR = ΔI − rPR`` with Δ the
-renderer's 5-point Neumann operator (:func:`pvgcl.laplacian.laplacian`, the
-OpenCL kernel of ``kernels/laplacian.cl``).  Those Laplacians fix every pixel
-*off* the diffusion curves; the
+renderer's 5-point Neumann operator (:func:`pvgcl.laplacian.laplacian_host`;
+the OpenCL kernel :func:`pvgcl.laplacian.laplacian` computes the same).  Those
+Laplacians fix every pixel *off* the diffusion curves; the
 curve pixels are Dirichlet with the curves' smooth boundary colours
 ``values``, which differ from the photo there.  So each field also carries
 colour offsets for the curve pixels (:attr:`pvgcl.model.Field.boundary`)::
@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..laplacian import laplacian
+from ..laplacian import laplacian_host
 
 
 @dataclass
@@ -78,7 +78,7 @@ def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.take(seeds, labels.ravel() - 1, axis=0).reshape(values.shape)
 
 
-def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:
+def top_fields(image, image_rh, mask, values) -> TopFields:
     """Fine-detail and residual fields of a portrait.
 
     Parameters
@@ -92,7 +92,6 @@ def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:
         :func:`pvgcl.rasterize.rasterize_base`.
     values : (H, W, 3) float array
         Their rasterized colours.
-    ctx : device specification or DeviceContext, optional
 
     Returns
     -------
@@ -109,10 +108,11 @@ def top_fields(image, image_rh, mask, values, ctx=None) -> TopFields:
     if m.shape != image.shape[:2] or np.shape(values) != image.shape:
         raise InputError(f"mask {m.shape} and values {np.shape(values)} must match the "
                          f"image {image.shape}")
-    # One device pass over all six planes.
-    lap = laplacian(np.concatenate([image, image_rh], axis=2), ctx)
-    residual = np.ascontiguousarray(lap[:, :, 3:])
-    fine = cv2.subtract(lap[:, :, :3], residual)
+    # The stencil on the host: these images are host arrays, and the round trip
+    # of six planes to the device and back costs several times the 5-point
+    # stencil itself (bench/dataset.py, CPU per image).
+    residual = laplacian_host(image_rh)
+    fine = cv2.subtract(laplacian_host(image), residual)
     return TopFields(fine=fine, fine_boundary=cv2.subtract(image, image_rh), residual=residual,
                      residual_boundary=nearest_fill(
                          cv2.subtract(image_rh, np.asarray(values, np.float32)), m),

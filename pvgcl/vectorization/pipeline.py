@@ -310,7 +310,7 @@ class Vectorizer:
         inter.region_specs = specs
 
     def _fields(self, inter):
-        top = top_fields(inter.image, inter.image_rh, inter.dirichlet, inter.values, self.ctx)
+        top = top_fields(inter.image, inter.image_rh, inter.dirichlet, inter.values)
         top.add_to(inter.pvg)
         self.buffers["top"] = _DeviceLevel(self.ctx, {
             "fine": lambda: np.moveaxis(top.fine, 2, 0),

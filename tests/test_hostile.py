@@ -477,6 +477,30 @@ def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.pvg"]
 
 
+_CONCURRENT_WRITER = """
+import sys
+import numpy as np
+import pvgcl
+pvg = pvgcl.HierarchicalPVG(64, 48)
+pvg.set_field("fine", np.full((48, 64, 3), float(sys.argv[2])))
+for _ in range(10):
+    pvgcl.save(pvg, sys.argv[1])
+"""
+
+
+def test_concurrent_writers_of_one_file_leave_one_whole_file(tmp_path):
+    target = tmp_path / "out.pvg"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    writers = [subprocess.Popen([sys.executable, "-c", _CONCURRENT_WRITER, str(target),
+                                 str(0.01 * (i + 1))], env=env, stderr=subprocess.PIPE)
+               for i in range(3)]
+    errors = [w.communicate(timeout=120)[1] for w in writers]
+    assert all(w.returncode == 0 for w in writers), errors
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.pvg"]
+    value = float(pvgcl.load(target).fields["fine"].laplacian[0, 0, 0])
+    assert any(abs(value - 0.01 * (i + 1)) < 1e-3 for i in range(3))
+
+
 def test_a_live_writers_temporary_is_kept(tmp_path):
     from pvgcl.io.atomic import remove_stale_temporaries
     live = tmp_path / f".out.pvg.{os.getpid()}.abc123.tmp"

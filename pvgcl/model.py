@@ -48,9 +48,23 @@ DEFAULT_DELTA_FRACTION = 0.05
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``array``, or ``array`` itself when it already is
+    read-only and owns its memory (nothing else can write to it without first
+    making it writable on purpose): the vectorizer and the loader hand over
+    their fresh megapixel arrays so, with :func:`freeze`."""
+    if isinstance(array, np.ndarray) and array.base is None and not array.flags.writeable:
+        return array
     array = np.array(array, copy=True)
     array.setflags(write=False)
     return array
+
+
+def freeze(*arrays) -> None:
+    """Make fresh arrays read-only, so that a model object keeps them without a
+    copy (see :func:`_readonly`); views and non-arrays are left as they are."""
+    for array in arrays:
+        if isinstance(array, np.ndarray) and array.base is None:
+            array.setflags(write=False)
 
 
 def _shift(dx, dy) -> np.ndarray:
@@ -618,11 +632,13 @@ class Field(_Primitive):
             raise InputError(f"a field {part} must be an H×W×3 array of {what}") from None
         if arr.ndim != 3 or arr.shape[2] != 3:
             raise InputError(f"a field {part} must be an H×W×3 array of {what}, got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        # min and max propagate NaN and ±inf: two passes, no temporaries
+        largest = max(-float(arr.min()), float(arr.max())) if arr.size else 0.0
+        if not np.isfinite(largest):
             raise InputError(f"a field {part} contains NaN or infinite values")
-        if arr.size and float(np.abs(arr).max()) > MAX_FIELD_VALUE:
+        if largest > MAX_FIELD_VALUE:
             raise InputError(f"a field {part} must lie within ±{MAX_FIELD_VALUE:g}, got "
-                             f"{float(np.abs(arr).max()):g}")
+                             f"{largest:g}")
         return _readonly(arr)
 
     @staticmethod

@@ -132,6 +132,47 @@ def test_exif_orientation_honoured(tmp_path):
     assert out[2, 12, 0] > 0.9 and out[-3, 12, 0] < 0.2    # red now on top
 
 
+def _png_chunks(data):
+    """(type, whole chunk bytes) of a PNG file's chunks, in order."""
+    chunks, at = [], 8
+    while at < len(data):
+        length = int.from_bytes(data[at:at + 4], "big")
+        chunks.append((data[at + 4:at + 8], data[at:at + 12 + length]))
+        at += 12 + length
+    return chunks
+
+
+@pytest.mark.parametrize("place", ["header", "after_pixels"])
+def test_png_exif_orientation_before_or_after_the_pixels(tmp_path, place):
+    raw = np.zeros((24, 40, 3), dtype=np.uint8)
+    raw[:, :20] = (255, 0, 0)
+    im = Image.fromarray(raw)
+    exif = im.getexif()
+    exif[0x0112] = 6
+    path = tmp_path / "rotated.png"
+    im.save(path, exif=exif.tobytes())
+    data = path.read_bytes()
+    chunks = _png_chunks(data)
+    assert b"eXIf" in [kind for kind, _ in chunks]
+    if place == "after_pixels":         # a late EXIF chunk (allowed by the PNG spec)
+        late = [c for kind, c in chunks if kind == b"eXIf"]
+        rest = [c for kind, c in chunks if kind not in (b"eXIf", b"IEND")]
+        end = [c for kind, c in chunks if kind == b"IEND"]
+        path.write_bytes(data[:8] + b"".join(rest + late + end))
+        assert images._png_metadata_after_pixels(path) is True
+    assert images.image_shape(path) == (40, 24)
+    out = read_image(path)
+    assert out.shape == (40, 24, 3)
+    assert out[2, 12, 0] > 0.9 and out[-3, 12, 0] < 0.2
+
+
+def test_plain_png_needs_no_metadata_walk_beyond_the_pixels(tmp_path):
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(tmp_path / "p.png")
+    assert images._png_metadata_after_pixels(tmp_path / "p.png") is False
+    (tmp_path / "cut.png").write_bytes((tmp_path / "p.png").read_bytes()[:-12])  # no IEND
+    assert images._png_metadata_after_pixels(tmp_path / "cut.png") is True
+
+
 def test_rgba_png_composited(tmp_path):
     rgba = np.zeros((20, 20, 4), dtype=np.uint8)
     rgba[..., 2] = 255

@@ -159,9 +159,39 @@ def _open_header(path: Path):
         raise InputError(f"image file {str(path)!r} is truncated or corrupt ({exc})") from None
 
 
-def _orientation_of(im) -> int:
+def _png_metadata_after_pixels(path: Path) -> bool:
+    """Whether a PNG has chunks other than IDAT/IEND after its first IDAT (or
+    cannot be walked): only then can its EXIF or XMP lie beyond the header."""
     try:
-        value = int(im.getexif().get(_EXIF_ORIENTATION, 1))
+        with open(path, "rb") as handle:
+            handle.seek(8)                      # the signature
+            seen_pixels = False
+            while True:
+                head = handle.read(8)
+                if len(head) < 8:
+                    return True
+                kind = head[4:]
+                if kind == b"IEND":
+                    return False
+                if kind == b"IDAT":
+                    seen_pixels = True
+                elif seen_pixels:
+                    return True
+                handle.seek(int.from_bytes(head[:4], "big") + 4, os.SEEK_CUR)  # data + CRC
+    except OSError:
+        return True
+
+
+def _orientation_of(im, path: Path | None = None) -> int:
+    from PIL import Image
+    try:
+        if (path is not None and im.format == "PNG" and "exif" not in im.info
+                and not _png_metadata_after_pixels(path)):
+            # Pillow would decode the whole PNG looking for a late EXIF chunk
+            exif = Image.Image.getexif(im)
+        else:
+            exif = im.getexif()
+        value = int(exif.get(_EXIF_ORIENTATION, 1))
     except Exception:  # a malformed EXIF block must not make the image unreadable
         return 1
     return value if 1 <= value <= 8 else 1
@@ -273,7 +303,7 @@ def _read_file(path: Path) -> tuple[np.ndarray, int]:
     with im:
         width, height = im.size
         check_image_size(height, width, f"image file {str(path)!r}", MAX_PIXELS)
-        orientation = _orientation_of(im)
+        orientation = _orientation_of(im, path)
         arr = _decode_cv2(path) if im.format in _CV2_FORMATS else None
         if arr is None:
             arr = _decode_pillow(im, path)
@@ -313,7 +343,7 @@ def image_shape(source) -> tuple:
     with im:
         width, height = im.size
         check_image_size(height, width, f"image file {str(path)!r}", MAX_PIXELS)
-        if _orientation_of(im) >= 5:           # a quarter turn swaps the sides
+        if _orientation_of(im, path) >= 5:           # a quarter turn swaps the sides
             width, height = height, width
     return height, width
 

@@ -13,7 +13,10 @@ the problem.
 from __future__ import annotations
 
 import json
+import re
 import zipfile
+
+import numpy as np
 
 from .._validate import MAX_CURVES, MAX_REGIONS, MAX_VERTICES
 from ..errors import PVGFormatError
@@ -31,6 +34,9 @@ MAX_JSON_VALUES = 4_000_000
 MAX_JSON_DEPTH = 32
 #: Longest JSON integer (digits); a larger one cannot be a count or a coordinate.
 MAX_INT_DIGITS = 20
+#: Manifests up to this size get their nesting bounded by counting brackets
+#: (temporaries of ~5 bytes per manifest byte) before the exact walk.
+BRACKET_SCAN_BYTES = 4 * 1024 * 1024
 #: Most members a container may list.
 MAX_MEMBERS = 64
 
@@ -78,8 +84,11 @@ def read_manifest(zf: zipfile.ZipFile) -> dict:
     if bound > MAX_JSON_VALUES:
         raise PVGFormatError(f"the manifest holds up to {bound} JSON values, more than the "
                              f"{MAX_JSON_VALUES} allowed")
+    # The integer hook can only refuse a literal when some run of digits is
+    # that long; without one, the C parser's int() gives the same result.
+    long_digits = re.search(rb"\d{%d}" % (MAX_INT_DIGITS + 1), data) is not None
     try:
-        manifest = json.loads(data.decode("utf-8"), parse_int=_parse_int,
+        manifest = json.loads(data.decode("utf-8"), parse_int=_parse_int if long_digits else None,
                               parse_float=_parse_float, parse_constant=_parse_constant)
     except RecursionError:
         raise PVGFormatError("the manifest nests arrays or objects too deeply") from None
@@ -87,7 +96,10 @@ def read_manifest(zf: zipfile.ZipFile) -> dict:
         raise PVGFormatError(f"the manifest is not valid JSON: {exc}") from None
     if not isinstance(manifest, dict):
         raise PVGFormatError("the manifest must be a JSON object")
-    _check_depth(manifest)
+    # The bracket count (fast, an upper bound of the nesting) on manifests of
+    # a usual size; beyond it, or when the bound is too deep, the exact walk.
+    if len(data) > BRACKET_SCAN_BYTES or _bracket_depth(data) > MAX_JSON_DEPTH:
+        _check_depth(manifest)
     return manifest
 
 
@@ -107,6 +119,19 @@ def _parse_float(text: str) -> float:
 
 def _parse_constant(text: str):
     raise PVGFormatError(f"the manifest holds {text}, which is not a JSON number")
+
+
+#: A JSON string literal (the manifest has parsed, so every literal is well formed).
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+
+
+def _bracket_depth(data: bytes) -> int:
+    """Deepest ``[``/``{`` nesting of valid JSON text, strings left out (an upper
+    bound of the parsed value's depth: empty containers count here too)."""
+    text = np.frombuffer(_JSON_STRING.sub(b"", data), np.uint8)
+    step = (text == ord("[")).astype(np.int32) + (text == ord("{"))
+    step -= (text == ord("]")) + (text == ord("}"))
+    return int(np.cumsum(step).max(initial=0))
 
 
 def _check_depth(value) -> None:

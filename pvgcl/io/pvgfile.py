@@ -48,7 +48,7 @@ from scipy import fft
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
 from .._validate import as_path, check_size
-from ..model import FIELD_NAMES, HierarchicalPVG
+from ..model import FIELD_NAMES, HierarchicalPVG, freeze
 from . import fieldcodec
 from .atomic import atomic_write
 from .manifest import (MANIFEST, check_counts, check_members, check_size_types, check_version,
@@ -443,6 +443,7 @@ def _load_fields_v2(zf, pvg, fields, top):
                 boundary = fieldcodec.apply_rule(boundary, p, curves_base, nearest_fill)
             elif boundary is not None:
                 boundary = _grid_boundary(zf, boundary, shape)
+            freeze(f, boundary, p)      # fresh arrays: the Field keeps them without copies
             pvg.set_field(name, f, boundary=boundary, potential=p,
                           enabled=spec.get("enabled", True), coefficient=spec.get("coefficient", 1.0))
 

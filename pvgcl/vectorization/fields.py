@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..laplacian import laplacian_host
+from ..model import freeze
 
 
 @dataclass
@@ -46,7 +47,9 @@ class TopFields:
 
         Each field keeps the image it is the Laplacian of (``I − I_rh`` and
         ``I_rh``) as its potential, so that the ``.pvg`` stores those images.
+        The four arrays of this object become read-only: the fields share them.
         """
+        freeze(self.fine, self.fine_boundary, self.residual, self.residual_boundary)
         pvg.set_field("fine", self.fine, boundary=self.fine_boundary,
                       potential=self.fine_boundary)
         pvg.set_field("residual", self.residual, boundary=self.residual_boundary,

@@ -51,9 +51,9 @@ from ..light import soft_profile
 #: The paper keeps "no more than ten" middle-level PRs so a user can edit them.
 MAX_REGIONS = 10
 #: Longer side of the grid the lights are fitted on, in pixels.
-WORK_SIDE = 256
+WORK_SIDE = 128
 #: Median filter radius of the light layers on the working grid.
-MEDIAN_RADIUS = 2
+MEDIAN_RADIUS = 1
 #: Width σ of the light-free smoothing, as a fraction of √(support area).
 BASE_SCALE = 0.3
 #: σ in coarse pixels of the light-free smoothing (it runs on a coarser grid).
@@ -68,17 +68,32 @@ MIN_CONTRAST = 0.02
 MIN_SHADE = 0.04
 #: Components smaller than this fraction of the support are dropped.
 MIN_AREA_FRACTION = 0.003
-#: Gaussian σ (working-grid pixels) of the layer where the blobs are looked
-#: for: wide enough that a broad light outranks a glint of the same peak.
-LAYER_SMOOTHING = 3.0
-#: Candidate polygons: level sets at these shares of a blob's peak.
-LEVELS = (0.3, 0.5, 0.7, 0.85)
-#: Candidate falloffs σ, in units of the level set's equivalent radius.
-FEATHERS = (0.3, 0.5, 0.75, 1.1)
-#: The data of a blob's fit reach this many equivalent radii beyond it.
-FIT_REACH = 1.5
+#: Scales σ (working-grid pixels) of the blob search, and the ratio k of the
+#: difference of Gaussians G_σ − G_kσ; a Gaussian blob of amplitude a gives
+#: at most DOG_SHARE·a (at σ = its size / √k).
+BLOB_SCALES = (1.2, 1.7, 2.4, 3.4, 4.8, 6.8, 9.6)
+DOG_RATIO = 1.6
+DOG_SHARE = 0.23
+#: Candidate outlines: level sets at these shares from a blob's surroundings
+#: to its peak, within MAX_EXTENT scales of its centre, and discs of these radii.
+LEVELS = (0.35, 0.6)
+MAX_EXTENT = 2.5
+DISC_RADII = (0.7, 1.2)
+#: Candidate falloffs σ, in units of the blob's scale.
+FEATHERS = (0.4, 0.7, 1.0)
+#: Weight of the pixels off the skin near a blob, where a light must not show.
+SPILL_WEIGHT = 0.5
+#: Whether a blob's background is affine (else constant).
+AFFINE_BACKGROUND = False
+#: A blob's fit sees the support within this many scales of its centre.
+FIT_REACH = 3.0
 #: A highlight's channels stay within this share of their mean (near-white light).
 MAX_CHROMA = 0.25
+#: A channel at least this bright is clipped (its light unknown): such
+#: pixels are left out of the fits.
+CLIP_LEVEL = 0.97
+#: Skin saturation below this (grey skin, or a grey photo) gives no added white.
+MIN_SATURATION = 0.05
 #: A shadow darkens the skin by at most this share.
 MAX_SHADE = 0.9
 #: approxPolyDP tolerance on the working grid, in pixels.
@@ -90,8 +105,15 @@ SUPPORT_EROSION = 1
 #: share of the skin's chroma) and the range of shading of the light-free skin.
 CHROMA_TOLERANCE = 0.4
 SHADING_RANGE = (0.5, 1.6)
+#: Texture test of :func:`same_material`: Gaussian scale (working-grid pixels)
+#: and the largest local luma deviation of skin.
+TEXTURE_SCALE = 1.5
+MAX_TEXTURE = 0.03
+#: CelebAMask-HQ parts that are never skin (eyeglasses, eyes, brows, mouth,
+#: lips, hat, earring, necklace): taken out of the support's hull.
+NOT_SKIN = (3, 4, 5, 6, 7, 10, 11, 12, 14, 15, 16)
 #: Blobs fitted per kind at most (the strongest by mass).
-MAX_CANDIDATES = 12
+MAX_CANDIDATES = 10
 #: Parts of the support at least this share of its largest part make the face (:func:`_filled`).
 MAIN_PART = 0.2
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
@@ -138,6 +160,18 @@ def work_shape(shape) -> tuple:
     return max(1, round(height * factor)), max(1, round(width * factor))
 
 
+def _blur(image, sigma):
+    """A Gaussian blur of a 2-D float32 image; a wide one on a coarser grid
+    (σ kept at :data:`COARSE_BASE_SIGMA` coarse pixels), interpolated back."""
+    h, w = image.shape
+    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
+    if factor == 1:
+        return cv2.GaussianBlur(image, (0, 0), sigma)
+    small = cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), sigma * small.shape[1] / w)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
 def _normalized_blur(image, weight, sigma):
     """``G_σ * (w·I) / G_σ * w``: a Gaussian mean of ``image`` over the pixels
     ``weight`` keeps.  A wide σ is applied on a grid coarser by a factor that
@@ -152,7 +186,7 @@ def _normalized_blur(image, weight, sigma):
     stack = cv2.GaussianBlur(stack, (0, 0), sigma * stack.shape[1] / w)
     if factor > 1:
         stack = cv2.resize(stack, (w, h), interpolation=cv2.INTER_LINEAR)
-    return stack[..., :3] / np.maximum(stack[..., 3:], 1e-6)
+    return stack[..., :-1] / np.maximum(stack[..., -1:], 1e-6)
 
 
 def light_free(image_w: np.ndarray, support: np.ndarray) -> np.ndarray:
@@ -192,7 +226,9 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
     :data:`SHADING_RANGE`, within :data:`CHROMA_TOLERANCE` of the skin's
     chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
     Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
-    on a coarse skin mask fail it.
+    on a coarse skin mask fail it; so do textured pixels (beard, stubble,
+    hair strands: local luma deviation over :data:`MAX_TEXTURE` at the scale
+    :data:`TEXTURE_SCALE`), since light on skin is smooth.
 
     Returns
     -------
@@ -205,13 +241,17 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
     misfit = np.sqrt(((ci - ratio[..., None] * cb) ** 2).sum(axis=2) / norm)
     luma = (image_w @ _LUMA) / np.maximum(base @ _LUMA, 1e-3)
     lo, hi = SHADING_RANGE
-    return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) & (luma >= lo)
+    y = image_w @ _LUMA
+    detail = y - cv2.GaussianBlur(y, (0, 0), TEXTURE_SCALE)
+    texture = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), TEXTURE_SCALE))
+    return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) \
+        & (luma >= lo) & (texture <= MAX_TEXTURE)
 
 
-def _level_polygon(layer, blob, level):
-    """The outer polygon of ``layer ≥ level`` within ``blob`` (largest piece), or None."""
-    binary = ((layer >= level) & blob).astype(np.uint8)
-    contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+def _level_polygon(binary):
+    """The outer polygon of the largest piece of ``binary``, or None."""
+    contours, _ = cv2.findContours(binary.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
     contour = max(contours, key=cv2.contourArea)
@@ -221,49 +261,65 @@ def _level_polygon(layer, blob, level):
     return approx.astype(np.float64)
 
 
-def _fit_blob(kind, layer, blob, data, base, support, wshape):
-    """The best soft light for one blob (step 4): ``(polygon, σ, amplitude,
-    profile)`` in working-grid units, or None.
+def _fit_blob(kind, smooth, centre, scale, data, base, support):
+    """The best soft light for the blob at ``centre`` of scale ``scale``
+    (step 4): ``(polygon, σ, amplitude, profile)`` in working-grid units, or None.
 
-    ``data`` is the (h, w, 3) change the light must explain (``I − B``).
-    Each level set is fitted on its own neighbourhood (:data:`FIT_REACH`
-    radii around it, on the support) with each falloff; the level set whose
-    light explains the largest share of what an affine background leaves
-    there wins: a compact light on a broad bright area is fitted as itself,
-    the area around it left to later lights."""
-    peak = float(layer[blob].max())
-    best, best_score = None, -np.inf
-    for share in LEVELS:
-        polygon = _level_polygon(layer, blob, share * peak)
-        if polygon is None:
-            continue
-        area = max(cv2.contourArea(polygon.astype(np.float32)), 1.0)
-        radius = max(1.0, float(np.sqrt(area / np.pi)))
-        weight = _fit_area(polygon, FIT_REACH * radius + 2, support)
-        chosen = None
+    ``smooth`` is the layer smoothed at the blob's scale, ``data`` the (h, w, 3)
+    change the light must explain (``I − B``).  All candidates are fitted on
+    the same area (the support within :data:`FIT_REACH` scales of the
+    centre), so their residuals compare: level sets of the blob and discs,
+    each with falloffs in :data:`FEATHERS` times the blob's scale."""
+    wshape = smooth.shape
+    # off the skin the data are zero at a lower weight: a light there would
+    # show on hair, eyes or background, where the photo has none of it
+    near = _disc_area(centre, FIT_REACH * scale, np.ones_like(support))
+    weight = near * np.where(support, 1.0, SPILL_WEIGHT).astype(np.float32)
+    best = None
+    for polygon in _blob_polygons(smooth, centre, scale, support):
         for factor in FEATHERS:
-            sigma = max(0.8, factor * radius)
+            sigma = max(0.8, factor * scale)
             prof = soft_profile(polygon, (), sigma, 1.0, wshape)
             fit = None if prof is None else _amplitude_fit(kind, prof, data, base, weight)
-            if fit is not None and (chosen is None or fit[1] < chosen[1]):
-                chosen = (fit[0], fit[1], fit[2], sigma, prof)
-        if chosen is None:
+            if fit is not None and (best is None or fit[1] < best[1]):
+                best = (polygon, fit[1], sigma, fit[0], prof)
+    if best is None:
+        return None
+    polygon, _, sigma, amplitude, prof = best
+    return polygon, sigma, amplitude, prof
+
+
+def _blob_polygons(smooth, centre, scale, support):
+    """Candidate outlines of a blob: the level sets of ``smooth`` at
+    :data:`LEVELS` of the way from its surroundings to its peak (the part
+    holding the centre, within :data:`MAX_EXTENT` scales of it), and discs
+    of :data:`DISC_RADII` scales."""
+    cy, cx = centre
+    yy, xx = np.mgrid[0:smooth.shape[0], 0:smooth.shape[1]]
+    near = (yy - cy) ** 2 + (xx - cx) ** 2 <= (MAX_EXTENT * scale) ** 2
+    ring = near & ~((yy - cy) ** 2 + (xx - cx) ** 2 <= (0.8 * MAX_EXTENT * scale) ** 2) & support
+    low = float(np.median(smooth[ring])) if ring.any() else 0.0
+    peak = float(smooth[cy, cx])
+    out = []
+    for share in LEVELS:
+        binary = (near & (smooth >= low + share * (peak - low))).astype(np.uint8)
+        _, lab = cv2.connectedComponents(binary, connectivity=8)
+        if lab[cy, cx] == 0:
             continue
-        amp, left, before, sigma, prof = chosen
-        score = (before - left) / max(before, 1e-12)
-        if score > best_score:
-            best, best_score = (polygon, sigma, amp, prof), score
-    return best
+        polygon = _level_polygon(lab == lab[cy, cx])
+        if polygon is not None:
+            out.append(polygon)
+    t = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    for radius in DISC_RADII:
+        out.append(np.c_[cx + radius * scale * np.cos(t), cy + radius * scale * np.sin(t)])
+    return out
 
 
-def _fit_area(polygon, reach, support):
-    """The support within ``reach`` pixels of the polygon's bounding box, as float32 weights."""
-    h, w = support.shape
-    lo = np.floor(polygon.min(axis=0) - reach).astype(int)
-    hi = np.ceil(polygon.max(axis=0) + reach).astype(int) + 1
-    weight = np.zeros((h, w), np.float32)
-    weight[max(0, lo[1]):min(h, hi[1]), max(0, lo[0]):min(w, hi[0])] = 1.0
-    return weight * support
+def _disc_area(centre, radius, support):
+    """The support within ``radius`` pixels of ``centre`` (row, col), as float32 weights."""
+    cy, cx = centre
+    yy, xx = np.mgrid[0:support.shape[0], 0:support.shape[1]]
+    return (((yy - cy) ** 2 + (xx - cx) ** 2 <= radius ** 2) & support).astype(np.float32)
 
 
 def _amplitude_fit(kind, prof, data, base, weight):
@@ -290,8 +346,10 @@ def _amplitude_fit(kind, prof, data, base, weight):
         return None
     mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
     scale = max(r1 - r0, c1 - c0)
-    design = np.stack([mm.ravel(), np.ones(w.size), (cols.ravel() - c0) / scale,
-                       (rows.ravel() - r0) / scale], axis=1).astype(np.float64)
+    columns = [mm.ravel(), np.ones(w.size)]
+    if AFFINE_BACKGROUND:
+        columns += [(cols.ravel() - c0) / scale, (rows.ravel() - r0) / scale]
+    design = np.stack(columns, axis=1).astype(np.float64)
     d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
     wx = design * w[:, None]
     normal = design.T @ wx
@@ -338,39 +396,70 @@ def _layer(kind, data, luma_base):
 def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
     """The fitted lights of one kind on the working grid, as RegionSpecs.
 
-    Greedy: the strongest blob left in the layer is fitted, its light taken
-    out of the data, and so on, until no blob is above the floor."""
-    data = data.astype(np.float32, copy=True)
+    Greedy: the strongest blob left in the layer (the largest difference of
+    Gaussians over positions and :data:`BLOB_SCALES`, which for a Gaussian
+    light of any size is the same share of its amplitude) is fitted, its
+    light taken out of the data, and so on, until no blob reaches the floor."""
+    data = data * support[..., None].astype(np.float32)      # no light off the skin
     luma_base = np.maximum(base @ _LUMA, 1e-3)
     floor = MIN_CONTRAST if kind == "highlight" else MIN_SHADE
     sx, sy = scale_xy
     specs = []
     for _ in range(MAX_CANDIDATES):
-        layer = cv2.GaussianBlur(_layer(kind, data, luma_base), (0, 0), LAYER_SMOOTHING)
-        layer = np.where(support, layer, -1.0)
-        peak_at = np.unravel_index(int(np.argmax(layer)), layer.shape)
-        peak = float(layer[peak_at])
-        if peak < floor:
+        blob = _strongest_blob(_layer(kind, data, luma_base), support)
+        if blob is None or blob[0] < floor:
             break
-        _, lab = cv2.connectedComponents((layer >= max(floor, LEVELS[0] * peak)).astype(np.uint8),
-                                         connectivity=8)
-        blob = lab == lab[peak_at]
-        if blob.sum() < min_area:
-            support = support & ~blob          # a speck: not a light, never again
-            continue
-        fit = _fit_blob(kind, layer, blob, data, base, support, layer.shape)
+        _, centre, scale, smooth = blob
+        fit = _fit_blob(kind, smooth, centre, scale, data, base, support)
         if fit is None:
-            support = support & ~blob
+            support = support & ~_disc_area(centre, scale, support).astype(bool)
             continue
         polygon, sigma, amplitude, (y0, x0, m) = fit
-        data[y0:y0 + m.shape[0], x0:x0 + m.shape[1]] -= m[..., None] * amplitude.astype(np.float32)
+        area = float(cv2.contourArea(polygon.astype(np.float32)))
+        window = (slice(y0, y0 + m.shape[0]), slice(x0, x0 + m.shape[1]))
+        data[window] -= m[..., None] * amplitude.astype(np.float32)
+        data[window] *= support[window][..., None]
+        if area < min_area:
+            continue                      # a speck: taken out, not kept
+        inside = np.zeros(support.shape, np.uint8)
+        cv2.fillPoly(inside, [np.rint(polygon).astype(np.int32)], 1)
         specs.append(RegionSpec(
             kind=kind, polygon=_to_image(polygon, sx, sy), holes=[], amplitude=amplitude,
-            feather=float(sigma * np.sqrt(sx * sy)),
-            area=float(cv2.contourArea(polygon.astype(np.float32))) * sx * sy,
+            feather=float(sigma * np.sqrt(sx * sy)), area=area * sx * sy,
             mass=float(np.abs(amplitude).mean() * m.sum()) * sx * sy,
-            label=_part_label(labels_w, blob)))
+            label=_part_label(labels_w, inside > 0)))
     return specs
+
+
+def _strongest_blob(layer, support):
+    """``(amplitude estimate, (row, col), scale, layer smoothed at it)`` of the
+    strongest blob of ``layer`` on the support, or None.
+
+    The layer is filled off the support by its normalised Gaussian mean (so
+    the support's edge is no blob), then differences of Gaussians
+    ``G_σ − G_{kσ}`` are taken at each scale σ of :data:`BLOB_SCALES`; a
+    Gaussian blob of size s and amplitude a peaks at σ ≈ s/√k with
+    ``DOG_SHARE·a``."""
+    weight = support.astype(np.float32)
+    filled = np.where(support, layer, _normalized_blur(layer[..., None], weight, 4.0)[..., 0])
+    filled = filled.astype(np.float32)
+    blurs = {}
+
+    def blurred(sigma):
+        if sigma not in blurs:
+            blurs[sigma] = _blur(filled, sigma)
+        return blurs[sigma]
+
+    best = None
+    for sigma in BLOB_SCALES:
+        dog = np.where(support, blurred(sigma) - blurred(sigma * DOG_RATIO), -np.inf)
+        at = np.unravel_index(int(np.argmax(dog)), dog.shape)
+        if best is None or dog[at] > best[0]:
+            best = (float(dog[at]), at, sigma, blurred(sigma))
+    if best is None or not np.isfinite(best[0]):
+        return None
+    response, at, sigma, smooth = best
+    return response / DOG_SHARE, at, sigma * np.sqrt(DOG_RATIO), smooth
 
 
 def _part_label(labels_w, blob):
@@ -477,11 +566,13 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     else:
         sup = cv2.resize(support.astype(np.float32), (wshape[1], wshape[0]),
                          interpolation=cv2.INTER_AREA) > 0.5
-        support_w = cv2.erode(_filled(sup), disk(SUPPORT_EROSION)) > 0
+        support_w = _filled(sup) > 0
     labels_w = None
     if labels is not None:
         labels_w = cv2.resize(np.asarray(labels).astype(np.uint8), (wshape[1], wshape[0]),
                               interpolation=cv2.INTER_NEAREST)
+        support_w &= ~np.isin(labels_w, NOT_SKIN)
+    support_w = cv2.erode(support_w.astype(np.uint8), disk(SUPPORT_EROSION)) > 0
     if max_regions == 0 or support_w.sum() < 16:
         return []
     base = light_free(image_w, support_w)
@@ -489,13 +580,49 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     if skin.sum() >= 16:
         support_w = skin
         base = light_free(image_w, support_w)
+    # a clipped channel hides how much light fell there: fit around it
+    clipped = cv2.dilate((image_w.max(axis=2) >= CLIP_LEVEL).astype(np.uint8), disk(1)) > 0
+    if (support_w & ~clipped).sum() >= 16:
+        support_w = support_w & ~clipped
     # skin texture is not light
-    change = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx) - base
+    smooth = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx)
+    white = added_white(smooth, base, support_w)
+    diffuse = smooth - white[..., None]
+    diffuse_base = light_free(diffuse, support_w)
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
-    specs = []
-    for kind in ("highlight", "shadow"):
-        specs += _candidates(kind, change, base, support_w, labels_w, (sx, sy), min_area)
+    specs = _candidates("highlight", np.repeat(white[..., None], 3, axis=2), base, support_w,
+                        labels_w, (sx, sy), min_area)
+    specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, support_w, labels_w,
+                         (sx, sy), min_area)
     return _select(specs, max_regions)
+
+
+def added_white(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """The white light added to each pixel of the skin (the highlight layer).
+
+    Shading scales a colour, so it keeps its saturation ``|I − mean(I)| /
+    mean(I)``; white light ``h`` adds to the mean and leaves the chroma
+    ``I − mean(I)`` as it is.  With the skin's saturation ``S`` (the
+    light-free skin's, smoothed robustly), a pixel of chroma magnitude ``c``
+    has the diffuse brightness ``c / S`` and the added white
+    ``h = mean(I) − c / S ≥ 0``: a bright forehead that is only shading
+    has none, a shine has its own.  ``h`` is at most how much brighter the
+    pixel is than the light-free skin, so paler skin (less saturated but
+    not brighter) carries none either.
+
+    Returns
+    -------
+    (h, w) float32, zero off the support
+    """
+    chroma = np.sqrt(((image_w - image_w.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
+    mean = image_w.mean(axis=2)
+    sat_base = np.sqrt(((base - base.mean(axis=2, keepdims=True)) ** 2).sum(axis=2)) \
+        / np.maximum(base.mean(axis=2), 1e-3)
+    white = mean - chroma / np.maximum(sat_base, MIN_SATURATION)
+    # and no more than the pixel is brighter than the light-free skin: paler
+    # skin (less saturated, not brighter) is not a highlight
+    white = np.minimum(white, mean - base.mean(axis=2))
+    return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
 
 
 def add_regions(pvg, specs) -> list:

@@ -13,6 +13,9 @@
     pvgcl recolor in.pvg --part hair --color C -o out.pvg   recolour one part
     pvgcl devices                           OpenCL platforms and devices
     pvgcl bench [--device all|P:D ...]      compare devices: render, FLIP, vectorize, kernels
+    pvgcl deform in.pvg --move x0,y0:x1,y1 -o out.pvg   move handles, deform around them
+    pvgcl smile in.pvg 0.5 -o out.pvg       lift the mouth corners
+    pvgcl landmarks in.pvg                  named facial points
 
 Errors print one line (``pvgcl: error: …``) and exit with status 2.
 """
@@ -174,6 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_recolor_parser(sub)
     from .dataset.cli import add_batch_parser
     add_batch_parser(sub)
+    from .edit.deform_cli import add_deform_parsers
+    add_deform_parsers(sub)
     return parser
 
 

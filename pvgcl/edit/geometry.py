@@ -61,7 +61,7 @@ def remap_pvg(pvg, map_points, grid, *, fine="warp", length_scale=1.0,
         for name, f in pvg.fields.items():
             if fine == "warp" or name != "fine":
                 out.set_field(name, f.laplacian, boundary=f.boundary, enabled=f.enabled,
-                              coefficient=f.coefficient)
+                              coefficient=f.coefficient, potential=f.potential)
     else:
         _regenerate_fields(pvg, out, grid, keep_fine=fine == "warp")
     out.metadata = copy.deepcopy(pvg.metadata)
@@ -137,23 +137,25 @@ def _move_regions(pvg, out, map_points, length_scale):
             polygons += [r.origin["polygon"], *r.origin["holes"]]
     moved = iter(m[:-1] for m, _ in subdivided(
         [(np.vstack([p, p[:1]]), None, True) for p in polygons], map_points))
+
+    def scaled(length):
+        return None if length is None else length * length_scale
+
     for r in pvg.regions:
         polygon, holes = next(moved), [next(moved) for _ in r.holes]
         origin = None
         if r.origin is not None:
-            o = r.origin
-            origin = dict(o, polygon=next(moved), holes=[next(moved) for _ in o["holes"]])
+            o = dict(r.origin)
+            o["polygon"], o["holes"] = next(moved), [next(moved) for _ in o["holes"]]
             for key in ("delta", "feather"):
-                if origin.get(key) is not None:
-                    origin[key] = origin[key] * length_scale
-        if r.profile == "soft":
-            strength = {"amplitude": r.amplitude, "feather": None if r.feather_as_given is None
-                        else r.feather_as_given * length_scale}
+                if key in o:
+                    o[key] = scaled(o[key])
+            origin = o
+        if r.profile == "mesa":
+            strength = {"laplacian": r.laplacian, "delta": scaled(r.delta_as_given)}
         else:
-            strength = {"laplacian": r.laplacian}
-        explicit = r.delta_as_given is not None
-        out.add_region(polygon, kind=r.kind, blend=r.blend, opacity=r.opacity,
-                       holes=holes, delta=r.delta * length_scale if explicit else None,
+            strength = {"amplitude": r.amplitude, "feather": scaled(r.feather_as_given)}
+        out.add_region(polygon, kind=r.kind, blend=r.blend, opacity=r.opacity, holes=holes,
                        label=r.label, origin=origin, profile=r.profile, **strength)
 
 
@@ -168,13 +170,14 @@ def _regenerate_fields(pvg, out, grid, keep_fine):
     base = rasterize_base(out, 1.0, sides=True)
     for name in names:
         field = pvg.fields[name]
-        laplacian, boundary = regrid_field(sources[name], grid, base)
+        laplacian, boundary, potential = regrid_field(sources[name], grid, base,
+                                                      with_potential=True)
         if boundary is not None and sources[name].relative:
             # relative offsets are defined on the curve pixels: extend them
             # as the vectorizer does, so small later curve moves keep them
             boundary = nearest_fill(boundary, base[0])
         out.set_field(name, laplacian, boundary=boundary, enabled=field.enabled,
-                      coefficient=field.coefficient)
+                      coefficient=field.coefficient, potential=potential)
 
 
 def transform(pvg, matrix, shape=None, *, fine="warp") -> HierarchicalPVG:

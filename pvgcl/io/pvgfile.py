@@ -48,7 +48,8 @@ from scipy import fft
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
 from .._validate import as_path, check_size
-from ..model import FIELD_NAMES, HierarchicalPVG, freeze
+from ..model import FIELD_NAMES, HierarchicalPVG
+from ..primitive import freeze
 from . import fieldcodec
 from .atomic import atomic_write
 from .manifest import (MANIFEST, check_counts, check_members, check_size_types, check_version,

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..laplacian import laplacian_host
-from ..model import freeze
+from ..primitive import freeze
 
 
 @dataclass

@@ -56,6 +56,8 @@ WORK_SIDE = 128
 MEDIAN_RADIUS = 1
 #: Width σ of the light-free smoothing, as a fraction of √(support area).
 BASE_SCALE = 0.3
+#: The broader light-free skin that bounds the added white (:func:`added_white`).
+BROAD_SCALE = 0.8
 #: σ in coarse pixels of the light-free smoothing (it runs on a coarser grid).
 COARSE_BASE_SIGMA = 4.0
 #: Robust re-estimations of the light-free skin, each leaving out the
@@ -189,7 +191,7 @@ def _normalized_blur(image, weight, sigma):
     return stack[..., :-1] / np.maximum(stack[..., -1:], 1e-6)
 
 
-def light_free(image_w: np.ndarray, support: np.ndarray) -> np.ndarray:
+def light_free(image_w: np.ndarray, support: np.ndarray, scale: float = None) -> np.ndarray:
     """The light-free skin ``B`` of a working-grid image (step 1 of the module).
 
     Parameters
@@ -202,7 +204,7 @@ def light_free(image_w: np.ndarray, support: np.ndarray) -> np.ndarray:
     (h, w, 3) float32
         ``B`` (meaningful on and near the support).
     """
-    sigma = max(2.0, BASE_SCALE * float(np.sqrt(support.sum())))
+    sigma = max(2.0, (BASE_SCALE if scale is None else scale) * float(np.sqrt(support.sum())))
     luma = image_w @ _LUMA
     weight = support.astype(np.float32)
     base = image_w
@@ -586,7 +588,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
         support_w = support_w & ~clipped
     # skin texture is not light
     smooth = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx)
-    white = added_white(smooth, base, support_w)
+    white = added_white(smooth, base, light_free(image_w, support_w, BROAD_SCALE), support_w)
     diffuse = smooth - white[..., None]
     diffuse_base = light_free(diffuse, support_w)
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
@@ -597,7 +599,8 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     return _select(specs, max_regions)
 
 
-def added_white(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> np.ndarray:
+def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
+                support: np.ndarray) -> np.ndarray:
     """The white light added to each pixel of the skin (the highlight layer).
 
     Shading scales a colour, so it keeps its saturation ``|I − mean(I)| /
@@ -621,7 +624,7 @@ def added_white(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> n
     white = mean - chroma / np.maximum(sat_base, MIN_SATURATION)
     # and no more than the pixel is brighter than the light-free skin: paler
     # skin (less saturated, not brighter) is not a highlight
-    white = np.minimum(white, mean - base.mean(axis=2))
+    white = np.minimum(white, mean - broad.mean(axis=2))
     return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
 
 

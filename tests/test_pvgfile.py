@@ -390,3 +390,31 @@ def test_fields_far_beyond_colours_still_round_trip(tmp_path):
         assert json.loads(zf.read("manifest.json"))["top"]["sum"]["codec"] == "npy32"
     back = load(tmp_path / "big.pvg")
     assert np.abs(_solve(back, "base+top") - _solve(pvg, "base+top")).max() <= FINE_STEP / 2 + 1e-4
+
+
+def _manifest_of(tmp_path, text: bytes):
+    from pvgcl.io.manifest import MANIFEST, read_manifest
+    path = tmp_path / "m.zip"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr(MANIFEST, text)
+    with zipfile.ZipFile(path) as zf:
+        return read_manifest(zf)
+
+
+@pytest.mark.parametrize("text, message", [
+    (b'{"a": "' + b"[" * 40 + b'"}', None),                  # brackets in a string: no nesting
+    (b'{"a": ' + b"[" * 32 + b"]" * 32 + b"}", None),         # depth 33, the deepest empty
+    (b'{"a": ' + b"[" * 32 + b"1" + b"]" * 32 + b"}", "more than 32 levels deep"),
+    (b'{"a": [' + b"9" * 20 + b", 1.5e99, -2E-99]}", None),
+    (b'{"a": [' + b"9" * 21 + b"]}", "integer of 21 digits"),
+    (b'{"a": [2e308]}', "too large for a float"),
+    (b'{"a": [' + b"9" * 25 + b".5]}", None),                # long, but a finite float
+])
+def test_manifest_bounds_with_and_without_the_text_prefilters(tmp_path, text, message):
+    """The parse skips its per-value hooks and depth walk only where the raw
+    text shows they cannot refuse: the same verdicts and values either way."""
+    if message is None:
+        assert _manifest_of(tmp_path, text) == json.loads(text)
+    else:
+        with pytest.raises(PVGFormatError, match=message):
+            _manifest_of(tmp_path, text)

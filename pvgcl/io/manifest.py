@@ -84,12 +84,15 @@ def read_manifest(zf: zipfile.ZipFile) -> dict:
     if bound > MAX_JSON_VALUES:
         raise PVGFormatError(f"the manifest holds up to {bound} JSON values, more than the "
                              f"{MAX_JSON_VALUES} allowed")
-    # The integer hook can only refuse a literal when some run of digits is
-    # that long; without one, the C parser's int() gives the same result.
+    # The hooks can only refuse a literal when the text holds a run of digits
+    # that long or (floats) a 3-digit exponent: below 1e(MAX_INT_DIGITS + 99) a
+    # float is finite.  Without them the C parser gives the same values.
     long_digits = re.search(rb"\d{%d}" % (MAX_INT_DIGITS + 1), data) is not None
+    big_exponent = long_digits or re.search(rb"[eE][-+]?\d{3}", data) is not None
     try:
         manifest = json.loads(data.decode("utf-8"), parse_int=_parse_int if long_digits else None,
-                              parse_float=_parse_float, parse_constant=_parse_constant)
+                              parse_float=_parse_float if big_exponent else None,
+                              parse_constant=_parse_constant)
     except RecursionError:
         raise PVGFormatError("the manifest nests arrays or objects too deeply") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:

@@ -42,6 +42,7 @@ the mouth) go to ``--out`` (default ``bench_out/deform``).
 Run from the repository root::
 
     python bench/deform.py [--data ../shared/data] [--out bench_out/deform] [--limit N]
+    python bench/deform.py --timing 5      # deform and render times only
 """
 from __future__ import annotations
 
@@ -294,6 +295,29 @@ def scale_rows(vec, data, out_dir, limit):
     return rows
 
 
+def timing_rows(vec, data, repeat):
+    """Deform (the smile) and cold render, ``repeat`` times each, on the 1024² portraits."""
+    for path in sorted((data / "portraits").glob("*")):
+        photo = read_image(path).astype(np.float32)
+        if photo.shape[:2] != (1024, 1024):
+            continue
+        box, pts = face_of(photo, data)
+        pvg = vec.run(photo)
+        disp, features = known_displacement("smile", box, pts)
+        src, dst = handles_for(disp, features, box, photo.shape[:2])
+        t_deform, t_render = [], []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            deform(pvg, src, dst)
+            t_deform.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            pvgcl.render(pvg)
+            t_render.append(time.perf_counter() - t)
+        print(f"{path.name:22s} 1024² deform (K={len(src)}) min {min(t_deform):.2f} s, median "
+              f"{statistics.median(t_deform):.2f} s; cold render min {min(t_render):.2f} s, median "
+              f"{statistics.median(t_render):.2f} s; load {os.getloadavg()[0]:.1f}", flush=True)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
@@ -301,6 +325,8 @@ def main(argv=None):
     parser.add_argument("--limit", type=int, default=None, help="first N portraits only")
     parser.add_argument("--skip-scale", action="store_true")
     parser.add_argument("--skip-deform", action="store_true")
+    parser.add_argument("--timing", type=int, default=0, metavar="N",
+                        help="only time deform and a cold render N times on each 1024² portrait")
     parser.add_argument("--oracle", action="store_true",
                         help="FLIP by flip-evaluator instead of pvgcl's (slower)")
     args = parser.parse_args(argv)
@@ -311,6 +337,9 @@ def main(argv=None):
     args.out.mkdir(parents=True, exist_ok=True)
     vec = Vectorizer()
     print(f"device: {vec.ctx.name}; machine load average {os.getloadavg()[0]:.1f}")
+    if args.timing:
+        timing_rows(vec, args.data, args.timing)
+        return
     if not args.skip_deform:
         timing = []
         rows = deform_rows(vec, args.data, args.out, args.limit, timing)

@@ -20,7 +20,7 @@ from .landmarks import landmarks
 SMILE_LIFT, SMILE_WIDEN = 0.12, 0.04
 #: Open eyes: the upper lid rises, the lower lid drops, by these fractions of
 #: the eye's width per unit amount.
-LID_RAISE, LID_DROP = 0.12, 0.03
+LID_RAISE, LID_DROP = 0.18, 0.04
 #: Raise brows: by this fraction of the distance between the eye centres.
 BROW_RAISE = 0.08
 
@@ -86,7 +86,7 @@ def smile(pvg, amount=0.5, *, points=None, detector=None, **kwargs):
 def open_eyes(pvg, amount=0.5, *, points=None, detector=None, **kwargs):
     """Open (``amount > 0``) or narrow the eyes: upper lids up, lower lids down.
 
-    ``amount = 0.5`` raises each upper lid by 6 % of the eye's width.  Other
+    ``amount = 0.5`` raises each upper lid by 9 % of the eye's width.  Other
     parameters as for :func:`smile`.
     """
     a = _amount(amount)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DeviceError
+from .pocl_target import retarget_unknown_cpu
 
 try:  # pyopencl is a hard dependency, but give a readable message if broken
     import pyopencl as cl
@@ -313,6 +314,7 @@ def get_context(device=None) -> DeviceContext:
     with _CONTEXTS_LOCK:
         ctx = _CONTEXTS.get(key)
         if ctx is None:
+            retarget_unknown_cpu(dev)
             context = cl.Context([dev])
             queue = cl.CommandQueue(context)
             ctx = DeviceContext(dev, context, queue)

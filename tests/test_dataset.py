@@ -223,3 +223,15 @@ def test_ctrl_c_stops_after_the_images_in_progress(tmp_path):
     done = summary["counts"]["ok"]
     assert len(list(out.rglob("*.pvg"))) == done < 4
     assert vectorize_dataset([folder], out, workers=1, progress=False)["counts"]["ok"] == 4 - done
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--edge-model", "nope.onnx"], "edge model 'nope.onnx' does not exist"),
+    (["--parsing-dir", "nope"], "folder 'nope' does not exist"),
+    (["--quality", "0"], "--quality must be from 1 to 100, got 0"),
+    (["--workers", "0"], "workers must be at least 1, got 0"),
+])
+def test_bad_settings_are_one_line_errors(tmp_path, capsys, flags, message):
+    from pvgcl.cli import main
+    assert main(["batch", str(tmp_path), "-o", str(tmp_path / "out"), *flags]) == 2
+    assert capsys.readouterr().err.strip() == f"pvgcl: error: {message}"

@@ -13,6 +13,7 @@ the same command resumes).
 """
 from __future__ import annotations
 
+import os
 import sys
 
 #: Exit status when some images failed.
@@ -66,6 +67,10 @@ def batch_command(args) -> int:
     if args.render:
         from ..rasterize import parse_levels
         parse_levels(args.render)
+    for what, path in (("edge model", args.edge_model), ("folder", args.retouched_dir),
+                       ("folder", args.parsing_dir)):
+        if path is not None and not (os.path.isdir(path) if what == "folder" else os.path.isfile(path)):
+            raise InputError(f"{what} {path!r} does not exist")
     workers = args.local_workers if args.scheduler else args.workers
     summary = vectorize_dataset(
         args.inputs, args.output, workers=workers, scheduler=args.scheduler,

@@ -16,6 +16,7 @@ import time
 from collections import Counter, defaultdict
 
 REPORT_NAME = "report.jsonl"
+_SUMMARY_KEYS = ("input", "output", "status", "error", "seconds")
 #: How many of the slowest images and error examples the summary lists.
 SUMMARY_LIST = 5
 
@@ -35,7 +36,8 @@ class Report:
         self.records: list = []
 
     def write(self, record: dict) -> None:
-        self.records.append(record)
+        if "status" in record:  # the summary needs these few keys: a 70k-image run stays small
+            self.records.append({k: record.get(k) for k in _SUMMARY_KEYS})
         os.write(self._fd, (json.dumps(record, allow_nan=False) + "\n").encode("utf-8"))
 
     def close(self) -> None:

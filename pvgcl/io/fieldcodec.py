@@ -12,8 +12,9 @@ with a DCT (:func:`pvgcl.io.pvgfile.field_potential`).  Two images are coded:
           0.75× the photo's PNG); otherwise as 16-bit PNG with step
           :data:`FINE_STEP` (32-bit integers beyond 16 colour units).
 ``fine``  ``p_fine`` (only when both fields are present), scaled into 8 bits
-          (step ≤ 1/255) and coded as lossy WebP at ``quality``; when its RMS
-          error exceeds :data:`SPLIT_RMS_LIMIT` (fields that are not a
+          (step ≤ 1/255) and coded as lossy WebP at ``quality``, or at the
+          first of :data:`FALLBACK_QUALITIES` whose RMS error is within
+          :data:`SPLIT_RMS_LIMIT`; when none is (fields that are not a
           photo's detail), or at ``quality`` 100, as WebP lossless (error at
           most half a step).  ``p_residual = sum − p_fine``.
 
@@ -53,8 +54,10 @@ POTENTIAL_TOLERANCE = 2e-5
 RULE_TOLERANCE = 2e-5
 #: Default WebP quality of the ``fine`` image (100 = lossless).
 DEFAULT_QUALITY = 90
-#: A lossy ``fine`` image whose RMS error exceeds this is stored lossless instead.
+#: A lossy ``fine`` image whose RMS error exceeds this is coded again at the next of
+#: :data:`FALLBACK_QUALITIES`, and stored lossless when none is within it.
 SPLIT_RMS_LIMIT = 1.0 / 255.0
+FALLBACK_QUALITIES = (95, 98)
 #: The ``fine`` image is scaled by at most this into its 8 bits.
 MAX_FINE_SCALE = 4.0
 
@@ -111,12 +114,14 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
     offset = 128.0 - center / step
     q = np.clip(np.rint(p * np.float32(1 / step) + offset.astype(np.float32)), 0, 255).astype(np.uint8)
     spec = {"codec": "webp", "step": step, "offset": offset.tolist()}
-    if quality < 100:
-        data = _webp(q, quality)
+    # a detail-rich portrait may need a higher quality to stay within the RMS
+    # limit; a field that is not a photo's detail (noise) is stored lossless
+    for level in [quality] + [v for v in FALLBACK_QUALITIES if quality < v < 100]:
+        data = _webp(q, level)
         decoded = decode_plane(spec, data, p.shape)
         rms = cv2.norm(decoded, p, cv2.NORM_L2) / np.sqrt(p.size)
-        if rms <= SPLIT_RMS_LIMIT:  # else (not a photo's detail): lossless after all
-            return dict(spec, lossy_rms=rms), data
+        if rms <= SPLIT_RMS_LIMIT:
+            return dict(spec, lossy_rms=rms, quality=level), data
     return spec, _webp(q, 100)
 
 

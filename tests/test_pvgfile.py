@@ -336,7 +336,7 @@ def test_lossy_split_of_a_photo_detail_keeps_base_plus_top_exact(tmp_path):
     with zipfile.ZipFile(tmp_path / "q.pvg") as zf:
         split = json.loads(zf.read("manifest.json"))["top"]["split"]
     back = load(tmp_path / "q.pvg")
-    assert 0 < split["lossy_rms"] <= SPLIT_RMS_LIMIT
+    assert 0 < split["lossy_rms"] <= SPLIT_RMS_LIMIT and split["quality"] in (90, 95, 98)
     err = back.fields["fine"].potential - (photo - image_rh)
     assert abs(np.sqrt(np.mean(err.astype(np.float64) ** 2)) - split["lossy_rms"]) < 1e-6
     assert np.abs(_solve(back, "base+top") - photo).max() <= 1e-4

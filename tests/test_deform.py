@@ -19,6 +19,10 @@ def pvg_and_render():
     pvg.add_region([(20, 20), (40, 20), (40, 40), (20, 40)], laplacian=(5, 5, 5), profile="mesa",
                    kind="highlight", origin={"polygon": [(20, 20), (40, 20), (40, 40), (20, 40)],
                                              "laplacian": (5, 5, 5)})
+    square = [(8, 40), (24, 40), (24, 56), (8, 56)]
+    pvg.add_region(square, laplacian=(-3, -3, -3), kind="shadow", profile="mesa", delta=2.0,
+                   origin={"profile": "mesa", "polygon": square, "laplacian": (-3, -3, -3),
+                           "delta": 2.0})
     return pvg, pvgcl.render(pvg)
 
 
@@ -41,9 +45,15 @@ def test_a_translation_by_handles_is_the_translated_render(pvg_and_render):
     assert all(np.array_equal(c.points, p) for c, p in zip(pvg.curves, before))
     for c, p in zip(out.curves, before):
         assert np.allclose(c.points, p + (2, 1), atol=1e-6)
-    assert np.allclose(out.regions[0].polygon, pvg.regions[0].polygon + (2, 1), atol=1e-6)
+    for a, b in zip(out.regions, pvg.regions):
+        assert np.allclose(a.polygon, b.polygon + (2, 1), atol=1e-6)
+        assert a.state()[0] == b.state()[0] and np.allclose(a.state()[3], b.state()[3])
+        assert a.state()[4] == pytest.approx(b.state()[4])
+        assert (a.origin is None) == (b.origin is None)
+    assert np.allclose(out.regions[0].origin["polygon"], pvg.regions[0].origin["polygon"] + (2, 1))
     expect = np.roll(render, (1, 2), axis=(0, 1))
-    assert np.abs(pvgcl.render(out) - expect)[6:58, 6:58].max() < 0.5 / 255
+    # where the pixel and its source both lie in the handles' hull
+    assert np.abs(pvgcl.render(out) - expect)[7:58, 7:58].max() < 0.5 / 255
 
 
 def test_a_deformed_render_is_the_render_warped(pvg_and_render):
@@ -94,6 +104,14 @@ def test_bad_handles_get_one_clear_error(pvg_and_render):
     assert str(err.value) == "target_points[0] = (1, -3) lies outside the 64×64 image"
     with pytest.raises(InputError, match="source_points must be a K×2 array"):
         deform(pvg, [1, 2, 3], [1, 2, 3])
+    with pytest.raises(InputError) as err:
+        deform(pvg, [[1, 1], [9, 9], [1, 1]], [[1, 1], [9, 9], [2, 1]])
+    assert str(err.value) == ("source_points[0] and source_points[2] are the same point (1, 1) "
+                              "with different targets")
+    # the same handle twice is one handle
+    twice = deform(pvg, [[30, 30], [30, 30]], [[31, 30], [31, 30]])
+    once = deform(pvg, [[30, 30]], [[31, 30]])
+    assert np.array_equal(twice.curves[0].points, once.curves[0].points)
     with pytest.raises(InputError, match="stiffness must be a number ≥ 0, got -1"):
         deform(pvg, [[1, 1]], [[2, 2]], stiffness=-1)
 

@@ -5,5 +5,7 @@ the input is left untouched.
 """
 from .deform import deform, generate_residual
 from .geometry import transform
+from .landmarks import LANDMARK_NAMES, landmarks
+from .expression import open_eyes, raise_brows, smile
 from .transfer import transfer_colors
 from .recolor import recolor, parse_color

@@ -7,7 +7,7 @@ the next one (cyclically) as the colour reference.  Methods:
 
 - ``raster OMT``  the paper's baseline: exact OMT (POT ``ot.emd``, CIE Lab,
   squared distance) between the pixels of the photo and of the reference
-  (200 000 sampled with a fixed seed, reduced to ≤ 128 weighted Lab cells),
+  (200 000 sampled with a fixed seed, reduced to ≤ 256 weighted Lab cells),
   applied to every pixel by the same smooth barycentric map as
   :func:`pvgcl.transfer_colors`;
 - ``hist match``  per-channel histogram matching of the photos
@@ -61,13 +61,16 @@ PAPER_RATIO = 0.87
 #: and the pixels sampled (fixed seed) for its distributions.
 CHUNK = 1 << 16
 SAMPLES = 200_000
+#: Weighted Lab cells of the raster OMT's distributions: 256, its better
+#: setting here (with 128 its IS-FLIP-ct is 12-15 % higher).
+RASTER_CLUSTERS = 256
 #: Side of each panel of the sheet.
 PANEL = 256
 
 
 def _sample(lab, rng):
     pick = rng.choice(len(lab), size=min(len(lab), SAMPLES), replace=False)
-    return quantise(lab[pick], np.ones(len(pick)))
+    return quantise(lab[pick], np.ones(len(pick)), RASTER_CLUSTERS)
 
 
 def raster_omt(image, reference, mask=None, reference_mask=None) -> np.ndarray:

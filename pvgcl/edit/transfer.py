@@ -51,6 +51,12 @@ MAX_CLUSTERS = 128
 MIN_MEMBER_WEIGHT = 1e-3
 #: First Lab grid step of the quantisation (doubled until few enough cells).
 QUANT_STEP = 2.0
+#: Share of each cell's deviation from the part's mean displacement that the
+#: map keeps.  Exact transport must send some of the source's mass to every
+#: reference colour, beard and eye shadow included, which paints grey or
+#: dark patches on shaded skin; halving the deviations keeps the part's mean
+#: shift and most of the spread's change without them.
+DEVIATION_KEPT = 0.5
 #: Width of the map's Gaussian weights, in units of the median distance from
 #: a cluster to its nearest neighbour (at least :data:`MIN_SIGMA` Lab units).
 MAP_SIGMA = 0.75
@@ -195,6 +201,15 @@ def omt_displacements(src, src_w, ref, ref_w) -> np.ndarray:
     return plan @ ref / a[:, None] - src
 
 
+def relaxed(displacement, weights, keep=None) -> np.ndarray:
+    """Displacements pulled towards their weighted mean: the mean shift is
+    kept, each cell's own deviation from it scaled by ``keep``
+    (:data:`DEVIATION_KEPT`)."""
+    keep = DEVIATION_KEPT if keep is None else keep
+    mean = (displacement * weights[:, None]).sum(0) / weights.sum()
+    return mean + keep * (displacement - mean)
+
+
 def smooth_map(centres, displacement, weights):
     """The colour map ``c ↦ c + Δ(c)``: Gaussian-weighted cluster displacements."""
     if len(centres) > 1:
@@ -315,7 +330,8 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
         dst, dst_w, _ = member_distribution(ref, reference_sides[part])
         src, src_w = quantise(src, src_w)
         dst, dst_w = quantise(dst, dst_w)
-        colour_map = smooth_map(src, omt_displacements(src, src_w, dst, dst_w), src_w)
+        shift = relaxed(omt_displacements(src, src_w, dst, dst_w), src_w)
+        colour_map = smooth_map(src, shift, src_w)
         move_sides(curves, source_sides[part], colour_map, model, strength)
     return out
 

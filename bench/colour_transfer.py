@@ -125,6 +125,44 @@ def to_u8(image) -> np.ndarray:
     return (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
+def run_methods(img, ref, mask, ref_mask, pvg, ref_pvg, ctx):
+    """Every method's result for one pair, by reading of the face region;
+    the median time of ``transfer_colors`` (of 5) and of the raster OMT."""
+    times = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # parts absent from one side are skipped
+        for _ in range(5):
+            t0 = time.perf_counter()
+            edited = transfer_colors(pvg, ref_pvg)
+            times.append(time.perf_counter() - t0)
+    transferred = np.clip(pvgcl.render(edited, device=ctx), 0, 1)
+    t0 = time.perf_counter()
+    omt = raster_omt(img, ref)
+    raster_seconds = time.perf_counter() - t0
+    results = {
+        "image": {"raster OMT": omt, "hist match": match_histograms(img, ref),
+                  "transfer": transferred},
+        "face": {"raster OMT": raster_omt(img, ref, mask, ref_mask),
+                 "hist match": face_histogram_match(img, ref, mask, ref_mask),
+                 "transfer": transferred}}
+    return results, statistics.median(times), raster_seconds
+
+
+def report(scores, methods, regions) -> None:
+    """Means, variances and the transfer / raster OMT ratio per reading."""
+    print("\nmean (%) and variance over the pairs, face region:")
+    for region in regions:
+        for m in methods:
+            ct = np.array(scores[region, m]["isflip_ct"])
+            fl = np.array(scores[region, m]["flip"])
+            print(f"  {region:6s} {m:12s} IS-FLIP-ct {100 * ct.mean():5.2f} % (var {ct.var():.2e})"
+                  f"   FLIP {100 * fl.mean():5.2f} % (var {fl.var():.2e})")
+        ratio = (np.mean(scores[region, "transfer"]["isflip_ct"])
+                 / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
+        print(f"  {region}: transfer / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
+              f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
@@ -155,24 +193,11 @@ def main(argv=None) -> int:
     for i, (name, _, _) in enumerate(items):
         j = (i + 1) % len(items)
         img, ref, mask, ref_mask = photos[i], photos[j], masks[i], masks[j]
-        times = []
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")          # parts absent from one side are skipped
-            for _ in range(5):
-                t0 = time.perf_counter()
-                edited = transfer_colors(pvgs[i], pvgs[j])
-                times.append(time.perf_counter() - t0)
-        t_transfer.append(statistics.median(times))
-        transferred = np.clip(pvgcl.render(edited, device=vec.ctx), 0, 1)
-        t0 = time.perf_counter()
-        omt = raster_omt(img, ref)
-        t_raster.append(time.perf_counter() - t0)
-        results = {
-            "image": {"raster OMT": omt, "hist match": match_histograms(img, ref),
-                      "transfer": transferred},
-            "face": {"raster OMT": raster_omt(img, ref, mask, ref_mask),
-                     "hist match": face_histogram_match(img, ref, mask, ref_mask),
-                     "transfer": transferred}}
+        results, seconds, raster_seconds = run_methods(img, ref, mask, ref_mask, pvgs[i],
+                                                       pvgs[j], vec.ctx)
+        transferred = results["image"]["transfer"]
+        t_transfer.append(seconds)
+        t_raster.append(raster_seconds)
         print(f"{name} <- {items[j][0]} ({img.shape[1]}²): transfer {t_transfer[-1]:.3f} s, "
               f"raster OMT {t_raster[-1]:.2f} s")
         for region in regions:
@@ -192,17 +217,7 @@ def main(argv=None) -> int:
                      for p in [img, ref] + shown]
             crops = [to_u8(face_crop(p, mask)) for p in [img] + shown]
             rows.append(np.hstack(small + crops))
-    print("\nmean (%) and variance over the pairs, face region:")
-    for region in regions:
-        for m in methods:
-            ct = np.array(scores[region, m]["isflip_ct"])
-            fl = np.array(scores[region, m]["flip"])
-            print(f"  {region:6s} {m:12s} IS-FLIP-ct {100 * ct.mean():5.2f} % (var {ct.var():.2e})"
-                  f"   FLIP {100 * fl.mean():5.2f} % (var {fl.var():.2e})")
-        ratio = (np.mean(scores[region, "transfer"]["isflip_ct"])
-                 / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
-        print(f"  {region}: transfer / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
-              f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
+    report(scores, methods, regions)
     print(f"transfer_colors given both PVGs: median {statistics.median(t_transfer):.3f} s, "
           f"max {max(t_transfer):.3f} s; raster OMT (whole image) median "
           f"{statistics.median(t_raster):.2f} s (same run)")

@@ -29,7 +29,8 @@ Choices:
   to the part's robust colour model (:class:`PartColours`): the outer side
   of a hair outline mislabelled "hair" keeps its wall colour.
 * **Map**: the plan's barycentric projection moves each source cluster to
-  the weighted mean of the reference colours it is sent to; a colour moves
+  the weighted mean of the reference colours it is sent to, relaxed towards
+  the part's mean displacement (:data:`DEVIATION_KEPT`); a colour moves
   by the Gaussian-weighted mean of the nearby clusters' displacements
   (:data:`MAP_SIGMA` of the cluster spacing), a smooth map, so colours that
   are close stay close (no bands along a curve).

@@ -122,6 +122,24 @@ def to_u8(image) -> np.ndarray:
     return (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
+def _summary(scores, regions, methods, t_transfer, t_raster):
+    """Print the means and variances over the pairs and the timings."""
+    print("\nmean (%) and variance over the pairs, face region:")
+    for region in regions:
+        for m in methods:
+            ct = np.array(scores[region, m]["isflip_ct"])
+            fl = np.array(scores[region, m]["flip"])
+            print(f"  {region:6s} {m:12s} IS-FLIP-ct {100 * ct.mean():5.2f} % (var {ct.var():.2e})"
+                  f"   FLIP {100 * fl.mean():5.2f} % (var {fl.var():.2e})")
+        ratio = (np.mean(scores[region, "transfer"]["isflip_ct"])
+                 / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
+        print(f"  {region}: transfer / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
+              f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
+    print(f"transfer_colors given both PVGs: median {statistics.median(t_transfer):.3f} s, "
+          f"max {max(t_transfer):.3f} s; raster OMT (whole image) median "
+          f"{statistics.median(t_raster):.2f} s (same run)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
@@ -189,20 +207,7 @@ def main(argv=None) -> int:
                      for p in [img, ref] + shown]
             crops = [to_u8(face_crop(p, mask)) for p in [img] + shown]
             rows.append(np.hstack(small + crops))
-    print("\nmean (%) and variance over the pairs, face region:")
-    for region in regions:
-        for m in methods:
-            ct = np.array(scores[region, m]["isflip_ct"])
-            fl = np.array(scores[region, m]["flip"])
-            print(f"  {region:6s} {m:12s} IS-FLIP-ct {100 * ct.mean():5.2f} % (var {ct.var():.2e})"
-                  f"   FLIP {100 * fl.mean():5.2f} % (var {fl.var():.2e})")
-        ratio = (np.mean(scores[region, "transfer"]["isflip_ct"])
-                 / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
-        print(f"  {region}: transfer / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
-              f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
-    print(f"transfer_colors given both PVGs: median {statistics.median(t_transfer):.3f} s, "
-          f"max {max(t_transfer):.3f} s; raster OMT (whole image) median "
-          f"{statistics.median(t_raster):.2f} s (same run)")
+    _summary(scores, regions, methods, t_transfer, t_raster)
     if args.sheet and rows:
         width = max(r.shape[1] for r in rows)
         sheet = np.vstack([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows])

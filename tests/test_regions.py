@@ -57,6 +57,19 @@ def test_synthetic_shadow_darkens_in_proportion_to_the_skin():
     assert np.abs(image - _light_image(specs[0]) - background).max() <= 2 * RECOVERY_TOLERANCE
 
 
+def test_highlight_on_skin_with_a_clipped_red_channel_is_found():
+    # bright skin often clips its red alone; green and blue still show the light
+    background = np.clip(_background() * np.float32(1.35), 0, 1)
+    assert background[..., 0].min() == 1.0 and background[..., 1].max() < 0.85
+    light = 0.1 * _gaussian(10.0)
+    image = np.clip(background + light, 0, 1)
+    specs = extract_regions(image)
+    assert [s.kind for s in specs] == ["highlight"]
+    # removing it takes out at least 60 % of the light where it is seen
+    g = _light_image(specs[0])
+    assert np.abs(image - g - background)[..., 1:].max() <= 0.4 * light.max()
+
+
 def test_uniform_image_has_no_regions():
     assert extract_regions(np.broadcast_to(SKIN, (SIZE, SIZE, 3)).copy()) == []
 

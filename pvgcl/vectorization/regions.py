@@ -7,27 +7,27 @@ and moving it moves it.  On a working grid of :data:`WORK_SIDE` pixels on the
 longer side (lights are smooth; tracing at full resolution would only add
 vertices and time):
 
-1. **Light-free skin** ``B``: a robust, large-scale smoothing of the image
-   inside the support (the facial skin): a normalised Gaussian convolution of
-   width :data:`BASE_SCALE` × the support's size, repeated
-   :data:`BASE_ITERATIONS` times with the pixels far from the last estimate
-   (the lights themselves, by more than :data:`ROBUST_K` robust standard
-   deviations) left out, so that ``B`` interpolates beneath them.
-2. **Light layers**: highlights are added light, ``I − B``; shadows darken
-   the albedo, so their layer is the relative darkening ``1 − Y(I)/Y(B)``
-   (``Y`` the luma).  Both are median filtered (skin texture is not light).
-3. **Blobs**: connected components of each layer above a threshold
-   (:data:`ROBUST_K` robust deviations, at least :data:`MIN_CONTRAST`), opened
-   and closed; those smaller than :data:`MIN_AREA_FRACTION` of the support go.
+1. **Support**: the hull of the skin less the parts that are never skin
+   (:data:`NOT_SKIN`), then only the pixels that are skin under some light
+   (:func:`~.skin_light.same_material`), less the clipped ones (two channels
+   at :data:`CLIP_LEVEL`: their light is unknown; bright skin often clips
+   its red alone, which still shows its light in green and blue).
+2. **Light layers** (:mod:`.skin_light`): the light-free skin ``B``, a
+   robust large-scale mean of the skin; highlights are the added white
+   (:func:`~.skin_light.added_white`), shadows the rest against its own
+   light-free mean.  Both median filtered (skin texture is not light).
+3. **Blobs**, greedily: the strongest left in a layer (the largest
+   difference of Gaussians over position and :data:`BLOB_SCALES`) is fitted,
+   its light taken out of the layer, and so on.
 4. **Fit** per blob (least squares, on the support near the blob): the
    polygon is a level set of the blob at a share of its peak among
-   :data:`LEVELS`, the falloff σ a multiple of the level set's radius among
-   :data:`FEATHERS`; for each pair the best amplitude is solved in closed
-   form, and the pair with the smallest residual wins.  A highlight's
-   amplitude is per channel, kept near grey (the illuminant) within
-   :data:`MAX_CHROMA`; a shadow's is ``−s · B̄`` (``B̄`` the skin colour
-   beneath, ``s`` the fitted darkening), since shading scales each channel
-   of the albedo in proportion.
+   :data:`LEVELS` or a disc of :data:`DISC_RADII`, the falloff σ a multiple
+   of the blob's scale among :data:`FEATHERS`; for each pair the best
+   amplitude is solved in closed form, and the pair with the smallest
+   residual wins.  A highlight's amplitude is per channel, kept near grey
+   (the illuminant) within :data:`MAX_CHROMA`; a shadow's is ``−s · B̄``
+   (``B̄`` the skin colour beneath, ``s`` the fitted darkening), since
+   shading scales each channel of the albedo in proportion.
 5. At most :data:`MAX_REGIONS` regions survive, ranked by their light
    ``Σ |g|``, the strongest of each kind always kept.
 
@@ -47,6 +47,8 @@ from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
 from ..light import soft_profile
+from .skin_light import (BROAD_SCALE, LUMA, MIN_CONTRAST, added_white, blur, face_hull,
+                         light_free, normalized_blur, same_material)
 
 #: The paper keeps "no more than ten" middle-level PRs so a user can edit them.
 MAX_REGIONS = 10
@@ -54,19 +56,8 @@ MAX_REGIONS = 10
 WORK_SIDE = 128
 #: Median filter radius of the light layers on the working grid.
 MEDIAN_RADIUS = 1
-#: Width σ of the light-free smoothing, as a fraction of √(support area).
-BASE_SCALE = 0.3
-#: The broader light-free skin that bounds the added white (:func:`added_white`).
-BROAD_SCALE = 0.8
-#: σ in coarse pixels of the light-free smoothing (it runs on a coarser grid).
-COARSE_BASE_SIGMA = 4.0
-#: Robust re-estimations of the light-free skin, each leaving out the
-#: brightest and the darkest TRIM of the skin (the lights).
-BASE_ITERATIONS = 3
-TRIM = 0.15
-#: Blob thresholds at least: highlights in colour units, shadows in
-#: relative darkening.
-MIN_CONTRAST = 0.02
+#: Shadow blobs' threshold at least, in relative darkening (highlights':
+#: :data:`~.skin_light.MIN_CONTRAST` colour units).
 MIN_SHADE = 0.04
 #: Components smaller than this fraction of the support are dropped.
 MIN_AREA_FRACTION = 0.003
@@ -91,11 +82,9 @@ AFFINE_BACKGROUND = False
 FIT_REACH = 3.0
 #: A highlight's channels stay within this share of their mean (near-white light).
 MAX_CHROMA = 0.25
-#: A channel at least this bright is clipped (its light unknown): such
-#: pixels are left out of the fits.
+#: A pixel whose middle channel is at least this bright is clipped (its
+#: light unknown): such pixels are left out of the fits.
 CLIP_LEVEL = 0.97
-#: Skin saturation below this (grey skin, or a grey photo) gives no added white.
-MIN_SATURATION = 0.05
 #: A shadow darkens the skin by at most this share.
 MAX_SHADE = 0.9
 #: approxPolyDP tolerance on the working grid, in pixels.
@@ -103,24 +92,13 @@ SIMPLIFY_TOLERANCE = 0.6
 #: The support is eroded by this many working-grid pixels: parsing borders
 #: bleed hair, lashes and background into the skin.
 SUPPORT_EROSION = 1
-#: Skin material test (:func:`same_material`): largest chroma misfit (a
-#: share of the skin's chroma) and the range of shading of the light-free skin.
-CHROMA_TOLERANCE = 0.4
-SHADING_RANGE = (0.5, 1.6)
-#: Texture test of :func:`same_material`: Gaussian scale (working-grid pixels)
-#: and the largest local luma deviation of skin.
-TEXTURE_SCALE = 1.5
-MAX_TEXTURE = 0.03
 #: CelebAMask-HQ parts that are never skin (eyeglasses, eyes, brows, mouth,
 #: lips, hat, earring, necklace): taken out of the support's hull.
 NOT_SKIN = (3, 4, 5, 6, 7, 10, 11, 12, 14, 15, 16)
 #: Blobs fitted per kind at most (the strongest by mass).
 MAX_CANDIDATES = 10
-#: Parts of the support at least this share of its largest part make the face (:func:`_filled`).
-MAIN_PART = 0.2
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
-_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 
 
 @dataclass
@@ -160,94 +138,6 @@ def work_shape(shape) -> tuple:
     height, width = shape[:2]
     factor = min(1.0, WORK_SIDE / max(height, width))
     return max(1, round(height * factor)), max(1, round(width * factor))
-
-
-def _blur(image, sigma):
-    """A Gaussian blur of a 2-D float32 image; a wide one on a coarser grid
-    (σ kept at :data:`COARSE_BASE_SIGMA` coarse pixels), interpolated back."""
-    h, w = image.shape
-    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
-    if factor == 1:
-        return cv2.GaussianBlur(image, (0, 0), sigma)
-    small = cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
-    small = cv2.GaussianBlur(small, (0, 0), sigma * small.shape[1] / w)
-    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-
-
-def _normalized_blur(image, weight, sigma):
-    """``G_σ * (w·I) / G_σ * w``: a Gaussian mean of ``image`` over the pixels
-    ``weight`` keeps.  A wide σ is applied on a grid coarser by a factor that
-    keeps it at :data:`COARSE_BASE_SIGMA` coarse pixels (the result is
-    smooth at that scale anyway)."""
-    h, w = weight.shape
-    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
-    stack = np.concatenate([image * weight[..., None], weight[..., None]], axis=2)
-    if factor > 1:
-        small = (max(1, w // factor), max(1, h // factor))
-        stack = cv2.resize(stack, small, interpolation=cv2.INTER_AREA)
-    stack = cv2.GaussianBlur(stack, (0, 0), sigma * stack.shape[1] / w)
-    if factor > 1:
-        stack = cv2.resize(stack, (w, h), interpolation=cv2.INTER_LINEAR)
-    return stack[..., :-1] / np.maximum(stack[..., -1:], 1e-6)
-
-
-def light_free(image_w: np.ndarray, support: np.ndarray, scale: float = None) -> np.ndarray:
-    """The light-free skin ``B`` of a working-grid image (step 1 of the module).
-
-    Parameters
-    ----------
-    image_w : (h, w, 3) float32 in [0, 1]
-    support : (h, w) bool, not empty
-
-    Returns
-    -------
-    (h, w, 3) float32
-        ``B`` (meaningful on and near the support).
-    """
-    sigma = max(2.0, (BASE_SCALE if scale is None else scale) * float(np.sqrt(support.sum())))
-    luma = image_w @ _LUMA
-    weight = support.astype(np.float32)
-    base = image_w
-    for _ in range(BASE_ITERATIONS):
-        base = _normalized_blur(image_w, weight, sigma)
-        resid = luma - base @ _LUMA
-        lo, hi = np.quantile(resid[support], [TRIM, 1.0 - TRIM])
-        # the lights are the extremes: at most TRIM of the skin each way, and
-        # nothing within MIN_CONTRAST of the estimate
-        keep = (resid >= min(lo, -MIN_CONTRAST)) & (resid <= max(hi, MIN_CONTRAST))
-        weight = (support & keep).astype(np.float32)
-    return base.astype(np.float32)
-
-
-def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> np.ndarray:
-    """Support pixels whose colour is the light-free skin under some light.
-
-    White light adds the same to every channel, so it leaves a colour's
-    chroma ``I − mean(I)`` as it is; shading scales it.  A pixel is skin
-    when its chroma is the light-free skin's, scaled by a factor in
-    :data:`SHADING_RANGE`, within :data:`CHROMA_TOLERANCE` of the skin's
-    chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
-    Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
-    on a coarse skin mask fail it; so do textured pixels (beard, stubble,
-    hair strands: local luma deviation over :data:`MAX_TEXTURE` at the scale
-    :data:`TEXTURE_SCALE`), since light on skin is smooth.
-
-    Returns
-    -------
-    (h, w) bool
-    """
-    ci = image_w - image_w.mean(axis=2, keepdims=True)
-    cb = base - base.mean(axis=2, keepdims=True)
-    norm = np.maximum((cb * cb).sum(axis=2), 1e-6)
-    ratio = (ci * cb).sum(axis=2) / norm
-    misfit = np.sqrt(((ci - ratio[..., None] * cb) ** 2).sum(axis=2) / norm)
-    luma = (image_w @ _LUMA) / np.maximum(base @ _LUMA, 1e-3)
-    lo, hi = SHADING_RANGE
-    y = image_w @ _LUMA
-    detail = y - cv2.GaussianBlur(y, (0, 0), TEXTURE_SCALE)
-    texture = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), TEXTURE_SCALE))
-    return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) \
-        & (luma >= lo) & (texture <= MAX_TEXTURE)
 
 
 def _level_polygon(binary):
@@ -391,7 +281,7 @@ def _bounds(weight):
 def _layer(kind, data, luma_base):
     """The light layer of ``data`` (``I − B`` or what is left of it): the
     added luma for highlights, the relative darkening for shadows."""
-    luma = data @ _LUMA
+    luma = data @ LUMA
     return (luma if kind == "highlight" else -luma / luma_base).astype(np.float32)
 
 
@@ -403,7 +293,7 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
     light of any size is the same share of its amplitude) is fitted, its
     light taken out of the data, and so on, until no blob reaches the floor."""
     data = data * support[..., None].astype(np.float32)      # no light off the skin
-    luma_base = np.maximum(base @ _LUMA, 1e-3)
+    luma_base = np.maximum(base @ LUMA, 1e-3)
     floor = MIN_CONTRAST if kind == "highlight" else MIN_SHADE
     sx, sy = scale_xy
     specs = []
@@ -443,13 +333,13 @@ def _strongest_blob(layer, support):
     Gaussian blob of size s and amplitude a peaks at σ ≈ s/√k with
     ``DOG_SHARE·a``."""
     weight = support.astype(np.float32)
-    filled = np.where(support, layer, _normalized_blur(layer[..., None], weight, 4.0)[..., 0])
+    filled = np.where(support, layer, normalized_blur(layer[..., None], weight, 4.0)[..., 0])
     filled = filled.astype(np.float32)
     blurs = {}
 
     def blurred(sigma):
         if sigma not in blurs:
-            blurs[sigma] = _blur(filled, sigma)
+            blurs[sigma] = blur(filled, sigma)
         return blurs[sigma]
 
     best = None
@@ -517,22 +407,6 @@ def _check_inputs(image, support, labels, max_regions):
     return img, support, max_regions
 
 
-def _filled(mask: np.ndarray) -> np.ndarray:
-    """The convex hull of the main parts of ``mask`` (uint8): a parser's skin
-    has holes and bays where light, glasses or wrinkles confused it, and a
-    face is nearly convex; :func:`same_material` then takes out what is not
-    skin (eyes, brows, lips, hair, background)."""
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    if n <= 1:
-        return mask.astype(np.uint8)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    main = 1 + np.flatnonzero(areas >= MAIN_PART * areas.max())
-    points = cv2.findNonZero(np.isin(lab, main).astype(np.uint8))
-    hull = np.zeros(mask.shape, np.uint8)
-    cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
-    return hull
-
-
 def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, ctx=None) -> list:
     """The photo's highlights and shadows as soft lights (see the module docstring).
 
@@ -568,7 +442,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     else:
         sup = cv2.resize(support.astype(np.float32), (wshape[1], wshape[0]),
                          interpolation=cv2.INTER_AREA) > 0.5
-        support_w = _filled(sup) > 0
+        support_w = face_hull(sup) > 0
     labels_w = None
     if labels is not None:
         labels_w = cv2.resize(np.asarray(labels).astype(np.uint8), (wshape[1], wshape[0]),
@@ -582,8 +456,8 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     if skin.sum() >= 16:
         support_w = skin
         base = light_free(image_w, support_w)
-    # a clipped channel hides how much light fell there: fit around it
-    clipped = cv2.dilate((image_w.max(axis=2) >= CLIP_LEVEL).astype(np.uint8), disk(1)) > 0
+    # two clipped channels hide how much light fell there: fit around them
+    clipped = cv2.dilate((np.median(image_w, axis=2) >= CLIP_LEVEL).astype(np.uint8), disk(1)) > 0
     if (support_w & ~clipped).sum() >= 16:
         support_w = support_w & ~clipped
     # skin texture is not light
@@ -597,35 +471,6 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, support_w, labels_w,
                          (sx, sy), min_area)
     return _select(specs, max_regions)
-
-
-def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
-                support: np.ndarray) -> np.ndarray:
-    """The white light added to each pixel of the skin (the highlight layer).
-
-    Shading scales a colour, so it keeps its saturation ``|I − mean(I)| /
-    mean(I)``; white light ``h`` adds to the mean and leaves the chroma
-    ``I − mean(I)`` as it is.  With the skin's saturation ``S`` (the
-    light-free skin's, smoothed robustly), a pixel of chroma magnitude ``c``
-    has the diffuse brightness ``c / S`` and the added white
-    ``h = mean(I) − c / S ≥ 0``: a bright forehead that is only shading
-    has none, a shine has its own.  ``h`` is at most how much brighter the
-    pixel is than the light-free skin, so paler skin (less saturated but
-    not brighter) carries none either.
-
-    Returns
-    -------
-    (h, w) float32, zero off the support
-    """
-    chroma = np.sqrt(((image_w - image_w.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
-    mean = image_w.mean(axis=2)
-    sat_base = np.sqrt(((base - base.mean(axis=2, keepdims=True)) ** 2).sum(axis=2)) \
-        / np.maximum(base.mean(axis=2), 1e-3)
-    white = mean - chroma / np.maximum(sat_base, MIN_SATURATION)
-    # and no more than the pixel is brighter than the light-free skin: paler
-    # skin (less saturated, not brighter) is not a highlight
-    white = np.minimum(white, mean - broad.mean(axis=2))
-    return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
 
 
 def add_regions(pvg, specs) -> list:

@@ -1,0 +1,174 @@
+"""The light-free skin and the light layers of a portrait (stage 5's inputs).
+
+On the working grid of :mod:`.regions`: the light-free skin ``B``
+(:func:`light_free`, a robust large-scale mean of the skin), the pixels that
+are skin under some light (:func:`same_material`), the added white light of
+each pixel (:func:`added_white`, the highlight layer) and the face's hull
+(:func:`face_hull`).  Blurs wider than :data:`COARSE_BASE_SIGMA` pixels run
+on a coarser grid (their result is smooth at that scale anyway).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+#: Width σ of the light-free smoothing, as a fraction of √(support area).
+BASE_SCALE = 0.3
+#: The broader light-free skin that bounds the added white (:func:`added_white`).
+BROAD_SCALE = 0.8
+#: σ in coarse pixels of the light-free smoothing (it runs on a coarser grid).
+COARSE_BASE_SIGMA = 4.0
+#: Robust re-estimations of the light-free skin, each leaving out the
+#: brightest and the darkest TRIM of the skin (the lights).
+BASE_ITERATIONS = 3
+TRIM = 0.15
+#: Blob thresholds at least: highlights in colour units, shadows in
+#: relative darkening.
+MIN_CONTRAST = 0.02
+#: Skin saturation below this (grey skin, or a grey photo) gives no added white.
+MIN_SATURATION = 0.05
+#: Skin material test (:func:`same_material`): largest chroma misfit (a
+#: share of the skin's chroma) and the range of shading of the light-free skin.
+CHROMA_TOLERANCE = 0.4
+SHADING_RANGE = (0.5, 1.6)
+#: Texture test of :func:`same_material`: Gaussian scale (working-grid pixels)
+#: and the largest local luma deviation of skin.
+TEXTURE_SCALE = 1.5
+MAX_TEXTURE = 0.03
+#: Parts of the support at least this share of its largest part make the face (:func:`face_hull`).
+MAIN_PART = 0.2
+#: Luma weights (ITU-R BT.601).
+LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def blur(image, sigma):
+    """A Gaussian blur of a 2-D float32 image; a wide one on a coarser grid
+    (σ kept at :data:`COARSE_BASE_SIGMA` coarse pixels), interpolated back."""
+    h, w = image.shape
+    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
+    if factor == 1:
+        return cv2.GaussianBlur(image, (0, 0), sigma)
+    small = cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), sigma * small.shape[1] / w)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def normalized_blur(image, weight, sigma):
+    """``G_σ * (w·I) / G_σ * w``: a Gaussian mean of ``image`` over the pixels
+    ``weight`` keeps.  A wide σ is applied on a grid coarser by a factor that
+    keeps it at :data:`COARSE_BASE_SIGMA` coarse pixels (the result is
+    smooth at that scale anyway)."""
+    h, w = weight.shape
+    factor = max(1, int(sigma // COARSE_BASE_SIGMA))
+    stack = np.concatenate([image * weight[..., None], weight[..., None]], axis=2)
+    if factor > 1:
+        small = (max(1, w // factor), max(1, h // factor))
+        stack = cv2.resize(stack, small, interpolation=cv2.INTER_AREA)
+    stack = cv2.GaussianBlur(stack, (0, 0), sigma * stack.shape[1] / w)
+    if factor > 1:
+        stack = cv2.resize(stack, (w, h), interpolation=cv2.INTER_LINEAR)
+    return stack[..., :-1] / np.maximum(stack[..., -1:], 1e-6)
+
+
+def light_free(image_w: np.ndarray, support: np.ndarray, scale: float = None) -> np.ndarray:
+    """The light-free skin ``B`` of a working-grid image (step 1 of the module).
+
+    Parameters
+    ----------
+    image_w : (h, w, 3) float32 in [0, 1]
+    support : (h, w) bool, not empty
+
+    Returns
+    -------
+    (h, w, 3) float32
+        ``B`` (meaningful on and near the support).
+    """
+    sigma = max(2.0, (BASE_SCALE if scale is None else scale) * float(np.sqrt(support.sum())))
+    luma = image_w @ LUMA
+    weight = support.astype(np.float32)
+    base = image_w
+    for _ in range(BASE_ITERATIONS):
+        base = normalized_blur(image_w, weight, sigma)
+        resid = luma - base @ LUMA
+        lo, hi = np.quantile(resid[support], [TRIM, 1.0 - TRIM])
+        # the lights are the extremes: at most TRIM of the skin each way, and
+        # nothing within MIN_CONTRAST of the estimate
+        keep = (resid >= min(lo, -MIN_CONTRAST)) & (resid <= max(hi, MIN_CONTRAST))
+        weight = (support & keep).astype(np.float32)
+    return base.astype(np.float32)
+
+
+def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """Support pixels whose colour is the light-free skin under some light.
+
+    White light adds the same to every channel, so it leaves a colour's
+    chroma ``I − mean(I)`` as it is; shading scales it.  A pixel is skin
+    when its chroma is the light-free skin's, scaled by a factor in
+    :data:`SHADING_RANGE`, within :data:`CHROMA_TOLERANCE` of the skin's
+    chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
+    Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
+    on a coarse skin mask fail it; so do textured pixels (beard, stubble,
+    hair strands: local luma deviation over :data:`MAX_TEXTURE` at the scale
+    :data:`TEXTURE_SCALE`), since light on skin is smooth.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    ci = image_w - image_w.mean(axis=2, keepdims=True)
+    cb = base - base.mean(axis=2, keepdims=True)
+    norm = np.maximum((cb * cb).sum(axis=2), 1e-6)
+    ratio = (ci * cb).sum(axis=2) / norm
+    misfit = np.sqrt(((ci - ratio[..., None] * cb) ** 2).sum(axis=2) / norm)
+    luma = (image_w @ LUMA) / np.maximum(base @ LUMA, 1e-3)
+    lo, hi = SHADING_RANGE
+    y = image_w @ LUMA
+    detail = y - cv2.GaussianBlur(y, (0, 0), TEXTURE_SCALE)
+    texture = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), TEXTURE_SCALE))
+    return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) \
+        & (luma >= lo) & (texture <= MAX_TEXTURE)
+
+
+def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
+                support: np.ndarray) -> np.ndarray:
+    """The white light added to each pixel of the skin (the highlight layer).
+
+    Shading scales a colour, so it keeps its saturation ``|I − mean(I)| /
+    mean(I)``; white light ``h`` adds to the mean and leaves the chroma
+    ``I − mean(I)`` as it is.  With the skin's saturation ``S`` (the
+    light-free skin's, smoothed robustly), a pixel of chroma magnitude ``c``
+    has the diffuse brightness ``c / S`` and the added white
+    ``h = mean(I) − c / S ≥ 0``: a bright forehead that is only shading
+    has none, a shine has its own.  ``h`` is at most how much brighter the
+    pixel is than the light-free skin, so paler skin (less saturated but
+    not brighter) carries none either.
+
+    Returns
+    -------
+    (h, w) float32, zero off the support
+    """
+    chroma = np.sqrt(((image_w - image_w.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
+    mean = image_w.mean(axis=2)
+    sat_base = np.sqrt(((base - base.mean(axis=2, keepdims=True)) ** 2).sum(axis=2)) \
+        / np.maximum(base.mean(axis=2), 1e-3)
+    white = mean - chroma / np.maximum(sat_base, MIN_SATURATION)
+    # and no more than the pixel is brighter than the light-free skin: paler
+    # skin (less saturated, not brighter) is not a highlight
+    white = np.minimum(white, mean - broad.mean(axis=2))
+    return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
+
+
+def face_hull(mask: np.ndarray) -> np.ndarray:
+    """The convex hull of the main parts of ``mask`` (uint8): a parser's skin
+    has holes and bays where light, glasses or wrinkles confused it, and a
+    face is nearly convex; :func:`same_material` then takes out what is not
+    skin (eyes, brows, lips, hair, background)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask.astype(np.uint8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    main = 1 + np.flatnonzero(areas >= MAIN_PART * areas.max())
+    points = cv2.findNonZero(np.isin(lab, main).astype(np.uint8))
+    hull = np.zeros(mask.shape, np.uint8)
+    cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
+    return hull

@@ -26,8 +26,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-#: Long side of the working copy (GrabCut cost grows with the pixel count).
-WORK_SIDE = 256
+#: Long side of the working copy: GrabCut's cost grows with the pixel count,
+#: and at 192 px the parse scores within 0.007 IoU of 256 px (bench/parsing.py).
+WORK_SIDE = 192
 #: Face outline in the face frame: half-width, centre row, top row and the
 #: chin row as ``CHIN_BASE + CHIN_PER_MOUTH · (mouth row)``; the lower half
 #: is a superellipse of exponent ``JAW_EXPONENT`` (a jaw, not an egg).

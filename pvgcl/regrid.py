@@ -39,6 +39,9 @@ from .laplacian import laplacian_host
 #: FLIP of a 2× upscale of area-downsampled portraits 10–17 % below
 #: Lanczos's; more steps change < 2 % and start to ring).
 BACK_PROJECTION_STEPS = 1
+#: A residual's per-side detail ``δ`` (colour units) within this everywhere is
+#: float rounding of ``values + (φ − values) − φ``, and is left out.
+DETAIL_TOLERANCE = 2e-5
 
 
 @dataclass
@@ -57,7 +60,8 @@ class FieldSource:
         Residual field: ``c``, the target on the curve pixels is ``φ + c + δ``.
     detail : tuple of two (H, W, 3) float32, or None
         Residual field: ``δ`` extended from the left and from the right
-        sides' curve pixels.
+        sides' curve pixels; None where ``δ`` is float rounding (within
+        :data:`DETAIL_TOLERANCE`), as for an unedited vectorized portrait.
     relative : bool
         The offsets are relative to the curves' colours (the residual field).
     """
@@ -192,12 +196,14 @@ def _relative_target(phi, boundary, mask, values, sides):
     from .vectorization.fields import nearest_fill
 
     if not mask.any():
-        zero = np.zeros_like(phi)
-        return np.zeros(3, np.float32), (zero, zero)
+        return np.zeros(3, np.float32), None
     rest = (values + boundary - phi)[mask]
     offset = np.median(rest, axis=0).astype(np.float32)
+    rest -= offset
+    if np.abs(rest).max() <= DETAIL_TOLERANCE:
+        return offset, None
     detail = np.zeros_like(phi)
-    detail[mask] = rest - offset
+    detail[mask] = rest
     left, right = (sides & LEFT_SIDE) > 0, (sides & RIGHT_SIDE) > 0
     return offset, (nearest_fill(detail, left if left.any() else mask),
                     nearest_fill(detail, right if right.any() else mask))
@@ -235,7 +241,9 @@ def regrid_field(source: FieldSource, grid, base=None, laplacian=True, with_pote
         lap = laplacian_host(warped)
         lap += (source.mean * grid.laplacian_factor(source.phi.shape[:2])).astype(np.float32)
     if base is not None and source.boundary is not None:
-        boundary = grid.smooth(source.boundary)
+        # the vectorizer's fine field is its own offsets (φ = I − I_rh): warp it once
+        boundary = warped if source.boundary is source.phi and warped is not None \
+            else grid.smooth(source.boundary)
     elif base is not None and source.offset is not None:
         if warped is None:
             warped = grid.smooth(source.phi)

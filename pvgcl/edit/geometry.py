@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import HierarchicalPVG
+from ..primitive import freeze
 from ..regrid import Remap, field_sources, regrid_field
 
 #: A segment whose mapped midpoint is farther than this (pixels) from the
@@ -176,6 +177,7 @@ def _regenerate_fields(pvg, out, grid, keep_fine):
             # relative offsets are defined on the curve pixels: extend them
             # as the vectorizer does, so small later curve moves keep them
             boundary = nearest_fill(boundary, base[0])
+        freeze(laplacian, boundary, potential)      # fresh arrays: kept without copies
         out.set_field(name, laplacian, boundary=boundary, enabled=field.enabled,
                       coefficient=field.coefficient, potential=potential)
 

@@ -78,7 +78,9 @@ def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     # labels number the zero pixels 1..K in raster order: gather the K seeds'
     # values first, then index that small table (half the time of one big gather)
     seeds = values.reshape(-1, values.shape[2])[np.flatnonzero(mask.ravel())]
-    return np.take(seeds, labels.ravel() - 1, axis=0).reshape(values.shape)
+    # (H, W) indices give the (H, W, C) result directly, an array that owns its
+    # memory (a Field keeps it without a copy)
+    return np.take(seeds, labels - 1, axis=0)
 
 
 def top_fields(image, image_rh, mask, values) -> TopFields:

@@ -63,6 +63,16 @@ MAX_FINE_SCALE = 4.0
 
 
 # ------------------------------------------------------------------ planes
+def add_constant(image: np.ndarray, constant, out=None) -> np.ndarray:
+    """``image + constant``: an H×W×3 float32 image plus one number per channel.
+
+    The same float32 sums as numpy's broadcast, which loops over the last
+    axis of 3 and takes several times as long at a megapixel.
+    """
+    scalar = tuple(float(v) for v in np.asarray(constant, dtype=np.float32)) + (0.0,)
+    return cv2.add(image, scalar, dst=out)
+
+
 def _channel_range(p: np.ndarray):
     """Per-channel minimum and maximum of an H×W×3 image (float64 (3,) each)."""
     ranges = [cv2.minMaxLoc(np.ascontiguousarray(p[:, :, k]))[:2] for k in range(p.shape[2])]
@@ -98,7 +108,7 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
         offset = _grid_offset(units)
         low = np.rint(_channel_range(units)[0] + offset)
         offset = (offset - low).astype(np.float32)  # the smallest value becomes 0
-        shifted = units + offset
+        shifted = add_constant(units, offset)
         q = np.rint(shifted)
         if cv2.norm(shifted, q, cv2.NORM_INF) <= GRID_TOLERANCE and q.max() <= 255:
             spec = {"codec": "webp", "step": 1 / 255, "offset": offset.tolist()}
@@ -112,7 +122,7 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
         return _png16(p.astype(np.float64), FINE_STEP)
     step = 1.0 / (255.0 * scale)
     offset = 128.0 - center / step
-    q = np.clip(np.rint(p * np.float32(1 / step) + offset.astype(np.float32)), 0, 255).astype(np.uint8)
+    q = np.clip(np.rint(add_constant(p * np.float32(1 / step), offset)), 0, 255).astype(np.uint8)
     spec = {"codec": "webp", "step": step, "offset": offset.tolist()}
     # a detail-rich portrait may need a higher quality to stay within the RMS
     # limit; a field that is not a photo's detail (noise) is stored lossless
@@ -176,10 +186,8 @@ def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
         raise PVGFormatError(f"unknown image codec {codec!r}")
     if codec != "webp":  # fine steps: keep the precision
         return ((stored.astype(np.float64) - offset) * step).astype(np.float32)
-    image = stored.astype(np.float32)
-    image -= offset.astype(np.float32)
-    image *= np.float32(step)
-    return image
+    image = add_constant(stored.astype(np.float32), -offset.astype(np.float32))
+    return cv2.multiply(image, float(np.float32(step)), dst=image)
 
 
 def _read_webp(data: bytes, shape) -> np.ndarray:
@@ -234,16 +242,16 @@ def boundary_rule(boundary, p, mask, values, nearest_fill):
     """
     b = np.asarray(boundary, dtype=np.float32)
     # every 8th row first: where the rule fails there, the whole check is skipped
-    rows = cv2.subtract(b[::8], p[::8])
-    if np.ptp(rows.reshape(-1, 3), axis=0).max() <= 2 * RULE_TOLERANCE:
+    low, high = _channel_range(cv2.subtract(b[::8], p[::8]))
+    if (high - low).max() <= 2 * RULE_TOLERANCE:
         difference = cv2.subtract(b, p)
         c = np.asarray(cv2.mean(difference)[:3])
-        if cv2.norm(difference - c.astype(np.float32), cv2.NORM_INF) <= RULE_TOLERANCE:
+        if cv2.norm(add_constant(difference, -c), cv2.NORM_INF) <= RULE_TOLERANCE:
             return {"rule": "potential", "constant": c.tolist()}
     if mask.any():
         source = cv2.subtract(p, values)
-        on = (b[mask] - source[mask]).astype(np.float64).mean(0)
-        rebuilt = nearest_fill(source + on.astype(np.float32), mask)
+        on = np.asarray(cv2.mean(cv2.subtract(b, source), mask=mask.astype(np.uint8))[:3])
+        rebuilt = nearest_fill(add_constant(source, on), mask)
         if cv2.norm(rebuilt, b, cv2.NORM_INF) <= RULE_TOLERANCE:
             return {"rule": "nearest", "constant": on.tolist()}
     return None
@@ -255,10 +263,10 @@ def apply_rule(spec: dict, p: np.ndarray, base, nearest_fill) -> np.ndarray:
     c = np.asarray(c, dtype=np.float64) if isinstance(c, list) else None
     if c is None or c.shape != (3,) or not np.all(np.isfinite(c)):
         raise PVGFormatError("a boundary rule's 'constant' must be three finite numbers")
-    c = c.astype(np.float32)
     if spec.get("rule") == "potential":
-        return p + c
+        return add_constant(p, c)
     if spec.get("rule") == "nearest":
         mask, values = base()
-        return nearest_fill(cv2.subtract(p, values) + c, mask)
+        source = cv2.subtract(p, values)
+        return nearest_fill(add_constant(source, c, out=source), mask)
     raise PVGFormatError(f"unknown boundary rule {spec.get('rule')!r}")

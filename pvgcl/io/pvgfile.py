@@ -437,7 +437,7 @@ def _load_fields_v2(zf, pvg, fields, top):
             _require_keys(spec, ("mean",))
             p = potentials[name]
             f = fieldcodec.laplacian(p)
-            f += _mean(spec["mean"]).astype(np.float32)
+            fieldcodec.add_constant(f, _mean(spec["mean"]), out=f)
             boundary = spec.get("boundary")
             if isinstance(boundary, dict) and "rule" in boundary:
                 from ..vectorization.fields import nearest_fill

@@ -153,7 +153,7 @@ def _region_json(r) -> dict:
         o = r.origin
         origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
                   "opacity": o["opacity"], **_light_json(o)}
-    own = {"profile": r.profile, "laplacian": r._laplacian, "delta": r.delta_as_given,
+    own = {"profile": r.profile, "laplacian": r.laplacian if r.profile == "mesa" else None, "delta": r.delta_as_given,
            "amplitude": r.amplitude, "feather": r.feather_as_given}
     return {"polygon": r.polygon.tolist(), "holes": [h.tolist() for h in r.holes],
             **_light_json(own), "delta": r.delta_as_given, "kind": r.kind, "blend": r.blend, "opacity": r.opacity,

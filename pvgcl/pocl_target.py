@@ -130,3 +130,9 @@ def retarget_unknown_cpu(device):
         _names[device.int_ptr] = name
         ctypes.c_uint64.from_address(slot).value = ctypes.addressof(name)
         return name.value.decode()
+
+
+def retargeted_cpu(device):
+    """The CPU name :func:`retarget_unknown_cpu` gave ``device``'s compiler, or None."""
+    name = _names.get(device.int_ptr)
+    return None if name is None else name.value.decode()

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..pocl_target import retargeted_cpu
+
 #: Size of the buffer copied to measure a device's bandwidth (bytes), at
 #: most this fraction of its global memory.
 COPY_BYTES = 256 << 20
@@ -101,6 +103,7 @@ def device_info(ctx) -> dict:
         "compute_units": int(dev.max_compute_units), "global_memory_bytes": int(dev.global_mem_size),
         "max_work_group_size": int(dev.max_work_group_size),
         "gpu_code_paths": bool(ctx.gpu_code_paths), "work_group_limit": int(ctx.max_work_group_size),
+        "compiler_cpu": retargeted_cpu(dev),
     }
 
 

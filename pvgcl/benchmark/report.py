@@ -87,6 +87,9 @@ def table_rows(columns):
             ("OpenCL", "opencl_version", "{}"), ("compute units", "compute_units", "{:d}"))
     for label, key, fmt in info:
         rows.append((label, [row.get(key) for _, row in columns], fmt, fmt != "{}"))
+    if any(row.get("compiler_cpu") for _, row in columns):
+        rows.append(("compiled for (PoCL repair)", [row.get("compiler_cpu") or "native" for _, row in columns],
+                     "{}", False))
     rows.append(("global memory GiB", [_get(row, "global_memory_bytes") and
                                        row["global_memory_bytes"] / 2 ** 30 for _, row in columns],
                  "{:.1f}", True))

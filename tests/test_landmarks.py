@@ -5,6 +5,7 @@ import pytest
 import pvgcl
 from pvgcl.edit import landmarks, open_eyes, raise_brows, smile
 from pvgcl.edit.expression import BROW_RAISE, LID_RAISE, SMILE_LIFT
+from pvgcl.edit.landmarks import LANDMARK_NAMES
 from pvgcl.errors import InputError
 from pvgcl.model import HierarchicalPVG
 
@@ -78,10 +79,8 @@ def test_open_eyes_and_raise_brows_move_their_part(face):
         smile(face, 10)
 
 
-def test_the_detector_finds_a_face_without_labels(shared_data):
-    model = shared_data.parent / "models" / "face_detection_yunet_2026may.onnx"
-    if not model.is_file():
-        pytest.skip("the optional YuNet model is absent")
+def unlabelled_portrait(shared_data):
+    """A shared portrait as a PVG whose curves carry no part labels (all in the top level)."""
     import cv2
     from pvgcl.vectorization.fields import top_fields
     from pvgcl.rasterize import rasterize_base
@@ -91,7 +90,21 @@ def test_the_detector_finds_a_face_without_labels(shared_data):
     pvg.add_curve([(2, 2), (2, 250)], (0.5, 0.5, 0.5), (0.5, 0.5, 0.5))
     mask, values = rasterize_base(pvg)
     top_fields(photo, photo, mask, values).add_to(pvg)
-    lm = landmarks(pvg, detector=model)
+    return pvg
+
+
+def test_the_built_in_locator_finds_a_face_without_labels_or_model(shared_data):
+    lm = landmarks(unlabelled_portrait(shared_data))
+    assert set(lm) == set(LANDMARK_NAMES) and set(lm.source.values()) == {"estimated"}
+    assert lm["eye_left_centre"][1] < lm["nose_tip"][1] < lm["mouth_left"][1] < lm["chin"][1]
+    assert lm["eye_left_centre"][0] < lm["eye_right_centre"][0]
+
+
+def test_the_detector_finds_a_face_without_labels(shared_data):
+    model = shared_data.parent / "models" / "face_detection_yunet_2026may.onnx"
+    if not model.is_file():
+        pytest.skip("the optional YuNet model is absent")
+    lm = landmarks(unlabelled_portrait(shared_data), detector=model)
     assert lm.source["mouth_left"] == "detector" and lm.source["chin"] == "estimated"
     assert lm["eye_left_centre"][1] < lm["nose_tip"][1] < lm["mouth_left"][1] < lm["chin"][1]
     assert lm["eye_left_centre"][0] < lm["eye_right_centre"][0]

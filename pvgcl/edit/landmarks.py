@@ -2,10 +2,13 @@
 
 :func:`landmarks` reads them from the curves' semantic labels (``lip``,
 ``eye``, ``brow``, ``nose``; the vectorizer labels curves from its face
-parsing) and, for parts without labelled curves, from the optional YuNet
-face detector (``cv2.FaceDetectorYN``) run on the PVG's render.  YuNet gives
-the eye centres, the nose tip and the mouth corners; the other points are
-placed from them by average face proportions (marked ``"estimated"``).
+parsing) and, for parts without labelled curves, from the face locator the
+built-in parser uses, run on the PVG's render: the optional YuNet face
+detector (``cv2.FaceDetectorYN``), else OpenCV's bundled Haar cascade (no
+weights to supply).  YuNet gives the eye centres, the nose tip and the mouth
+corners (marked ``"detector"``); the Haar box places them by average
+proportions, and every other point is placed from those five by average face
+proportions (both marked ``"estimated"``).
 
 Names say the side *in the image* (``left`` = smaller ``x``), so a
 portrait's own right eye is ``eye_left``.
@@ -66,7 +69,8 @@ def landmarks(pvg, detector=None) -> Landmarks:
     pvg : HierarchicalPVG
     detector : path, optional
         YuNet ONNX model (``face_detection_yunet_*.onnx``) for the parts
-        that have no labelled curves.
+        that have no labelled curves; without it the built-in Haar locator
+        places them.
 
     Returns
     -------
@@ -80,12 +84,12 @@ def landmarks(pvg, detector=None) -> Landmarks:
     """
     found = Landmarks()
     _from_curves(pvg, found)
-    if detector is not None and not all(n in found for n in LANDMARK_NAMES):
-        _from_detector(pvg, detector, found)
+    if not all(n in found for n in LANDMARK_NAMES):
+        _from_face_locator(pvg, detector, found)
     if not found:
         raise InputError("found no face: this PVG has no curves labelled lip, eye, brow or nose "
-                         "(vectorize it with a face parsing) and no face detector was given "
-                         "(detector=path of a YuNet ONNX model)")
+                         "(vectorize it with a face parsing) and the face locator found no face "
+                         "in its render (try detector=path of a YuNet ONNX model)")
     return found
 
 
@@ -159,13 +163,14 @@ def _chin_from_curves(pvg, found):
         found.put("chin", below[np.argmin(below[:, 1])], "curves")
 
 
-def _from_detector(pvg, detector, found):
+def _from_face_locator(pvg, detector, found):
     from ..renderer import render
-    from ..vectorization.parsing import detect_face
+    from ..vectorization.parsing import locate_face
 
-    face = detect_face(render(pvg), detector)
+    face = locate_face(render(pvg), detector)
     if face is None:
         return
+    located = "detector" if face["source"] == "yunet" else "estimated"
     eye_l, eye_r, nose, mouth_l, mouth_r = (np.asarray(p, np.float64) for p in face["landmarks"])
     if eye_l[0] > eye_r[0]:
         eye_l, eye_r = eye_r, eye_l
@@ -181,14 +186,14 @@ def _from_detector(pvg, detector, found):
             found.put(name, point, source)
 
     mouth_mid = 0.5 * (mouth_l + mouth_r)
-    add("mouth_left", mouth_l, "detector")
-    add("mouth_right", mouth_r, "detector")
+    add("mouth_left", mouth_l, located)
+    add("mouth_right", mouth_r, located)
     add("upper_lip", mouth_mid + LIP_HALF_HEIGHT * d * up)
     add("lower_lip", mouth_mid - LIP_HALF_HEIGHT * d * up)
-    add("nose_tip", nose, "detector")
+    add("nose_tip", nose, located)
     add("chin", mouth_mid - CHIN_BELOW_MOUTH * d * up)
     for side, centre, outward in (("left", eye_l, -along), ("right", eye_r, along)):
-        add(f"eye_{side}_centre", centre, "detector")
+        add(f"eye_{side}_centre", centre, located)
         add(f"eye_{side}_outer", centre + EYE_HALF_WIDTH * d * outward)
         add(f"eye_{side}_inner", centre - EYE_HALF_WIDTH * d * outward)
         add(f"eye_{side}_top", centre + EYE_HALF_HEIGHT * d * up)

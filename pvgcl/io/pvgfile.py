@@ -153,7 +153,7 @@ def _region_json(r) -> dict:
         o = r.origin
         origin = {"polygon": o["polygon"].tolist(), "holes": [h.tolist() for h in o["holes"]],
                   "opacity": o["opacity"], **_light_json(o)}
-    own = {"profile": r.profile, "laplacian": r._laplacian, "delta": r.delta_as_given,
+    own = {"profile": r.profile, "laplacian": r.laplacian if r.profile == "mesa" else None, "delta": r.delta_as_given,
            "amplitude": r.amplitude, "feather": r.feather_as_given}
     return {"polygon": r.polygon.tolist(), "holes": [h.tolist() for h in r.holes],
             **_light_json(own), "delta": r.delta_as_given, "kind": r.kind, "blend": r.blend, "opacity": r.opacity,
@@ -437,7 +437,7 @@ def _load_fields_v2(zf, pvg, fields, top):
             _require_keys(spec, ("mean",))
             p = potentials[name]
             f = fieldcodec.laplacian(p)
-            f += _mean(spec["mean"]).astype(np.float32)
+            fieldcodec.add_constant(f, _mean(spec["mean"]), out=f)
             boundary = spec.get("boundary")
             if isinstance(boundary, dict) and "rule" in boundary:
                 from ..vectorization.fields import nearest_fill

@@ -18,6 +18,14 @@ mean FLIP per edit for both, and the reduction
 ``1 − FLIP(edit) / FLIP(nothing)``; the acceptance figure is that
 reduction averaged over removal and ×2.
 
+``--oracle`` also reports a reference: what a fit of the photo near the
+light does when it is told the light's centre and σ exactly, only its
+strength fitted (least squares of the luma against the Gaussian and a
+constant on the skin within :data:`ORACLE_REACH` σ, clipped pixels left
+out), and exactly that Gaussian removed or doubled.  The photo's own light
+and features under the synthetic one bias the strength, as they bias an
+extraction.
+
 ``--sheets DIR`` also writes, per portrait (without synthetic light), a
 sheet at face scale: the photo, the unedited render, all hPR ×0 / ×0.5 /
 ×2, all sPR ×0 / ×2, the strongest highlight moved, a new soft highlight
@@ -44,6 +52,7 @@ import pvgcl  # noqa: E402
 from pvgcl.io.images import read_image  # noqa: E402
 from pvgcl.metrics import flip  # noqa: E402
 from pvgcl.vectorization import Vectorizer  # noqa: E402
+from pvgcl.vectorization.pipeline import SKIN_THRESHOLD  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 MODEL = ROOT.parent / "shared" / "models" / "face_detection_yunet_2026may.onnx"
@@ -59,6 +68,11 @@ DARKENINGS = (0.2, 0.35)
 #: The move, in eye distances along the eye line (towards the face's middle).
 MOVE = 0.35
 EDITS = ("remove", "half", "double", "move")
+#: The oracle's fit window, in σ of the light; a pixel whose middle channel
+#: reaches CLIP_LEVEL is clipped (its light unknown).
+ORACLE_REACH = 3.0
+CLIP_LEVEL = 0.97
+_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 FACTORS = {"remove": 0.0, "half": 0.5, "double": 2.0}
 
 
@@ -155,21 +169,43 @@ def edit_render(pvg, regions, edit, offset):
     return pvgcl.render(twin)
 
 
-def run_case(vectorizer, photo, face, case):
+def oracle_edits(image, skin, kind, g, centre, sigma):
+    """The oracle's removal and ×2 (see the module docstring) of the light of
+    profile ``g`` in ``image``, fitted on ``skin`` (bool)."""
+    yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
+    near = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= (ORACLE_REACH * sigma) ** 2
+    window = skin & near & (np.median(image, axis=2) < CLIP_LEVEL)
+    y = image[window] @ _LUMA
+    profile = g[..., 0][window]
+    if kind == "shadow":                   # the darkening of the skin there
+        profile = -profile * float(np.median(y))
+    design = np.stack([profile, np.ones_like(profile)], axis=1)
+    a = float(np.linalg.lstsq(design, y, rcond=None)[0][0]) if window.sum() > 2 else 0.0
+    if kind == "highlight":
+        return {"remove": image - a * g, "double": image + a * g}
+    kept = np.maximum(1 - a * g, 0.05)
+    return {"remove": image / kept, "double": image * (1 - 2 * a * g) / kept}
+
+
+def run_case(vectorizer, photo, face, case, oracle=False):
     kind, place, sigma, strength, centre, offset = case
     g = gaussian(photo.shape[:2], centre, sigma)
     image = lit(photo, kind, strength, g)
-    pvg = vectorizer.run(image)
+    pvg, inter = vectorizer.run(image, return_intermediates=True)
     unedited = pvgcl.render(pvg)
     found = [r for r in pvg.regions_at(*centre) if r.kind == kind]
     moved = gaussian(photo.shape[:2], centre + offset, sigma)
     truth = {"remove": photo, "half": lit(photo, kind, 0.5 * strength, g),
              "double": lit(photo, kind, 2 * strength, g), "move": lit(photo, kind, strength, moved)}
-    row = {"found": bool(found), "regions": len(found)}
+    row = {"found": bool(found), "regions": len(found), "kind": kind}
     for edit in EDITS:
         render = edit_render(pvg, found, edit, offset) if found else unedited
         row[edit] = _flip(face, truth[edit], render)
         row[edit + "_nothing"] = _flip(face, truth[edit], unedited)
+    if oracle:
+        skin = np.asarray(inter.skin) > SKIN_THRESHOLD
+        for edit, est in oracle_edits(image, skin, kind, g, centre, sigma).items():
+            row["oracle_" + edit] = _flip(face, truth[edit], np.clip(est, 0, 1))
     return row
 
 
@@ -189,6 +225,20 @@ def summary(rows):
         print(f"{edit:8s} {e:12.3f} {n:10.3f} {100 * reductions[edit]:9.1f}%")
     both = np.mean([reductions["remove"], reductions["double"]])
     print(f"reduction averaged over removal and ×2: {100 * both:.1f} % (target ≥ 60 %)")
+    for kind in ("highlight", "shadow"):
+        part = [r for r in rows if r["kind"] == kind]
+        if part:
+            red = [1 - np.mean([r[e] for r in part]) / np.mean([r[e + "_nothing"] for r in part])
+                   for e in ("remove", "double")]
+            print(f"  {kind}s: found {100 * np.mean([r['found'] for r in part]):.0f} %, "
+                  f"reduction removal {100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
+    if "oracle_remove" in rows[0]:
+        for kind in ("highlight", "shadow"):
+            part = [r for r in rows if r["kind"] == kind]
+            red = [1 - np.mean([r["oracle_" + e] for r in part]) / np.mean([r[e + "_nothing"] for r in part])
+                   for e in ("remove", "double")]
+            print(f"  oracle (place and size given), {kind}s: reduction removal "
+                  f"{100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
     return found, both
 
 
@@ -243,6 +293,7 @@ def main(argv=None):
     ap.add_argument("--portraits", nargs="*", help="file names (default: all)")
     ap.add_argument("--sheets", type=Path, help="write real-light edit sheets here")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--oracle", action="store_true", help="also a fit told the light's place and size")
     args = ap.parse_args(argv)
     files = sorted((args.data / "portraits").iterdir())
     if args.portraits:
@@ -264,7 +315,7 @@ def main(argv=None):
             lights = sheet(vectorizer, photo, face, args.sheets / f"{path.stem}.png")
             print(f"{path.name}: sheet; lights {lights}")
         for case in cases(photo, face, args.cases, rng):
-            row = run_case(vectorizer, photo, face, case)
+            row = run_case(vectorizer, photo, face, case, oracle=args.oracle)
             rows.append(row)
             kind, place, sigma, strength = case[:4]
             print(f"{path.name:24s} {kind:9s} {place:11s} σ={sigma / face.d:.2f}d s={strength:.2f} "

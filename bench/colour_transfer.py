@@ -13,21 +13,32 @@ the next one (cyclically) as the colour reference.  Methods:
 - ``hist match``  per-channel histogram matching of the photos
   (:func:`pvgcl.metrics.match_histograms`, MATLAB's ``imhistmatch``; it is
   also ``M(I, R)`` inside IS-FLIP-ct, so its FLIP term there is 0);
-- ``transfer``    :func:`pvgcl.transfer_colors` on the PVGs, rendered.
+- ``transfer``    :func:`pvgcl.transfer_colors` on the PVGs (default parts:
+  all but the background), rendered;
+- ``transfer face`` the same on the face's parts only (skin, eyes, brows,
+  lips: ``FACE_PARTS``), so that, like the face-region raster methods, it
+  changes the face and nothing else.
 
 Scores on the face region of the input's label map (skin, nose, eyes,
-brows, mouth, lips): IS-FLIP-ct(I, J, R) (Eq. 10) and FLIP(I, J), mean and
-variance over the pairs; the ratio of transfer's IS-FLIP-ct to raster
-OMT's (paper: 5.25 / 6.02 = 0.87, target ≤ 0.87).  Two readings of "on the
+brows, mouth, lips): IS-FLIP-ct(I, J, R) (Eq. 10), FLIP(M(I, R), J) (its
+FLIP term, Table 2's FLIP column: raster 13.00 %, hierarchical PVG 12.99 %)
+and FLIP(I, J), mean and variance over the pairs; the ratio of each
+transfer's IS-FLIP-ct to raster OMT's (paper: 5.25 / 6.02 = 0.87, target
+≤ 0.87).  Two readings of "on the
 face region": ``image`` — the raster methods and IS-FLIP-ct's ``M(I, R)``
 work on the whole images, the means are taken on the face; ``face`` — they
 work on the face regions (I's face onto R's face), as when only faces are
 compared (the paper: "we calculate IS-FLIP and FLIP for the facial
-regions").  Also the time of
+regions, since the existing intrinsic image decomposition can only process
+the face regions": the methods transfer faces), and ``transfer face`` is
+the like-for-like transfer.  The highlight and shadow images of IS-FLIP
+depend on whole-image statistics (the mean of I_min, the clusters), so
+recolouring the hair changes the face's δE_i too.  Also the time of
 ``transfer_colors`` given both PVGs (median of 5, per pair, with the
 portrait's size) and, in the same run, of the raster OMT.  ``--sheet``
-writes one row per pair: photo | reference | raster OMT | hist match |
-transfer, full images and a face crop at full resolution.
+writes one row per pair: photo | reference | raster OMT (image) | raster
+OMT (face) | hist match (face) | transfer | transfer face, full images, then
+face crops at full resolution of the photo and the five results.
 
 Run from the repository root::
 
@@ -50,8 +61,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import pvgcl  # noqa: E402
-from pvgcl.edit.transfer import (lab_to_rgb, omt_displacements, quantise,  # noqa: E402
-                                 rgb_to_lab, smooth_map, transfer_colors)
+from pvgcl.edit.transfer import (FACE_PARTS, lab_to_rgb, omt_displacements,  # noqa: E402
+                                 quantise, rgb_to_lab, smooth_map, transfer_colors)
 from pvgcl.io.images import read_image, read_label_map  # noqa: E402
 from pvgcl.metrics import flip, is_flip_ct, match_histograms  # noqa: E402
 from pvgcl.metrics.cli import face_mask  # noqa: E402
@@ -133,34 +144,49 @@ def run_methods(img, ref, mask, ref_mask, pvg, ref_pvg, ctx):
         warnings.simplefilter("ignore")          # parts absent from one side are skipped
         for _ in range(5):
             t0 = time.perf_counter()
-            edited = transfer_colors(pvg, ref_pvg)
+            edited = transfer_colors(pvg, ref_pvg, device=ctx)
             times.append(time.perf_counter() - t0)
+        face_only = transfer_colors(pvg, ref_pvg, parts=FACE_PARTS, device=ctx)
     transferred = np.clip(pvgcl.render(edited, device=ctx), 0, 1)
+    face_transferred = np.clip(pvgcl.render(face_only, device=ctx), 0, 1)
     t0 = time.perf_counter()
     omt = raster_omt(img, ref)
     raster_seconds = time.perf_counter() - t0
     results = {
         "image": {"raster OMT": omt, "hist match": match_histograms(img, ref),
-                  "transfer": transferred},
+                  "transfer": transferred, "transfer face": face_transferred},
         "face": {"raster OMT": raster_omt(img, ref, mask, ref_mask),
                  "hist match": face_histogram_match(img, ref, mask, ref_mask),
-                 "transfer": transferred}}
+                 "transfer": transferred, "transfer face": face_transferred}}
     return results, statistics.median(times), raster_seconds
 
 
+def scores_of(img, result, ref, mask, ref_mask, ctx) -> tuple:
+    """IS-FLIP-ct, FLIP(M(I, R), J) and FLIP(I, J) of one result on the face;
+    ``ref_mask`` given: M(I, R) maps the face onto the reference's face."""
+    ct = is_flip_ct(img, result, ref, mask=mask, device=ctx, reference_mask=ref_mask)[1]
+    matched = (match_histograms(img, ref) if ref_mask is None
+               else face_histogram_match(img, ref, mask, ref_mask))
+    return ct, flip(matched, result, mask=mask, device=ctx)[1], flip(img, result, mask=mask,
+                                                                       device=ctx)[1]
+
+
 def report(scores, methods, regions) -> None:
-    """Means, variances and the transfer / raster OMT ratio per reading."""
+    """Means, variances and each transfer / raster OMT ratio per reading."""
     print("\nmean (%) and variance over the pairs, face region:")
     for region in regions:
         for m in methods:
-            ct = np.array(scores[region, m]["isflip_ct"])
-            fl = np.array(scores[region, m]["flip"])
-            print(f"  {region:6s} {m:12s} IS-FLIP-ct {100 * ct.mean():5.2f} % (var {ct.var():.2e})"
-                  f"   FLIP {100 * fl.mean():5.2f} % (var {fl.var():.2e})")
-        ratio = (np.mean(scores[region, "transfer"]["isflip_ct"])
-                 / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
-        print(f"  {region}: transfer / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
-              f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
+            line = f"  {region:6s} {m:13s}"
+            for key, name in (("isflip_ct", "IS-FLIP-ct"), ("flip_ct", "FLIP(M,J)"),
+                              ("flip", "FLIP(I,J)")):
+                v = np.array(scores[region, m][key])
+                line += f"  {name} {100 * v.mean():5.2f} % (var {v.var():.2e})"
+            print(line)
+        for m in ("transfer", "transfer face"):
+            ratio = (np.mean(scores[region, m]["isflip_ct"])
+                     / np.mean(scores[region, "raster OMT"]["isflip_ct"]))
+            print(f"  {region}: {m} / raster OMT IS-FLIP-ct {ratio:.3f} (paper {PAPER_RATIO}, "
+                  f"target ≤ {PAPER_RATIO}): {'ok' if ratio <= PAPER_RATIO else 'MISSED'}")
 
 
 def main(argv=None) -> int:
@@ -184,9 +210,10 @@ def main(argv=None) -> int:
         photos.append(img)
         pvgs.append(pvg)
         masks.append(face_mask(read_label_map(labels, img.shape[:2])))
-    methods = ("raster OMT", "hist match", "transfer")
+    methods = ("raster OMT", "hist match", "transfer", "transfer face")
     regions = ("image", "face")
-    scores = {(r, m): {"isflip_ct": [], "flip": []} for r in regions for m in methods}
+    scores = {(r, m): {"isflip_ct": [], "flip_ct": [], "flip": []}
+              for r in regions for m in methods}
     t_transfer, t_raster, rows = [], [], []
     print("IS-FLIP-ct and FLIP (%) on the face; 'image': M(I, R) and the raster methods on the "
           "whole images, 'face': on the face regions")
@@ -203,16 +230,15 @@ def main(argv=None) -> int:
         for region in regions:
             line = f"    {region:6s}"
             for m in methods:
-                ct = is_flip_ct(img, results[region][m], ref, mask=mask, device=vec.ctx,
-                                reference_mask=ref_mask if region == "face" else None)[1]
-                fl = flip(img, results[region][m], mask=mask, device=vec.ctx)[1]
-                scores[region, m]["isflip_ct"].append(ct)
-                scores[region, m]["flip"].append(fl)
-                line += f"  {m}: ct {100 * ct:5.2f} F {100 * fl:5.2f}"
+                ct, fct, fl = scores_of(img, results[region][m], ref, mask,
+                                        ref_mask if region == "face" else None, vec.ctx)
+                for key, v in (("isflip_ct", ct), ("flip_ct", fct), ("flip", fl)):
+                    scores[region, m][key].append(v)
+                line += f"  {m}: ct {100 * ct:5.2f} Fct {100 * fct:5.2f} F {100 * fl:5.2f}"
             print(line)
         if args.sheet:
             shown = [results["image"]["raster OMT"], results["face"]["raster OMT"],
-                     results["image"]["hist match"], transferred]
+                     results["face"]["hist match"], transferred, results["face"]["transfer face"]]
             small = [cv2.resize(to_u8(p), (PANEL, PANEL), interpolation=cv2.INTER_AREA)
                      for p in [img, ref] + shown]
             crops = [to_u8(face_crop(p, mask)) for p in [img] + shown]
@@ -226,7 +252,8 @@ def main(argv=None) -> int:
         sheet = np.vstack([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows])
         cv2.imwrite(args.sheet, cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
         print(f"sheet: {args.sheet} (photo | reference | raster OMT image | raster OMT face | "
-              f"hist match | transfer, then face crops of photo and the four results)")
+              f"hist match face | transfer | transfer face, then face crops of the photo and "
+              f"the five results)")
     return 0
 
 

@@ -4,9 +4,10 @@ import warnings
 import numpy as np
 import pytest
 
-from pvgcl import HierarchicalPVG
+from pvgcl import HierarchicalPVG, render
 from pvgcl.edit import parse_color, recolor, transfer_colors
-from pvgcl.edit.transfer import rgb_to_lab, vertex_weights
+from pvgcl.edit.part_pixels import part_map
+from pvgcl.edit.transfer import rgb_to_lab
 from pvgcl.errors import InputError
 
 SIZE = 64
@@ -39,33 +40,24 @@ def _colours(pvg):
     return [(c.left.copy(), c.right.copy()) for c in pvg.curves]
 
 
-def _source():
+def _source_sets():
     skin = [(0.85, 0.65, 0.55), (0.75, 0.55, 0.45), (0.65, 0.45, 0.35), (0.9, 0.75, 0.65)]
     hair = [(0.25, 0.15, 0.1), (0.35, 0.2, 0.12), (0.15, 0.1, 0.08)]
-    return _portrait(skin, hair)
+    return skin, hair
+
+
+def _reference_sets():
+    skin = [(0.55, 0.38, 0.28), (0.45, 0.3, 0.22), (0.62, 0.45, 0.33)]
+    hair = [(0.85, 0.7, 0.4), (0.75, 0.6, 0.3), (0.9, 0.8, 0.55), (0.7, 0.55, 0.35)]
+    return skin, hair
+
+
+def _source():
+    return _portrait(*_source_sets())
 
 
 def _reference():
-    skin = [(0.55, 0.38, 0.28), (0.45, 0.3, 0.22), (0.62, 0.45, 0.33)]
-    hair = [(0.85, 0.7, 0.4), (0.75, 0.6, 0.3), (0.9, 0.8, 0.55), (0.7, 0.55, 0.35)]
-    return _portrait(skin, hair, seed=1, border=((0.5, 0.35, 0.25), (0.8, 0.65, 0.35)))
-
-
-def _part_samples(pvg, part):
-    lab, w = [], []
-    for c in pvg.curves:
-        for side, colours in zip(c.side_labels, (c.left, c.right)):
-            if side == part:
-                lab.append(rgb_to_lab(colours))
-                w.append(vertex_weights(c.points))
-    w = np.concatenate(w)
-    return np.concatenate(lab), w / w.sum()
-
-
-def _w2(a, b):
-    import ot
-    (xa, wa), (xb, wb) = a, b
-    return float(np.sqrt(ot.emd2(wa, wb, ot.dist(xa, xb))))
+    return _portrait(*_reference_sets(), seed=1, border=((0.5, 0.35, 0.25), (0.8, 0.65, 0.35)))
 
 
 def test_strength_zero_is_the_identity_and_the_input_is_untouched():
@@ -81,30 +73,66 @@ def test_strength_zero_is_the_identity_and_the_input_is_untouched():
     assert any(not np.allclose(a.left, b.left) for a, b in zip(src.curves, moved.curves))
 
 
-def test_each_part_moves_to_the_reference_distribution():
-    src, ref = _source(), _reference()
-    out = transfer_colors(src, ref)
-    for part in ("skin", "hair"):
-        before = _w2(_part_samples(src, part), _part_samples(ref, part))
-        after = _w2(_part_samples(out, part), _part_samples(ref, part))
-        assert after < 0.25 * before, (part, before, after)
-        lab, w = _part_samples(out, part)
-        rlab, rw = _part_samples(ref, part)
-        # Barycentric OMT keeps the reference's mean colour (within the map's smoothing).
-        assert np.linalg.norm(w @ lab - rw @ rlab) < 0.15 * before
+def _halves(skin, hair, seed=0):
+    """A PVG split by a vertical skin|hair border (skin left, hair right),
+    each half holding vertical curves of its colour set."""
+    rng = np.random.default_rng(seed)
+    pvg = HierarchicalPVG(SIZE, SIZE)
+    # walking down x = 31.5 the left side is +x: hair to the right
+    pvg.add_curve([(31.5, -0.5), (31.5, 63.5)], left=hair[0], right=skin[0], label="hair",
+                  side_labels=("hair", "skin"))
+    for k, colour in enumerate(skin):
+        x = 4 + 26 * k / (len(skin) - 1)
+        pvg.add_curve([(x, 4), (x + 0.5, 30), (x, 59)], left=colour, right=colour, label="skin")
+    for k, colour in enumerate(hair):
+        x = 36 + 24 * k / (len(hair) - 1)
+        pvg.add_curve([(x, 4), (x - 0.5, 30), (x, 59)], left=colour, right=colour, label="hair")
+    pvg.set_field("residual", rng.normal(0, 0.01, (SIZE, SIZE, 3)))
+    return pvg
+
+
+HALF = {"skin": np.s_[:, :31], "hair": np.s_[:, 33:]}
+
+
+def _half_means(pvg):
+    image = render(pvg)
+    return {part: rgb_to_lab(image[cols]).reshape(-1, 3).mean(0) for part, cols in HALF.items()}
+
+
+def test_part_map_is_the_side_of_the_nearest_curve():
+    src = _halves(*_source_sets())
+    codes, names = part_map(src, 1.0)
+    labels = np.array(names, dtype=object)[codes]
+    assert names == ["hair", "skin"]
+    assert np.all(labels[HALF["skin"]] == "skin") and np.all(labels[HALF["hair"]] == "hair")
+
+
+@pytest.mark.parametrize("lightness", [0.0, 0.5, 1.0])
+def test_each_part_moves_to_the_reference_pixels(lightness):
+    # Barycentric OMT conserves mass, so the mapped pixels' mean is the
+    # reference's: hue and chroma reach it, the mean lightness by `lightness`.
+    src, ref = _halves(*_source_sets()), _halves(*_reference_sets(), seed=1)
+    before, target = _half_means(src), _half_means(ref)
+    after = _half_means(transfer_colors(src, ref, lightness=lightness))
+    for part in HALF:
+        a, b, out = before[part], target[part], after[part]
+        moved = (out[0] - a[0]) / (b[0] - a[0])
+        assert abs(moved - lightness) < 0.15, (part, moved)
+        if lightness == 1.0:
+            assert np.linalg.norm(out - b) < 0.2 * np.linalg.norm(a - b), (part, a, b, out)
 
 
 def test_border_curves_move_each_side_by_its_own_part():
-    src, ref = _source(), _reference()
-    out = transfer_colors(src, ref)
-    border_in, border_out = src.curves[-2], out.curves[-2]
-    skin_ref = _part_samples(ref, "skin")
-    hair_ref = _part_samples(ref, "hair")
-    left, right = rgb_to_lab(border_out.left).mean(0), rgb_to_lab(border_out.right).mean(0)
-    # The skin side lands among the reference's skin colours, the hair side among its hair.
-    assert np.linalg.norm(left - skin_ref[1] @ skin_ref[0]) < np.linalg.norm(left - hair_ref[1] @ hair_ref[0])
-    assert np.linalg.norm(right - hair_ref[1] @ hair_ref[0]) < np.linalg.norm(right - skin_ref[1] @ skin_ref[0])
-    assert not np.allclose(border_in.left, border_out.left)
+    src, ref = _halves(*_source_sets()), _halves(*_reference_sets(), seed=1)
+    out = transfer_colors(src, ref, lightness=1.0)
+    target = _half_means(ref)
+    border = out.curves[0]                       # left side hair, right side skin
+    hair_side, skin_side = rgb_to_lab(border.left).mean(0), rgb_to_lab(border.right).mean(0)
+    # Each side lands nearer the reference's pixels of its own part than the other's.
+    assert np.linalg.norm(hair_side - target["hair"]) < np.linalg.norm(hair_side - target["skin"])
+    assert np.linalg.norm(skin_side - target["skin"]) < np.linalg.norm(skin_side - target["hair"])
+    assert not np.allclose(src.curves[0].left, border.left)
+    assert not np.allclose(src.curves[0].right, border.right)
 
 
 def test_only_the_chosen_parts_move_and_middle_top_are_kept():
@@ -148,10 +176,11 @@ def test_reference_without_a_face():
     assert str(err.value) == "the reference image has no face: no face was found in it"
 
 
+@pytest.mark.parametrize("name", ["strength", "lightness"])
 @pytest.mark.parametrize("bad", [-0.1, 1.5, "x", float("nan")])
-def test_bad_strength(bad):
-    with pytest.raises(InputError, match="strength must be a number in"):
-        transfer_colors(_source(), _reference(), strength=bad)
+def test_bad_strength_or_lightness(name, bad):
+    with pytest.raises(InputError, match=f"{name} must be (a number )?in \\[0, 1\\], got"):
+        transfer_colors(_source(), _reference(), **{name: bad})
 
 
 # -- recolour ------------------------------------------------------------------

@@ -3,7 +3,7 @@
 ::
 
     pvgcl transfer in.pvg reference.(pvg|png|jpg) -o out.pvg [--parts hair,skin]
-                   [--strength 0.8] [--render out.png] [--device D]
+                   [--strength 0.8] [--lightness 0.5] [--render out.png] [--device D]
     pvgcl recolor in.pvg --part hair --color '#6b3a2a' -o out.pvg [--keep-lightness]
                   [--render out.png] [--device D]
 
@@ -64,7 +64,8 @@ def transfer_command(args) -> int:
         from ..vectorization import Vectorizer
         reference, vectorizer = args.reference, Vectorizer(device=args.device)
     out = _run_warning_lines(transfer_colors, pvg, reference, parts=args.parts,
-                             strength=args.strength, vectorizer=vectorizer)
+                             strength=args.strength, vectorizer=vectorizer,
+                             lightness=args.lightness, device=args.device)
     return _finish(out, args)
 
 
@@ -90,6 +91,7 @@ def _common(p):
 
 def add_transfer_parser(subparsers):
     """Register ``pvgcl transfer``."""
+    from .transfer import LIGHTNESS_SHARE
     p = subparsers.add_parser(
         "transfer", help="semantic colour transfer from a reference portrait",
         description="Move each semantic part's curve colours to the reference's colours (OMT "
@@ -100,6 +102,9 @@ def add_transfer_parser(subparsers):
                    help="comma-separated parts, e.g. hair,skin,background (default: every part but the background)")
     p.add_argument("--strength", type=float, default=1.0,
                    help="0 (no change) to 1 (full transfer; default)")
+    p.add_argument("--lightness", type=float, default=LIGHTNESS_SHARE,
+                   help="share of each part's mean lightness shift applied: 0 keeps the input's "
+                        f"lightness, 1 takes the reference's (default {LIGHTNESS_SHARE})")
     _common(p)
     p.set_defaults(func=transfer_command)
     return p

@@ -1,39 +1,49 @@
 """Semantic colour transfer of diffusion-curve boundary colours (paper §7).
 
-For each semantic part present in both portraits (hair to hair, skin to skin,
-…), the boundary colours of the curve sides that border the part move by an
-optimal-mass-transport (OMT) map from the source's colour distribution to
-the reference's (Fu et al. 2019's boundary-colour transfer, which the paper
-adopts).  The middle and top levels are kept as they are: the renderer adds
-the top level's curve-pixel offsets to the new curve colours, so the photo's
-detail on the curves and its light (regions, fields) survive the transfer.
+For each semantic part present in both portraits (hair to hair, skin to
+skin, …), the boundary colours of the curve sides that border the part move
+by an optimal-mass-transport (OMT) map from the source's colour distribution
+to the reference's (Fu et al. 2019's boundary-colour transfer, which the
+paper adopts).  The middle and top levels are kept as they are: the
+renderer adds the top level's curve-pixel offsets to the new curve colours,
+so the photo's detail on the curves and its light (regions, fields) survive
+the transfer.
 
 Choices:
 
 * **Colour space**: CIE L*a*b* (D65), where Euclidean distance is close to
   perceived difference, so the squared-distance cost moves colours to
   perceptually near ones.
-* **Parts**: the curve side labels, with the skin's labels (skin, nose,
-  ears, neck) and the mouth's (lips, mouth) each moved as one part, so no
-  seam opens where they meet (:data:`PART_GROUPS`).
-* **Distributions**: every vertex colour of every side of the part, weighted
-  by the curve length it stands for (half of each adjacent segment).  Curves
-  in the paper's DC mask I_m (illumination-free) define the distribution when
-  the part has any; all of the part's curve sides move.
+* **Distributions**: the colours of the part's *pixels* in each PVG's render
+  at a small working size, the pixels grouped by the curve sides' labels
+  (:mod:`pvgcl.edit.part_pixels`).  The map is then the pixel-level map a
+  raster OMT would find, and it is applied to the curve colours: the base
+  level is a diffusion of those, so the render's low frequencies follow
+  the map while the top level keeps the photo's detail and the middle level
+  its light.  (Curve colours weighted by curve length, the first design,
+  over-count outlines: the map then misses the face's broad areas.)
+* **Face map**: the face's parts (skin with nose, ears and neck; eyes,
+  brows, lips and mouth) all move by one map, from the face region's pixels
+  (skin, nose, eyes, brows, lips, mouth: Table 2's face) to the reference's
+  (:data:`FACE_LABELS`).  A feature's own few pixels make a poor
+  distribution: an eye's white and iris in other proportions than the
+  reference's turn it dark, and no seam can open where features meet skin.
+  Other parts (hair, cloth, …) have maps of their own.
 * **Plan**: exact earth mover's distance (``ot.emd`` of POT) between the two
   distributions, each reduced to at most :data:`MAX_CLUSTERS` weighted
   samples by a Lab grid quantisation (the plan is exact for those; an
   entropic plan would blur the map for no gain at this size).
-* **Membership**: a side's label comes from a parser's majority vote, so
-  a colour moves (and counts in the distribution) by how much it belongs
-  to the part's robust colour model (:class:`PartColours`): the outer side
-  of a hair outline mislabelled "hair" keeps its wall colour.
 * **Map**: the plan's barycentric projection moves each source cluster to
   the weighted mean of the reference colours it is sent to, relaxed towards
-  the part's mean displacement (:data:`DEVIATION_KEPT`); a colour moves
-  by the Gaussian-weighted mean of the nearby clusters' displacements
-  (:data:`MAP_SIGMA` of the cluster spacing), a smooth map, so colours that
-  are close stay close (no bands along a curve).
+  the part's mean displacement (:data:`DEVIATION_KEPT`), with
+  ``lightness`` (default :data:`LIGHTNESS_SHARE`) of the mean lightness
+  shift; a colour moves by the Gaussian-weighted mean of the nearby
+  clusters' displacements (:data:`MAP_SIGMA` of the cluster spacing), a
+  smooth map, so colours that are close stay close (no bands along a curve).
+* **Membership**: a side's label comes from a parser's majority vote, so
+  a colour moves by how much it belongs to the part's robust colour model
+  (:class:`PartColours`, from its curve colours weighted by curve length):
+  the outer side of a hair outline mislabelled "hair" keeps its wall colour.
 """
 from __future__ import annotations
 
@@ -42,11 +52,13 @@ import warnings
 import cv2
 import numpy as np
 
+from .._validate import as_number
 from ..errors import InputError
 from ..model import HierarchicalPVG
+from .part_pixels import part_pixels
 
 #: Most weighted samples per distribution given to the exact OT solver.
-MAX_CLUSTERS = 128
+MAX_CLUSTERS = 256
 #: Samples whose weight (length × membership) is below this share of the
 #: largest are left out of a distribution.
 MIN_MEMBER_WEIGHT = 1e-3
@@ -58,6 +70,13 @@ QUANT_STEP = 2.0
 #: dark patches on shaded skin; halving the deviations keeps the part's mean
 #: shift and most of the spread's change without them.
 DEVIATION_KEPT = 0.5
+#: Share of a part's mean lightness shift that the map applies by default.
+#: A portrait's lightness mixes the skin's albedo with the exposure and the
+#: light on it, which the transfer is meant to keep (IS-FLIP-ct counts a
+#: lightness change as a change of light); hue and chroma move in full.
+LIGHTNESS_SHARE = 0.5
+#: Fewest working-size pixels a part needs on each side to be transferred.
+MIN_PIXELS = 16
 #: Width of the map's Gaussian weights, in units of the median distance from
 #: a cluster to its nearest neighbour (at least :data:`MIN_SIGMA` Lab units).
 MAP_SIGMA = 0.75
@@ -73,6 +92,10 @@ MEMBER_RADIUS, MEMBER_FALLOFF = 3.5, 1.5
 UNMOVED_BY_DEFAULT = ("background",)
 #: The part that every portrait's PVG has when it has a face.
 FACE_PART = "skin"
+#: Curve labels whose pixels make the face's distribution (Table 2's face
+#: region), and the parts (:func:`part_of`) that move by the face's map.
+FACE_LABELS = ("skin", "nose", "eye", "brow", "lip", "mouth")
+FACE_PARTS = ("skin", "eye", "brow", "lip")
 #: Curve labels of one material move by one map, so that where they meet
 #: (jaw and neck, nose and cheek) no seam appears; other labels are parts of
 #: their own.
@@ -178,8 +201,10 @@ def quantise(lab, weights, max_clusters=MAX_CLUSTERS) -> tuple:
     step = QUANT_STEP
     while True:
         cells = np.floor(lab / step).astype(np.int64)
-        _, inverse = np.unique(cells, axis=0, return_inverse=True)
-        inverse = inverse.reshape(-1)
+        cells -= cells.min(axis=0)
+        span = cells.max(axis=0) + 1
+        keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, inverse = np.unique(keys, return_inverse=True)
         n = int(inverse.max()) + 1
         if n <= max_clusters:
             break
@@ -202,13 +227,16 @@ def omt_displacements(src, src_w, ref, ref_w) -> np.ndarray:
     return plan @ ref / a[:, None] - src
 
 
-def relaxed(displacement, weights, keep=None) -> np.ndarray:
-    """Displacements pulled towards their weighted mean: the mean shift is
-    kept, each cell's own deviation from it scaled by ``keep``
-    (:data:`DEVIATION_KEPT`)."""
+def relaxed(displacement, weights, keep=None, lightness=1.0) -> np.ndarray:
+    """Displacements pulled towards their weighted mean: each cell's own
+    deviation from the mean shift scaled by ``keep`` (:data:`DEVIATION_KEPT`),
+    the mean shift's lightness (L*, column 0) by ``lightness``, its hue and
+    chroma kept."""
     keep = DEVIATION_KEPT if keep is None else keep
     mean = (displacement * weights[:, None]).sum(0) / weights.sum()
-    return mean + keep * (displacement - mean)
+    out = mean + keep * (displacement - mean)
+    out[:, 0] -= (1.0 - lightness) * mean[0]
+    return out
 
 
 def smooth_map(centres, displacement, weights):
@@ -249,16 +277,6 @@ def _as_reference(reference, vectorizer) -> HierarchicalPVG:
     return vectorizer.run(image)
 
 
-def _check_strength(strength) -> float:
-    try:
-        value = float(strength)
-    except (TypeError, ValueError):
-        raise InputError(f"strength must be a number in [0, 1], got {strength!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise InputError(f"strength must be a number in [0, 1], got {strength!r}")
-    return value
-
-
 def _chosen_parts(parts, source_sides, reference_sides) -> list:
     if parts is None:
         wanted = [p for p in source_sides if p not in UNMOVED_BY_DEFAULT]
@@ -280,7 +298,7 @@ def _chosen_parts(parts, source_sides, reference_sides) -> list:
 
 
 def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
-                    vectorizer=None) -> HierarchicalPVG:
+                    vectorizer=None, lightness=LIGHTNESS_SHARE, device=None) -> HierarchicalPVG:
     """Semantic colour transfer from a reference portrait (see the module).
 
     Parameters
@@ -297,13 +315,20 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
         default every part of ``pvg`` but the background
         (:data:`UNMOVED_BY_DEFAULT`).  ``"skin"`` covers nose, ears and
         neck and ``"lip"`` the mouth (:data:`PART_GROUPS`; naming a member
-        names its group).  A part absent from either PVG is skipped with a
-        warning.
+        names its group).  A part absent from either PVG, or with fewer
+        than :data:`MIN_PIXELS` pixels at the working size, is skipped with
+        a warning.
     strength : float in [0, 1]
         Blend of each boundary colour from the original (0, exactly) to the
         transferred colour (1), linearly in RGB.
     vectorizer : Vectorizer, optional
         Used only when ``reference`` is an image.
+    lightness : float in [0, 1]
+        Share of each part's mean lightness (L*) shift applied: 0 keeps the
+        input's mean lightness, 1 takes the reference's; hue and chroma
+        always move in full (default :data:`LIGHTNESS_SHARE`).
+    device : optional
+        Device of the working-size renders (see :func:`pvgcl.device.get_context`).
 
     Returns
     -------
@@ -313,11 +338,12 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     Raises
     ------
     InputError
-        If ``strength`` is not in [0, 1], or the reference has no face (an
-        image in which no face is found, or a PVG none of whose curves
-        borders skin).
+        If ``strength`` or ``lightness`` is not in [0, 1], or the reference
+        has no face (an image in which no face is found, or a PVG none of
+        whose curves borders skin).
     """
-    strength = _check_strength(strength)
+    strength = as_number(strength, "strength", 0.0, 1.0)
+    lightness = as_number(lightness, "lightness", 0.0, 1.0)
     ref = _as_reference(reference, vectorizer)
     source_sides, reference_sides = part_sides(pvg), part_sides(ref)
     if FACE_PART not in reference_sides:
@@ -325,16 +351,55 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     out = pvg.copy()
     if strength == 0.0:
         return out
-    curves = out.curves
-    for part in _chosen_parts(parts, source_sides, reference_sides):
-        src, src_w, model = member_distribution(pvg, source_sides[part])
-        dst, dst_w, _ = member_distribution(ref, reference_sides[part])
-        src, src_w = quantise(src, src_w)
-        dst, dst_w = quantise(dst, dst_w)
-        shift = relaxed(omt_displacements(src, src_w, dst, dst_w), src_w)
-        colour_map = smooth_map(src, shift, src_w)
-        move_sides(curves, source_sides[part], colour_map, model, strength)
+    chosen = _chosen_parts(parts, source_sides, reference_sides)
+    if not chosen:
+        return out
+    source_pixels, reference_pixels = part_pixels(pvg, device), part_pixels(ref, device)
+    maps: dict = {}
+    for part in chosen:
+        labels = FACE_LABELS if part in FACE_PARTS else PART_GROUPS.get(part, (part,))
+        if labels not in maps:
+            maps[labels] = pixel_map(_pixels_of(source_pixels, labels),
+                                     _pixels_of(reference_pixels, labels), lightness)
+        if maps[labels] is None:
+            warnings.warn(f"part {part!r} covers too few pixels to transfer; skipped",
+                          stacklevel=2)
+            continue
+        _, _, model = member_distribution(pvg, source_sides[part])
+        move_sides(out.curves, source_sides[part], maps[labels], model, strength)
     return out
+
+
+def _pixels_of(pixels: dict, labels) -> np.ndarray:
+    chosen = [pixels[label] for label in labels if label in pixels]
+    return np.concatenate(chosen) if chosen else np.zeros((0, 3))
+
+
+def pixel_map(source, reference, lightness=LIGHTNESS_SHARE):
+    """The smooth Lab colour map of one part from its pixels to the
+    reference's (exact OMT of the quantised distributions, relaxed), or None
+    if either has fewer than :data:`MIN_PIXELS` pixels.
+
+    Parameters
+    ----------
+    source, reference : (N, 3) and (M, 3) array_like
+        sRGB pixels in [0, 1].
+    lightness : float
+        Share of the mean lightness shift applied (:func:`relaxed`).
+
+    Returns
+    -------
+    callable or None
+        ``map(lab) -> lab`` on (K, 3) Lab colours.
+    """
+    if len(source) < MIN_PIXELS or len(reference) < MIN_PIXELS:
+        return None
+    src = rgb_to_lab(source)
+    dst = rgb_to_lab(reference)
+    src, src_w = quantise(src, np.ones(len(src)))
+    dst, dst_w = quantise(dst, np.ones(len(dst)))
+    shift = relaxed(omt_displacements(src, src_w, dst, dst_w), src_w, lightness=lightness)
+    return smooth_map(src, shift, src_w)
 
 
 def member_distribution(pvg, sides) -> tuple:

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import cv2
 import numpy as np
 
 from .io.images import read_image
@@ -161,8 +162,8 @@ def _decompose_rgb(rgb: np.ndarray, with_diffuse: bool) -> Decomposition:
     None unless ``with_diffuse`` (the highlight and shadow images do not need
     it, and it is a full-size pass of its own)."""
     height, width, _ = rgb.shape
-    flat = rgb.reshape(-1, 3)
-    r, g, b = flat[:, 0], flat[:, 1], flat[:, 2]
+    # contiguous channel planes: every pass below reads them, strided it is slower
+    r, g, b = (plane.ravel() for plane in cv2.split(np.ascontiguousarray(rgb)))
     imin = np.minimum(np.minimum(r, g), b)
     imax = np.maximum(np.maximum(r, g), b)
     irange = imax - imin

@@ -120,7 +120,7 @@ def sample_lattice(lattice, points, step) -> np.ndarray:
     out = np.zeros((len(points), c))
     for i in range(4):
         rows = np.clip(base[:, 1] + i - 1, 0, hl - 1) * wl
-        row = sum(wx[j][:, None] * flat[rows + cols[j]] for j in range(4))
+        row = sum(wx[j][:, None] * np.take(flat, rows + cols[j], axis=0) for j in range(4))
         out += wy[i][:, None] * row
     return out
 
@@ -345,13 +345,15 @@ def _invert(forward, nodes, step, shape):
 def _newton(field, targets, guess, step, jacobian):
     """Points ``x`` with ``x + field(x) = targets`` (bicubic field, its lattice
     ``jacobian`` from :func:`_jacobian`), from ``guess``."""
-    jac_lattice = jacobian.reshape(*field.shape[:2], 4)
+    # the field and its Jacobian sampled together: one gather per step
+    both = np.concatenate([field, jacobian.reshape(*field.shape[:2], 4)], axis=2)
     x = guess
     for _ in range(NEWTON_STEPS):
-        r = x + sample_lattice(field, x, step) - targets
+        sample = sample_lattice(both, x, step)
+        r = x + sample[:, :2] - targets
         if np.abs(r).max() < NEWTON_TOL:
             return x
-        j = sample_lattice(jac_lattice, x, step)
+        j = sample[:, 2:]
         a, b, c, d = 1 + j[:, 0], j[:, 1], j[:, 2], 1 + j[:, 3]
         det = a * d - b * c
         x = x - np.stack([(d * r[:, 0] - b * r[:, 1]) / det,

@@ -3,7 +3,8 @@
 Every portrait of ``../shared/data/portraits`` that has a label map in
 ``../shared/data/parsing`` is vectorized (with that label map, the paper's
 setting, or with ``--parser builtin`` the built-in parser) and paired with
-the next one (cyclically) as the colour reference.  Methods:
+the next one (cyclically; ``--offset K``: the K-th next, other pairs of the
+same portraits) as the colour reference.  Methods:
 
 - ``raster OMT``  the paper's baseline: exact OMT (POT ``ot.emd``, CIE Lab,
   squared distance) between the pixels of the photo and of the reference
@@ -43,7 +44,7 @@ face crops at full resolution of the photo and the five results.
 Run from the repository root::
 
     python bench/colour_transfer.py [--data ../shared/data] [--parser given|builtin]
-                                    [--sheet sheet.png]
+                                    [--offset 1] [--sheet sheet.png]
 """
 from __future__ import annotations
 
@@ -195,11 +196,16 @@ def main(argv=None) -> int:
     ap.add_argument("--parser", choices=("given", "builtin"), default="given",
                     help="label the curves with the shared label maps (default) or the "
                          "built-in parser (the face mask of the scores is always the map's)")
+    ap.add_argument("--offset", type=int, default=1,
+                    help="the reference of portrait i is portrait i + OFFSET (cyclically)")
     ap.add_argument("--sheet", default=None, help="write the image sheet here (PNG)")
     args = ap.parse_args(argv)
     items = pairs_of(Path(args.data))
     if len(items) < 2:
         print(f"need at least 2 portraits with label maps under {args.data}")
+        return 1
+    if args.offset % len(items) == 0:
+        print(f"--offset {args.offset} pairs each portrait with itself ({len(items)} portraits)")
         return 1
     vec = pvgcl.Vectorizer()
     print(f"device: {vec.ctx.name}; parser: {args.parser}; machine shared and loaded")
@@ -218,7 +224,7 @@ def main(argv=None) -> int:
     print("IS-FLIP-ct and FLIP (%) on the face; 'image': M(I, R) and the raster methods on the "
           "whole images, 'face': on the face regions")
     for i, (name, _, _) in enumerate(items):
-        j = (i + 1) % len(items)
+        j = (i + args.offset) % len(items)
         img, ref, mask, ref_mask = photos[i], photos[j], masks[i], masks[j]
         results, seconds, raster_seconds = run_methods(img, ref, mask, ref_mask, pvgs[i],
                                                        pvgs[j], vec.ctx)

@@ -43,12 +43,14 @@ YAW_SHIFT = 0.5
 #: Where hair can be: an ellipse (centre row, half-width, half-height).
 HEAD_CENTRE_V, HEAD_HALF_WIDTH, HEAD_HALF_HEIGHT = -0.4, 1.8, 2.0
 #: Beyond this ellipse around the head (and above the shoulders), background.
-FAR_HALF_WIDTH, FAR_HALF_HEIGHT = 2.6, 2.8
+#: Long hair falls beside the jaw and the neck, up to ~3 d from the face's
+#: centre line: a tighter ellipse cuts it off.
+FAR_HALF_WIDTH, FAR_HALF_HEIGHT = 3.0, 3.2
 #: Row above which, on the person, pixels are certainly hair, not skin.
 CROWN_V = -1.85
 #: Mahalanobis distance (Lab) from the face's skin beyond which a pixel
 #: beside the face seeds the hair model.
-HAIR_SEED_DISTANCE = 4.0
+HAIR_SEED_DISTANCE = 3.25
 #: Just above the hairline, a strip that is person (hair, or a bald scalp)
 #: in any portrait: rows and half-width.
 SCALP_V, SCALP_HALF_WIDTH = (-1.75, -1.45), 0.5

@@ -70,6 +70,26 @@ def test_highlight_on_skin_with_a_clipped_red_channel_is_found():
     assert np.abs(image - g - background)[..., 1:].max() <= 0.4 * light.max()
 
 
+def _linear(c):
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _srgb(c):
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.maximum(c, 0) ** (1 / 2.4) - 0.055)
+
+
+def test_shine_added_in_linear_light_is_removed_in_its_own_colour():
+    # white light added in linear light raises sRGB's darker channels more:
+    # taking out the same in every channel would leave a grey patch
+    background = _background()
+    image = _srgb(_linear(background) + 0.1 * _gaussian(10.0)).astype(np.float32)
+    change = (image - background)[CENTRE[1], CENTRE[0]]
+    specs = extract_regions(image)
+    assert [s.kind for s in specs] == ["highlight"]
+    np.testing.assert_allclose(specs[0].amplitude, change, rtol=0.1)
+    assert np.abs(image - _light_image(specs[0]) - background).max() <= 2 * RECOVERY_TOLERANCE
+
+
 def test_uniform_image_has_no_regions():
     assert extract_regions(np.broadcast_to(SKIN, (SIZE, SIZE, 3)).copy()) == []
 

@@ -24,8 +24,10 @@ vertices and time):
    :data:`LEVELS` or a disc of :data:`DISC_RADII`, the falloff σ a multiple
    of the blob's scale among :data:`FEATHERS`; for each pair the best
    amplitude is solved in closed form, and the pair with the smallest
-   residual wins.  A highlight's amplitude is per channel, kept near grey
-   (the illuminant) within :data:`MAX_CHROMA`; a shadow's is ``−s · B̄``
+   residual wins.  A highlight's amplitude is per channel: the colour of the
+   image's change beneath it (a shine, white light added in linear light,
+   raises sRGB's darker channels more), kept near grey (the illuminant)
+   within :data:`MAX_CHROMA`; a shadow's is ``−s · B̄``
    (``B̄`` the skin colour beneath, ``s`` the fitted darkening), since
    shading scales each channel of the albedo in proportion.
 5. At most :data:`MAX_REGIONS` regions survive, ranked by their light
@@ -285,8 +287,11 @@ def _layer(kind, data, luma_base):
     return (luma if kind == "highlight" else -luma / luma_base).astype(np.float32)
 
 
-def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
+def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=None):
     """The fitted lights of one kind on the working grid, as RegionSpecs.
+
+    ``colour`` (h, w, 3), optional: the change of the image whose colour a
+    light takes (:func:`_light_colour`); without it the data's.
 
     Greedy: the strongest blob left in the layer (the largest difference of
     Gaussians over positions and :data:`BLOB_SCALES`, which for a Gaussian
@@ -313,6 +318,8 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
         data[window] *= support[window][..., None]
         if area < min_area:
             continue                      # a speck: taken out, not kept
+        if colour is not None:
+            amplitude = _light_colour(amplitude, m, colour[window], support[window])
         inside = np.zeros(support.shape, np.uint8)
         cv2.fillPoly(inside, [np.rint(polygon).astype(np.int32)], 1)
         specs.append(RegionSpec(
@@ -321,6 +328,26 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area):
             mass=float(np.abs(amplitude).mean() * m.sum()) * sx * sy,
             label=_part_label(labels_w, inside > 0)))
     return specs
+
+
+def _light_colour(amplitude, m, change, support):
+    """``amplitude`` with the colour of ``change`` (h, w, 3) beneath the
+    profile ``m`` (h, w; least squares per channel on ``support``), its
+    luma kept and its channels within :data:`MAX_CHROMA` of their mean.
+
+    A shine on skin is white light added in linear light; in sRGB it raises
+    the darker channels (blue, green) more than the brighter red, so taking
+    out the same amount in every channel leaves a grey patch."""
+    w = m * support
+    norm = float((w * m).sum())
+    if norm <= 1e-9:
+        return amplitude
+    fit = np.einsum("ij,ijc->c", w, change) / norm
+    mean = float(fit.mean())
+    if mean <= 0:
+        return amplitude
+    ratio = 1 + np.clip(fit / mean - 1, -MAX_CHROMA, MAX_CHROMA)
+    return amplitude * ratio * float(amplitude @ LUMA) / float((amplitude * ratio) @ LUMA)
 
 
 def _strongest_blob(layer, support):
@@ -467,7 +494,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     diffuse_base = light_free(diffuse, support_w)
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
     specs = _candidates("highlight", np.repeat(white[..., None], 3, axis=2), base, support_w,
-                        labels_w, (sx, sy), min_area)
+                        labels_w, (sx, sy), min_area, colour=smooth - base)
     specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, support_w, labels_w,
                          (sx, sy), min_area)
     return _select(specs, max_regions)

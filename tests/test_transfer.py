@@ -274,6 +274,8 @@ def test_cli_transfer_recolor_and_errors(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "pvgcl: warning: part 'hat' is absent from the input and the reference; skipped" in printed
     assert out.is_file()
+    assert main(["transfer", str(src), str(ref), "-o", str(out), "--lightness", "1.5"]) == 2
+    assert capsys.readouterr().err.strip() == "pvgcl: error: lightness must be in [0, 1], got 1.5"
     assert main(["recolor", str(src), "--part", "hair", "--color", "#6b3a2a", "-o", str(out)]) == 0
     assert main(["recolor", str(src), "--part", "hair", "--color", "#zz0000", "-o", str(out)]) == 2
     err = capsys.readouterr().err

@@ -44,6 +44,9 @@ Choices:
   a colour moves by how much it belongs to the part's robust colour model
   (:class:`PartColours`, from its curve colours weighted by curve length):
   the outer side of a hair outline mislabelled "hair" keeps its wall colour.
+  Outside the face, a pixel counts in its part's distribution by the same
+  membership, so a flat wall a parser took for hair (many pixels, few
+  curves) does not cast its colour on the hair.
 """
 from __future__ import annotations
 
@@ -204,8 +207,10 @@ def quantise(lab, weights, max_clusters=MAX_CLUSTERS) -> tuple:
         cells -= cells.min(axis=0)
         span = cells.max(axis=0) + 1
         keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-        _, inverse = np.unique(keys, return_inverse=True)
-        n = int(inverse.max()) + 1
+        occupied = np.bincount(keys) > 0            # a dense count: no sort
+        rank = np.cumsum(occupied) - 1
+        inverse = rank[keys]
+        n = int(rank[-1]) + 1
         if n <= max_clusters:
             break
         step *= 2
@@ -358,16 +363,31 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     maps: dict = {}
     for part in chosen:
         labels = FACE_LABELS if part in FACE_PARTS else PART_GROUPS.get(part, (part,))
+        model = member_distribution(pvg, source_sides[part])[2]
         if labels not in maps:
+            # A part other than the face counts its pixels by their membership
+            # of its curve colours' model: a wall a parser took for hair
+            # covers many pixels but carries few curves.
+            models = (None, None) if labels == FACE_LABELS else (
+                model, member_distribution(ref, reference_sides[part])[2])
             maps[labels] = pixel_map(_pixels_of(source_pixels, labels),
-                                     _pixels_of(reference_pixels, labels), lightness)
+                                     _pixels_of(reference_pixels, labels), lightness, *models)
         if maps[labels] is None:
             warnings.warn(f"part {part!r} covers too few pixels to transfer; skipped",
                           stacklevel=2)
             continue
-        _, _, model = member_distribution(pvg, source_sides[part])
         move_sides(out.curves, source_sides[part], maps[labels], model, strength)
     return out
+
+
+def _member_pixels(lab, model) -> tuple:
+    """Lab pixels and their weights: 1, or their membership of ``model``
+    (:class:`PartColours`) above :data:`MIN_MEMBER_WEIGHT`."""
+    if model is None:
+        return lab, np.ones(len(lab))
+    w = model.membership(lab)
+    keep = w > MIN_MEMBER_WEIGHT * max(float(w.max()), 1e-12)
+    return lab[keep], w[keep]
 
 
 def _pixels_of(pixels: dict, labels) -> np.ndarray:
@@ -375,7 +395,8 @@ def _pixels_of(pixels: dict, labels) -> np.ndarray:
     return np.concatenate(chosen) if chosen else np.zeros((0, 3))
 
 
-def pixel_map(source, reference, lightness=LIGHTNESS_SHARE):
+def pixel_map(source, reference, lightness=LIGHTNESS_SHARE, source_model=None,
+              reference_model=None):
     """The smooth Lab colour map of one part from its pixels to the
     reference's (exact OMT of the quantised distributions, relaxed), or None
     if either has fewer than :data:`MIN_PIXELS` pixels.
@@ -386,6 +407,9 @@ def pixel_map(source, reference, lightness=LIGHTNESS_SHARE):
         sRGB pixels in [0, 1].
     lightness : float
         Share of the mean lightness shift applied (:func:`relaxed`).
+    source_model, reference_model : PartColours, optional
+        Weigh each side's pixels by their membership of its model (pixels
+        below :data:`MIN_MEMBER_WEIGHT` left out); default weight 1.
 
     Returns
     -------
@@ -394,10 +418,12 @@ def pixel_map(source, reference, lightness=LIGHTNESS_SHARE):
     """
     if len(source) < MIN_PIXELS or len(reference) < MIN_PIXELS:
         return None
-    src = rgb_to_lab(source)
-    dst = rgb_to_lab(reference)
-    src, src_w = quantise(src, np.ones(len(src)))
-    dst, dst_w = quantise(dst, np.ones(len(dst)))
+    src, src_w = _member_pixels(rgb_to_lab(source), source_model)
+    dst, dst_w = _member_pixels(rgb_to_lab(reference), reference_model)
+    if len(src) < MIN_PIXELS or len(dst) < MIN_PIXELS:
+        return None
+    src, src_w = quantise(src, src_w)
+    dst, dst_w = quantise(dst, dst_w)
     shift = relaxed(omt_displacements(src, src_w, dst, dst_w), src_w, lightness=lightness)
     return smooth_map(src, shift, src_w)
 

@@ -43,7 +43,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-from scipy import fft
 
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_numpy
@@ -90,6 +89,9 @@ def field_potential(f: np.ndarray, dtype=np.float64):
     phi : (H, W, 3) ``dtype``
     mean : (3,) float64
     """
+    # scipy.fft costs ~0.3 s to import, and a save only solves when a field
+    # carries no potential: a batch worker should not pay for it at start-up
+    from scipy import fft
     f = np.asarray(f, dtype=dtype)
     h, w = f.shape[:2]
     mean = f.mean(axis=(0, 1))

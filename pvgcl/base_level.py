@@ -9,6 +9,8 @@ claimed several times take the mean of the claims.
 """
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from ._validate import JOB_BASE_BYTES, RASTERIZE_BYTES_PER_PIXEL, check_job_memory, check_memory
@@ -32,6 +34,11 @@ BYTES_PER_SAMPLE = 100
 SAMPLE_BUDGET_FLOOR = 1 << 20
 #: Longest miter at a sharp corner, in units of SIDE_OFFSET.
 MAX_MITER = 2.0
+
+#: ``"last"``: ``(weakref to the PVG, (base version, scale, sides), result)`` of the
+#: last :func:`rasterize_base` (replaced whole: the renderer calls it from a thread).
+_LAST_BASE: dict = {}
+
 
 def side_normals(pts: np.ndarray, closed: bool) -> np.ndarray:
     """Mitred left normals ``(dy, −dx)`` at each vertex, length ≤ MAX_MITER."""
@@ -273,7 +280,24 @@ def rasterize_base(pvg, scale: float = 1.0, sides: bool = False):
     sides : (H, W) uint8, only with ``sides=True``
         :data:`LEFT_SIDE` | :data:`RIGHT_SIDE` bits of the chains that claim
         the pixel (both bits where the two sides' chains meet), 0 off the mask.
+
+    The arrays are read-only: the last result is kept, and returned again while
+    ``pvg``'s base level is unchanged (``pvg.version("base")``), so that the
+    vectorizer, ``pvgcl.save`` and a render of the same PVG rasterize it once.
     """
+    key = (pvg.version("base"), float(scale), bool(sides))
+    last = _LAST_BASE.get("last")
+    if last is not None and last[0]() is pvg and last[1] == key:
+        return last[2]
+    result = _rasterize(pvg, scale, sides)
+    for array in result:
+        array.setflags(write=False)
+    _LAST_BASE["last"] = (weakref.ref(pvg), key, result)
+    return result
+
+
+def _rasterize(pvg, scale, sides):
+    """:func:`rasterize_base` without its cache."""
     h, w = scaled_shape(pvg, scale)
     check_job_memory((h, w), RASTERIZE_BYTES_PER_PIXEL, "rasterizing")
     polylines = _all_side_polylines(pvg.curves, scale)

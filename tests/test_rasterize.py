@@ -326,3 +326,19 @@ def test_changed_box_between_middle_runs():
     later = [e[0] for e in log2[first:] + log3[first:]]
     assert box == (min(b[0] for b in later), max(b[1] for b in later),
                    min(b[2] for b in later), max(b[3] for b in later))
+
+
+def test_rasterize_base_again_after_an_edit_sees_the_edit():
+    # the last result is kept per PVG and base version: an edit must redo it
+    pvg = HierarchicalPVG(40, 30)
+    curve = pvg.add_curve([(5, 5), (35, 25)], left=(1, 0, 0), right=(0, 0, 1))
+    mask, values = rasterize_base(pvg)
+    assert not mask.flags.writeable and not values.flags.writeable
+    red = values[mask][:, 0].max()
+    curve.set_colors(left=(0, 1, 0))
+    mask2, values2 = rasterize_base(pvg)
+    assert np.array_equal(mask2, mask)
+    assert values2[mask2][:, 0].max() < red       # the left side is green now
+    other = HierarchicalPVG(40, 30)                # another PVG, same base version
+    other.add_curve([(5, 25), (35, 5)], left=(1, 0, 0), right=(0, 0, 1))
+    assert not np.array_equal(rasterize_base(other)[0], mask)

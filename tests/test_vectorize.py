@@ -53,6 +53,21 @@ def test_nearest_fill_copies_the_closest_mask_pixel():
     assert filled[0, 0] == 1.0 and filled[4, 6] == 2.0 and filled[1, 2] == 1.0 and filled[3, 5] == 2.0
 
 
+def test_nearest_fill_follows_each_mask_when_masks_alternate():
+    # the last mask's table is kept: another mask, then the first again, must
+    # each fill from their own pixels
+    a = np.zeros((5, 7), bool)
+    a[1, 1] = True
+    b = np.zeros((5, 7), bool)
+    b[3, 6] = True
+    values = np.arange(35, dtype=np.float32).reshape(5, 7, 1)
+    for mask, seed in ((a, (1, 1)), (b, (3, 6)), (a, (1, 1)), (b, (3, 6))):
+        filled = nearest_fill(values, mask)[..., 0]
+        assert np.all(filled == values[seed][0])
+    values[1, 1] = -1.0                            # same mask, new values
+    assert np.all(nearest_fill(values, a) == -1.0)
+
+
 def test_base_top_reconstructs_exactly_and_dc_rpr_is_the_retouch():
     image, image_rh, pvg = _synthetic()
     mask, values = rasterize_base(pvg)

@@ -71,16 +71,35 @@ def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     values = np.asarray(values, dtype=np.float32)
     if not mask.any():
         return np.zeros_like(values)
+    seeds, nearest = _nearest_table(np.asarray(mask, dtype=bool))
+    # gather the K seeds' values first, then index that small table (half the
+    # time of one big gather); (H, W) indices give the (H, W, C) result
+    # directly, an array that owns its memory (a Field keeps it without a copy)
+    return np.take(values.reshape(-1, values.shape[2])[seeds], nearest, axis=0)
+
+
+#: ``"last"``: ``(mask, seeds, nearest)`` of the last :func:`nearest_fill`
+#: (replaced whole, so threads may share it).
+_LAST_TABLE: dict = {}
+
+
+def _nearest_table(mask: np.ndarray):
+    """``(seeds, nearest)``: the flat indices of the ``mask`` pixels and, per
+    pixel, the number of its nearest one among them.  The last table is kept:
+    the fields stage, ``pvgcl.save`` and ``pvgcl.load`` fill from the same
+    curve pixels, and comparing masks costs a fraction of a distance transform."""
+    last = _LAST_TABLE.get("last")
+    if last is not None and last[0].shape == mask.shape and np.array_equal(last[0], mask):
+        return last[1], last[2]
     # distanceTransformWithLabels measures the distance to zero pixels and
-    # labels each pixel with its nearest zero pixel: make the mask the zeros.
+    # labels each pixel with its nearest zero pixel (1..K in raster order):
+    # make the mask the zeros.
     _, labels = cv2.distanceTransformWithLabels((~mask).astype(np.uint8), cv2.DIST_L2,
                                                 cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL)
-    # labels number the zero pixels 1..K in raster order: gather the K seeds'
-    # values first, then index that small table (half the time of one big gather)
-    seeds = values.reshape(-1, values.shape[2])[np.flatnonzero(mask.ravel())]
-    # (H, W) indices give the (H, W, C) result directly, an array that owns its
-    # memory (a Field keeps it without a copy)
-    return np.take(seeds, labels - 1, axis=0)
+    labels -= 1
+    seeds = np.flatnonzero(mask.ravel())
+    _LAST_TABLE["last"] = (mask.copy(), seeds, labels)
+    return seeds, labels
 
 
 def top_fields(image, image_rh, mask, values) -> TopFields:

@@ -169,12 +169,15 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
     # show on hair, eyes or background, where the photo has none of it
     near = _disc_area(centre, FIT_REACH * scale, np.ones_like(support))
     weight = near * np.where(support, 1.0, SPILL_WEIGHT).astype(np.float32)
+    area = _fit_area(data, weight)
+    if area is None:
+        return None
     best = None
     for polygon in _blob_polygons(smooth, centre, scale, support):
         for factor in FEATHERS:
             sigma = max(0.8, factor * scale)
             prof = soft_profile(polygon, (), sigma, 1.0, wshape)
-            fit = None if prof is None else _amplitude_fit(kind, prof, data, base, weight)
+            fit = None if prof is None else _amplitude_fit(kind, prof, area, base)
             if fit is not None and (best is None or fit[1] < best[1]):
                 best = (polygon, fit[1], sigma, fit[0], prof)
     if best is None:
@@ -216,22 +219,42 @@ def _disc_area(centre, radius, support):
     return (((yy - cy) ** 2 + (xx - cx) ** 2 <= radius ** 2) & support).astype(np.float32)
 
 
-def _amplitude_fit(kind, prof, data, base, weight):
-    """Least-squares amplitude of one candidate profile: ``(amplitude (3,),
-    residual energy, residual energy of the affine background alone)``;
-    None when the light has the wrong sign.
+class _FitArea:
+    """What every candidate of one blob is fitted on: the box ``((r0, r1),
+    (c0, c1))`` of the weights, the weights ``w`` (n,) and data ``d`` (n, 3)
+    there as float64, ``energy = Σ w·|d|²`` and the profile-free design columns."""
+
+    def __init__(self, box, weight, data):
+        (r0, r1), (c0, c1) = self.box = box
+        self.w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
+        self.d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
+        self.energy = float(self.w @ (self.d * self.d).sum(axis=1))
+        self.columns = [np.ones(self.w.size)]
+        if AFFINE_BACKGROUND:
+            rows, cols = np.mgrid[r0:r1, c0:c1]
+            scale = max(r1 - r0, c1 - c0)
+            self.columns += [(cols.ravel() - c0) / scale, (rows.ravel() - r0) / scale]
+
+
+def _fit_area(data, weight):
+    """The :class:`_FitArea` of ``weight`` (h, w) and ``data`` (h, w, 3), or None
+    where every weight is zero."""
+    box = _bounds(weight)
+    return None if box is None else _FitArea(box, weight, data)
+
+
+def _amplitude_fit(kind, prof, area, base):
+    """Least-squares amplitude of one candidate profile on ``area`` (a
+    :class:`_FitArea`): ``(amplitude (3,), residual energy, residual energy
+    of the background alone)``; None when the light has the wrong sign.
 
     The data are fitted as ``amplitude·m̂ + c₀ + c₁x + c₂y`` per channel on
     the fit area: the affine part takes the smooth light the light-free skin
     left around the blob (a bright forehead beneath a highlight), so the
     amplitude is the blob's own."""
     y0, x0, m = prof
-    box = _bounds(weight)
-    if box is None:
-        return None
-    (r0, r1), (c0, c1) = box
-    rows, cols = np.mgrid[r0:r1, c0:c1]
-    w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
+    (r0, r1), (c0, c1) = area.box
+    w, d = area.w, area.d
     mm = np.zeros((r1 - r0, c1 - c0), np.float32)
     # the profile on the fit area (both are windows of the working grid)
     ya, yb = max(y0, r0), min(y0 + m.shape[0], r1)
@@ -239,19 +262,14 @@ def _amplitude_fit(kind, prof, data, base, weight):
     if yb <= ya or xb <= xa:
         return None
     mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
-    scale = max(r1 - r0, c1 - c0)
-    columns = [mm.ravel(), np.ones(w.size)]
-    if AFFINE_BACKGROUND:
-        columns += [(cols.ravel() - c0) / scale, (rows.ravel() - r0) / scale]
-    design = np.stack(columns, axis=1).astype(np.float64)
-    d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
+    design = np.stack([mm.ravel()] + area.columns, axis=1).astype(np.float64)
     wx = design * w[:, None]
     normal = design.T @ wx
     if abs(np.linalg.det(normal)) < 1e-12 or normal[0, 0] < 1e-9:
         return None
     rhs = wx.T @ d
     coef = np.linalg.solve(normal, rhs)
-    energy = float(w @ (d * d).sum(axis=1))
+    energy = area.energy
     plane = np.linalg.solve(normal[1:, 1:], rhs[1:])
     before = energy - float(np.einsum("ij,ij->", plane, rhs[1:]))
     left = energy - float(np.einsum("ij,ij->", coef, rhs))

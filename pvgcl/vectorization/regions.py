@@ -61,7 +61,8 @@ MEDIAN_RADIUS = 1
 #: Shadow blobs' threshold at least, in relative darkening (highlights':
 #: :data:`~.skin_light.MIN_CONTRAST` colour units).
 MIN_SHADE = 0.04
-#: Components smaller than this fraction of the support are dropped.
+#: Lights smaller than this fraction of the support (their profile's sum, in
+#: pixels) are specks: taken out of the layer, not kept.
 MIN_AREA_FRACTION = 0.003
 #: Scales σ (working-grid pixels) of the blob search, and the ratio k of the
 #: difference of Gaussians G_σ − G_kσ; a Gaussian blob of amplitude a gives
@@ -84,23 +85,40 @@ AFFINE_BACKGROUND = False
 FIT_REACH = 3.0
 #: A highlight's channels stay within this share of their mean (near-white light).
 MAX_CHROMA = 0.25
+#: A highlight's peak (luma) is at most this quantile, over its core (the
+#: profile at least CORE_LEVEL), of the photo's own bound there divided by
+#: the profile: the excess over the skin around it (the RING_QUANTILE of the
+#: luma where the profile is within RING_LEVELS; a shine is no more than the
+#: photo shows above its skin) and HEADROOM_SHARE of the headroom of the
+#: middle channel to white (doubling it must not clip the skin).
+BOUND_QUANTILE = 0.5
+CORE_LEVEL = 0.6
+RING_LEVELS = (0.02, 0.15)
+RING_QUANTILE = 0.25
+HEADROOM_SHARE = 0.6
 #: A pixel whose middle channel is at least this bright is clipped (its
 #: light unknown): such pixels are left out of the fits.
 CLIP_LEVEL = 0.97
 #: A shadow darkens the skin by at most this share.
 MAX_SHADE = 0.9
-#: approxPolyDP tolerance on the working grid, in pixels.
-SIMPLIFY_TOLERANCE = 0.6
+#: Vertices of an extracted light's elliptic outline.
+ELLIPSE_VERTICES = 24
 #: The support is eroded by this many working-grid pixels: parsing borders
 #: bleed hair, lashes and background into the skin.
 SUPPORT_EROSION = 1
 #: CelebAMask-HQ parts that are never skin (eyeglasses, eyes, brows, mouth,
 #: lips, hat, earring, necklace): taken out of the support's hull.
 NOT_SKIN = (3, 4, 5, 6, 7, 10, 11, 12, 14, 15, 16)
+#: Shadows keep off a band inside the face's outline (the jaw line, where
+#: beard, stubble and the neck's edge are dark albedo, not shade) and
+#: around the border between the face and the neck, this share of
+#: √(support area) wide.
+EDGE_BAND = 0.05
 #: Blobs fitted per kind at most (the strongest by mass).
 MAX_CANDIDATES = 10
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
+NECK = 17
 
 
 @dataclass
@@ -142,17 +160,25 @@ def work_shape(shape) -> tuple:
     return max(1, round(height * factor)), max(1, round(width * factor))
 
 
-def _level_polygon(binary):
-    """The outer polygon of the largest piece of ``binary``, or None."""
-    contours, _ = cv2.findContours(binary.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_NONE)
-    if not contours:
+def _ellipse_polygon(binary):
+    """The ellipse of the same area, centre and second moments as ``binary``,
+    as an :data:`ELLIPSE_VERTICES`-gon, or None when it is a speck.
+
+    A light's own profile is a blob; the level set it is measured from is
+    cut by the support's edges (hairline, brows, jaw), and an outline that
+    followed them would move with the light as a bar or a sticker."""
+    moments = cv2.moments(binary.astype(np.uint8), binaryImage=True)
+    area = moments["m00"]
+    if area < 3:
         return None
-    contour = max(contours, key=cv2.contourArea)
-    approx = cv2.approxPolyDP(contour, SIMPLIFY_TOLERANCE, closed=True).reshape(-1, 2)
-    if len(approx) < 3:
-        return None
-    return approx.astype(np.float64)
+    cx, cy = moments["m10"] / area, moments["m01"] / area
+    cov = np.array([[moments["mu20"], moments["mu11"]], [moments["mu11"], moments["mu02"]]]) / area
+    values, vectors = np.linalg.eigh(cov)
+    # a uniform ellipse of semi-axes a, b has variances a²/4, b²/4
+    axes = 2.0 * np.sqrt(np.maximum(values, 0.25))
+    t = np.linspace(0, 2 * np.pi, ELLIPSE_VERTICES, endpoint=False)
+    local = np.stack([axes[0] * np.cos(t), axes[1] * np.sin(t)], axis=1)
+    return local @ vectors.T + np.array([cx, cy])
 
 
 def _fit_blob(kind, smooth, centre, scale, data, base, support):
@@ -200,7 +226,7 @@ def _blob_polygons(smooth, centre, scale, support):
         _, lab = cv2.connectedComponents(binary, connectivity=8)
         if lab[cy, cx] == 0:
             continue
-        polygon = _level_polygon(lab == lab[cy, cx])
+        polygon = _ellipse_polygon(lab == lab[cy, cx])
         if polygon is not None:
             out.append(polygon)
     t = np.linspace(0, 2 * np.pi, 16, endpoint=False)
@@ -287,11 +313,14 @@ def _layer(kind, data, luma_base):
     return (luma if kind == "highlight" else -luma / luma_base).astype(np.float32)
 
 
-def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=None):
+def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=None,
+                bright=None):
     """The fitted lights of one kind on the working grid, as RegionSpecs.
 
     ``colour`` (h, w, 3), optional: the change of the image whose colour a
-    light takes (:func:`_light_colour`); without it the data's.
+    light takes (:func:`_light_colour`); without it the data's.  ``bright``
+    (h, w, 2), optional: the photo's luma and headroom, which bound a
+    light's amplitude (:func:`_bounded`).
 
     Greedy: the strongest blob left in the layer (the largest difference of
     Gaussians over positions and :data:`BLOB_SCALES`, which for a Gaussian
@@ -316,10 +345,14 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
         window = (slice(y0, y0 + m.shape[0]), slice(x0, x0 + m.shape[1]))
         data[window] -= m[..., None] * amplitude.astype(np.float32)
         data[window] *= support[window][..., None]
-        if area < min_area:
+        if float(m.sum()) < min_area:
             continue                      # a speck: taken out, not kept
         if colour is not None:
             amplitude = _light_colour(amplitude, m, colour[window], support[window])
+        if bright is not None:
+            amplitude = _bounded(amplitude, m, bright[window], support[window])
+            if float(amplitude @ LUMA) <= 0:
+                continue
         inside = np.zeros(support.shape, np.uint8)
         cv2.fillPoly(inside, [np.rint(polygon).astype(np.int32)], 1)
         specs.append(RegionSpec(
@@ -348,6 +381,26 @@ def _light_colour(amplitude, m, change, support):
         return amplitude
     ratio = 1 + np.clip(fit / mean - 1, -MAX_CHROMA, MAX_CHROMA)
     return amplitude * ratio * float(amplitude @ LUMA) / float((amplitude * ratio) @ LUMA)
+
+
+def _bounded(amplitude, m, bright, support):
+    """``amplitude`` scaled down to what the photo shows (the light's peak
+    luma at most the :data:`BOUND_QUANTILE`, over its core where the profile
+    ``m`` is at least :data:`CORE_LEVEL`, of ``bound / m``).
+
+    ``bright`` (h, w, 2): the photo's luma and its headroom to white.  The
+    bound is the smaller of :data:`HEADROOM_SHARE` of the headroom and the excess of the luma over
+    the skin around the light (its :data:`RING_QUANTILE` where ``m``
+    is within :data:`RING_LEVELS`)."""
+    core = (m >= CORE_LEVEL) & support
+    ring = (m > RING_LEVELS[0]) & (m < RING_LEVELS[1]) & support
+    if not core.any() or not ring.any():
+        return amplitude
+    excess = bright[..., 0] - float(np.quantile(bright[..., 0][ring], RING_QUANTILE))
+    bound = np.minimum(excess, HEADROOM_SHARE * bright[..., 1])
+    limit = max(0.0, float(np.quantile(bound[core] / m[core], BOUND_QUANTILE)))
+    luma = float(amplitude @ LUMA)
+    return amplitude * min(1.0, limit / luma) if luma > 0 else amplitude
 
 
 def _strongest_blob(layer, support):
@@ -379,6 +432,25 @@ def _strongest_blob(layer, support):
         return None
     response, at, sigma, smooth = best
     return response / DOG_SHARE, at, sigma * np.sqrt(DOG_RATIO), smooth
+
+
+def _shade_support(support, labels_w):
+    """``support`` less the band of :data:`EDGE_BAND` inside the face's
+    outline (the outer contour of the support) and around the border of
+    the neck with the rest of the face."""
+    band = max(1, round(EDGE_BAND * float(np.sqrt(support.sum()))))
+    filled = np.zeros(support.shape, np.uint8)
+    contours, _ = cv2.findContours(support.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    inner = cv2.distanceTransform(filled, cv2.DIST_L2, 3) > band
+    if labels_w is not None:
+        neck = (labels_w == NECK).astype(np.uint8)
+        if neck.any() and not neck.all():
+            grown = cv2.dilate(neck, disk(band)) > 0
+            shrunk = cv2.erode(neck, disk(band)) > 0
+            inner &= ~(grown & ~shrunk)
+    return support & inner
 
 
 def _part_label(labels_w, blob):
@@ -489,14 +561,18 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
         support_w = support_w & ~clipped
     # skin texture is not light
     smooth = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx)
-    white = added_white(smooth, base, light_free(image_w, support_w, BROAD_SCALE), support_w)
+    broad = light_free(image_w, support_w, BROAD_SCALE)
+    white = added_white(smooth, base, broad, support_w)
     diffuse = smooth - white[..., None]
     diffuse_base = light_free(diffuse, support_w)
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
     specs = _candidates("highlight", np.repeat(white[..., None], 3, axis=2), base, support_w,
-                        labels_w, (sx, sy), min_area, colour=smooth - base)
-    specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, support_w, labels_w,
-                         (sx, sy), min_area)
+                        labels_w, (sx, sy), min_area, colour=smooth - base,
+                        bright=np.stack([smooth @ LUMA, 1.0 - np.median(smooth, axis=2)], axis=2))
+    shade_support = _shade_support(support_w, labels_w)
+    if shade_support.sum() >= 16:
+        specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, shade_support,
+                             labels_w, (sx, sy), min_area)
     return _select(specs, max_regions)
 
 

@@ -49,6 +49,7 @@ from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
 from ..light import soft_profile
+from .light_fit import MAX_CHROMA, amplitude_fit, fit_area
 from .skin_light import (BROAD_SCALE, LUMA, MIN_CONTRAST, added_white, blur, face_hull,
                          light_free, normalized_blur, same_material)
 
@@ -79,12 +80,8 @@ DISC_RADII = (0.7, 1.2)
 FEATHERS = (0.4, 0.7, 1.0)
 #: Weight of the pixels off the skin near a blob, where a light must not show.
 SPILL_WEIGHT = 0.5
-#: Whether a blob's background is affine (else constant).
-AFFINE_BACKGROUND = False
 #: A blob's fit sees the support within this many scales of its centre.
 FIT_REACH = 3.0
-#: A highlight's channels stay within this share of their mean (near-white light).
-MAX_CHROMA = 0.25
 #: A highlight's peak (luma) is at most this quantile, over its core (the
 #: profile at least CORE_LEVEL), of the photo's own bound there divided by
 #: the profile: the excess over the skin around it (the RING_QUANTILE of the
@@ -99,8 +96,6 @@ HEADROOM_SHARE = 0.6
 #: A pixel whose middle channel is at least this bright is clipped (its
 #: light unknown): such pixels are left out of the fits.
 CLIP_LEVEL = 0.97
-#: A shadow darkens the skin by at most this share.
-MAX_SHADE = 0.9
 #: Vertices of an extracted light's elliptic outline.
 ELLIPSE_VERTICES = 24
 #: The support is eroded by this many working-grid pixels: parsing borders
@@ -195,7 +190,7 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
     # show on hair, eyes or background, where the photo has none of it
     near = _disc_area(centre, FIT_REACH * scale, np.ones_like(support))
     weight = near * np.where(support, 1.0, SPILL_WEIGHT).astype(np.float32)
-    area = _fit_area(data, weight)
+    area = fit_area(data, weight)
     if area is None:
         return None
     best = None
@@ -203,7 +198,7 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
         for factor in FEATHERS:
             sigma = max(0.8, factor * scale)
             prof = soft_profile(polygon, (), sigma, 1.0, wshape)
-            fit = None if prof is None else _amplitude_fit(kind, prof, area, base)
+            fit = None if prof is None else amplitude_fit(kind, prof, area, base)
             if fit is not None and (best is None or fit[1] < best[1]):
                 best = (polygon, fit[1], sigma, fit[0], prof)
     if best is None:
@@ -243,85 +238,6 @@ def _disc_area(centre, radius, support):
     cy, cx = centre
     yy, xx = np.mgrid[0:support.shape[0], 0:support.shape[1]]
     return (((yy - cy) ** 2 + (xx - cx) ** 2 <= radius ** 2) & support).astype(np.float32)
-
-
-class _FitArea:
-    """What every candidate of one blob is fitted on: the box ``((r0, r1),
-    (c0, c1))`` of the weights, the weights ``w`` (n,) and data ``d`` (n, 3)
-    there as float64, ``energy = Σ w·|d|²`` and the profile-free design columns."""
-
-    def __init__(self, box, weight, data):
-        (r0, r1), (c0, c1) = self.box = box
-        self.w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
-        self.d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
-        self.energy = float(self.w @ (self.d * self.d).sum(axis=1))
-        self.columns = [np.ones(self.w.size)]
-        if AFFINE_BACKGROUND:
-            rows, cols = np.mgrid[r0:r1, c0:c1]
-            scale = max(r1 - r0, c1 - c0)
-            self.columns += [(cols.ravel() - c0) / scale, (rows.ravel() - r0) / scale]
-
-
-def _fit_area(data, weight):
-    """The :class:`_FitArea` of ``weight`` (h, w) and ``data`` (h, w, 3), or None
-    where every weight is zero."""
-    box = _bounds(weight)
-    return None if box is None else _FitArea(box, weight, data)
-
-
-def _amplitude_fit(kind, prof, area, base):
-    """Least-squares amplitude of one candidate profile on ``area`` (a
-    :class:`_FitArea`): ``(amplitude (3,), residual energy, residual energy
-    of the background alone)``; None when the light has the wrong sign.
-
-    The data are fitted as ``amplitude·m̂ + c₀ + c₁x + c₂y`` per channel on
-    the fit area: the affine part takes the smooth light the light-free skin
-    left around the blob (a bright forehead beneath a highlight), so the
-    amplitude is the blob's own."""
-    y0, x0, m = prof
-    (r0, r1), (c0, c1) = area.box
-    w, d = area.w, area.d
-    mm = np.zeros((r1 - r0, c1 - c0), np.float32)
-    # the profile on the fit area (both are windows of the working grid)
-    ya, yb = max(y0, r0), min(y0 + m.shape[0], r1)
-    xa, xb = max(x0, c0), min(x0 + m.shape[1], c1)
-    if yb <= ya or xb <= xa:
-        return None
-    mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
-    design = np.stack([mm.ravel()] + area.columns, axis=1).astype(np.float64)
-    wx = design * w[:, None]
-    normal = design.T @ wx
-    if abs(np.linalg.det(normal)) < 1e-12 or normal[0, 0] < 1e-9:
-        return None
-    rhs = wx.T @ d
-    coef = np.linalg.solve(normal, rhs)
-    energy = area.energy
-    plane = np.linalg.solve(normal[1:, 1:], rhs[1:])
-    before = energy - float(np.einsum("ij,ij->", plane, rhs[1:]))
-    left = energy - float(np.einsum("ij,ij->", coef, rhs))
-    amp = coef[0].copy()
-    if kind == "highlight":
-        mean = float(amp.mean())
-        if mean <= 0:
-            return None
-        amp = mean + np.clip(amp - mean, -MAX_CHROMA * mean, MAX_CHROMA * mean)
-    else:
-        wm = w * design[:, 0]
-        colour = (wm @ base[r0:r1, c0:c1].reshape(-1, 3)) / max(float(wm.sum()), 1e-12)
-        shade = -float(amp @ colour) / max(float(colour @ colour), 1e-12)
-        if shade <= 0:
-            return None
-        amp = -min(shade, MAX_SHADE) * colour
-    return amp, left, before
-
-
-def _bounds(weight):
-    """Rows and columns ``((r0, r1), (c0, c1))`` of the non-zero part of ``weight``."""
-    rows = np.flatnonzero(weight.any(axis=1))
-    cols = np.flatnonzero(weight.any(axis=0))
-    if rows.size == 0:
-        return None
-    return (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)
 
 
 def _layer(kind, data, luma_base):

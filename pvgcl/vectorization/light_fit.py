@@ -1,0 +1,93 @@
+"""The amplitude of one candidate soft light on a blob's fit area (step 4 of
+:mod:`.regions`): a weighted least-squares fit of ``amplitude·m̂`` plus a
+background, per channel, with the area's weights and data prepared once per
+blob for all its candidates."""
+from __future__ import annotations
+
+import numpy as np
+
+#: Whether a blob's background is affine (else constant).
+AFFINE_BACKGROUND = False
+#: A highlight's channels stay within this share of their mean (near-white light).
+MAX_CHROMA = 0.25
+#: A shadow darkens the skin by at most this share.
+MAX_SHADE = 0.9
+
+
+class FitArea:
+    """What every candidate of one blob is fitted on: the box ``((r0, r1),
+    (c0, c1))`` of the weights, the weights ``w`` (n,) and data ``d`` (n, 3)
+    there as float64, ``energy = Σ w·|d|²`` and the profile-free design columns."""
+
+    def __init__(self, box, weight, data):
+        (r0, r1), (c0, c1) = self.box = box
+        self.w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
+        self.d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
+        self.energy = float(self.w @ (self.d * self.d).sum(axis=1))
+        self.columns = [np.ones(self.w.size)]
+        if AFFINE_BACKGROUND:
+            rows, cols = np.mgrid[r0:r1, c0:c1]
+            scale = max(r1 - r0, c1 - c0)
+            self.columns += [(cols.ravel() - c0) / scale, (rows.ravel() - r0) / scale]
+
+
+def fit_area(data, weight):
+    """The :class:`FitArea` of ``weight`` (h, w) and ``data`` (h, w, 3), or None
+    where every weight is zero."""
+    box = bounds(weight)
+    return None if box is None else FitArea(box, weight, data)
+
+
+def amplitude_fit(kind, prof, area, base):
+    """Least-squares amplitude of one candidate profile on ``area`` (a
+    :class:`FitArea`): ``(amplitude (3,), residual energy, residual energy
+    of the background alone)``; None when the light has the wrong sign.
+
+    The data are fitted as ``amplitude·m̂ + c₀ + c₁x + c₂y`` per channel on
+    the fit area: the affine part takes the smooth light the light-free skin
+    left around the blob (a bright forehead beneath a highlight), so the
+    amplitude is the blob's own."""
+    y0, x0, m = prof
+    (r0, r1), (c0, c1) = area.box
+    w, d = area.w, area.d
+    mm = np.zeros((r1 - r0, c1 - c0), np.float32)
+    # the profile on the fit area (both are windows of the working grid)
+    ya, yb = max(y0, r0), min(y0 + m.shape[0], r1)
+    xa, xb = max(x0, c0), min(x0 + m.shape[1], c1)
+    if yb <= ya or xb <= xa:
+        return None
+    mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
+    design = np.stack([mm.ravel()] + area.columns, axis=1).astype(np.float64)
+    wx = design * w[:, None]
+    normal = design.T @ wx
+    if abs(np.linalg.det(normal)) < 1e-12 or normal[0, 0] < 1e-9:
+        return None
+    rhs = wx.T @ d
+    coef = np.linalg.solve(normal, rhs)
+    energy = area.energy
+    plane = np.linalg.solve(normal[1:, 1:], rhs[1:])
+    before = energy - float(np.einsum("ij,ij->", plane, rhs[1:]))
+    left = energy - float(np.einsum("ij,ij->", coef, rhs))
+    amp = coef[0].copy()
+    if kind == "highlight":
+        mean = float(amp.mean())
+        if mean <= 0:
+            return None
+        amp = mean + np.clip(amp - mean, -MAX_CHROMA * mean, MAX_CHROMA * mean)
+    else:
+        wm = w * design[:, 0]
+        colour = (wm @ base[r0:r1, c0:c1].reshape(-1, 3)) / max(float(wm.sum()), 1e-12)
+        shade = -float(amp @ colour) / max(float(colour @ colour), 1e-12)
+        if shade <= 0:
+            return None
+        amp = -min(shade, MAX_SHADE) * colour
+    return amp, left, before
+
+
+def bounds(weight):
+    """Rows and columns ``((r0, r1), (c0, c1))`` of the non-zero part of ``weight``."""
+    rows = np.flatnonzero(weight.any(axis=1))
+    cols = np.flatnonzero(weight.any(axis=0))
+    if rows.size == 0:
+        return None
+    return (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)

@@ -88,14 +88,15 @@ MAX_CHROMA = 0.25
 #: A highlight's peak (luma) is at most this quantile, over its core (the
 #: profile at least CORE_LEVEL), of the photo's own bound there divided by
 #: the profile: the excess over the skin around it (the RING_QUANTILE of the
-#: luma where the profile is within RING_LEVELS; a shine is no more than the
-#: photo shows above its skin) and HEADROOM_SHARE of the headroom of the
-#: middle channel to white (doubling it must not clip the skin).
+#: luma where the profile is within RING_LEVELS) and over the light-free
+#: skin (a shine is no more than the photo shows above its skin), and
+#: HEADROOM_SHARE of the headroom of the middle channel to white (doubling
+#: it must not clip the skin).
 BOUND_QUANTILE = 0.5
 CORE_LEVEL = 0.6
 RING_LEVELS = (0.02, 0.15)
 RING_QUANTILE = 0.25
-HEADROOM_SHARE = 0.6
+HEADROOM_SHARE = 0.5
 #: A pixel whose middle channel is at least this bright is clipped (its
 #: light unknown): such pixels are left out of the fits.
 CLIP_LEVEL = 0.97
@@ -319,8 +320,8 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
 
     ``colour`` (h, w, 3), optional: the change of the image whose colour a
     light takes (:func:`_light_colour`); without it the data's.  ``bright``
-    (h, w, 2), optional: the photo's luma and headroom, which bound a
-    light's amplitude (:func:`_bounded`).
+    (h, w, 3), optional: the photo's luma, headroom and excess over the
+    light-free skin, which bound a light's amplitude (:func:`_bounded`).
 
     Greedy: the strongest blob left in the layer (the largest difference of
     Gaussians over positions and :data:`BLOB_SCALES`, which for a Gaussian
@@ -388,16 +389,17 @@ def _bounded(amplitude, m, bright, support):
     luma at most the :data:`BOUND_QUANTILE`, over its core where the profile
     ``m`` is at least :data:`CORE_LEVEL`, of ``bound / m``).
 
-    ``bright`` (h, w, 2): the photo's luma and its headroom to white.  The
-    bound is the smaller of :data:`HEADROOM_SHARE` of the headroom and the excess of the luma over
-    the skin around the light (its :data:`RING_QUANTILE` where ``m``
-    is within :data:`RING_LEVELS`)."""
+    ``bright`` (h, w, 3): the photo's luma, its headroom to white and its
+    luma above the light-free skin.  The bound is the smallest of
+    :data:`HEADROOM_SHARE` of the headroom, the luma above the light-free
+    skin and the luma above the skin around the light (its
+    :data:`RING_QUANTILE` where ``m`` is within :data:`RING_LEVELS`)."""
     core = (m >= CORE_LEVEL) & support
     ring = (m > RING_LEVELS[0]) & (m < RING_LEVELS[1]) & support
     if not core.any() or not ring.any():
         return amplitude
     excess = bright[..., 0] - float(np.quantile(bright[..., 0][ring], RING_QUANTILE))
-    bound = np.minimum(excess, HEADROOM_SHARE * bright[..., 1])
+    bound = np.minimum(np.minimum(excess, bright[..., 2]), HEADROOM_SHARE * bright[..., 1])
     limit = max(0.0, float(np.quantile(bound[core] / m[core], BOUND_QUANTILE)))
     luma = float(amplitude @ LUMA)
     return amplitude * min(1.0, limit / luma) if luma > 0 else amplitude
@@ -568,7 +570,8 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))
     specs = _candidates("highlight", np.repeat(white[..., None], 3, axis=2), base, support_w,
                         labels_w, (sx, sy), min_area, colour=smooth - base,
-                        bright=np.stack([smooth @ LUMA, 1.0 - np.median(smooth, axis=2)], axis=2))
+                        bright=np.stack([smooth @ LUMA, 1.0 - np.median(smooth, axis=2),
+                                         (smooth - base) @ LUMA], axis=2))
     shade_support = _shade_support(support_w, labels_w)
     if shade_support.sum() >= 16:
         specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, shade_support,

@@ -87,7 +87,9 @@ def _grid_offset(values: np.ndarray) -> np.ndarray:
 
 
 def _webp(image: np.ndarray, quality: int) -> bytes:
-    from PIL import Image
+    # the plugin by name: a format Pillow has not registered makes it import
+    # every plugin it has first (a batch worker's first save)
+    from PIL import Image, WebPImagePlugin  # noqa: F401
     buffer = io.BytesIO()
     if quality >= 100:
         Image.fromarray(image).save(buffer, "WEBP", lossless=True, method=0, quality=0, exact=True)
@@ -191,7 +193,7 @@ def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
 
 
 def _read_webp(data: bytes, shape) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
+    from PIL import Image, UnidentifiedImageError, WebPImagePlugin  # noqa: F401
     try:
         image = Image.open(io.BytesIO(data), formats=["WEBP"])
         # the header is read, the pixels not yet: check before decoding

@@ -1,4 +1,5 @@
 """Light extraction (hPR / sPR): known-answer synthetic lights, limits, insertion."""
+import cv2
 import numpy as np
 import pytest
 
@@ -148,3 +149,18 @@ def test_astronaut_lights(ctx):
     for region in pvg.regions:
         sign = 1 if region.kind == "highlight" else -1
         assert region.profile == "soft" and np.all(sign * region.amplitude > 0)
+
+
+def test_dark_band_along_the_face_outline_is_no_shadow():
+    # a beard or the jaw line: the skin's albedo darker along the support's
+    # lower edge; it must not be taken for shade, while shade inside is
+    yy, xx = np.mgrid[:SIZE, :SIZE]
+    support = (xx - 64) ** 2 + (yy - 60) ** 2 <= 50 ** 2
+    depth = cv2.distanceTransform(support.astype(np.uint8), cv2.DIST_L2, 3)
+    beard = support & (depth <= 7) & (yy > 75)
+    image = _background() * np.where(beard, 0.8, 1.0)[..., None].astype(np.float32)
+    assert extract_regions(image, support=support) == []
+    shaded = image * (1 - 0.3 * _gaussian(10.0, (64, 50)))
+    specs = extract_regions(shaded, support=support)
+    assert [s.kind for s in specs] == ["shadow"]
+    np.testing.assert_allclose(specs[0].polygon.mean(axis=0), (64, 50), atol=3)

@@ -49,8 +49,9 @@ from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
 from ..light import soft_profile
-from .skin_light import (BROAD_SCALE, LUMA, MIN_CONTRAST, added_white, blur, face_hull,
-                         light_free, normalized_blur, same_material)
+from .skin_light import (BROAD_SCALE, LUMA, MIN_CONTRAST, added_white, blur,
+                         bounded_amplitude, face_hull, light_free, normalized_blur,
+                         same_material, shadow_support)
 
 #: The paper keeps "no more than ten" middle-level PRs so a user can edit them.
 MAX_REGIONS = 10
@@ -85,18 +86,6 @@ AFFINE_BACKGROUND = False
 FIT_REACH = 3.0
 #: A highlight's channels stay within this share of their mean (near-white light).
 MAX_CHROMA = 0.25
-#: A highlight's peak (luma) is at most this quantile, over its core (the
-#: profile at least CORE_LEVEL), of the photo's own bound there divided by
-#: the profile: the excess over the skin around it (the RING_QUANTILE of the
-#: luma where the profile is within RING_LEVELS) and over the light-free
-#: skin (a shine is no more than the photo shows above its skin), and
-#: HEADROOM_SHARE of the headroom of the middle channel to white (doubling
-#: it must not clip the skin).
-BOUND_QUANTILE = 0.5
-CORE_LEVEL = 0.6
-RING_LEVELS = (0.02, 0.15)
-RING_QUANTILE = 0.25
-HEADROOM_SHARE = 0.5
 #: A pixel whose middle channel is at least this bright is clipped (its
 #: light unknown): such pixels are left out of the fits.
 CLIP_LEVEL = 0.97
@@ -110,11 +99,6 @@ SUPPORT_EROSION = 1
 #: CelebAMask-HQ parts that are never skin (eyeglasses, eyes, brows, mouth,
 #: lips, hat, earring, necklace): taken out of the support's hull.
 NOT_SKIN = (3, 4, 5, 6, 7, 10, 11, 12, 14, 15, 16)
-#: Shadows keep off a band inside the face's outline (the jaw line, where
-#: beard, stubble and the neck's edge are dark albedo, not shade) and
-#: around the border between the face and the neck, this share of
-#: √(support area) wide.
-EDGE_BAND = 0.05
 #: Blobs fitted per kind at most (the strongest by mass).
 MAX_CANDIDATES = 10
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
@@ -339,7 +323,7 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
     ``colour`` (h, w, 3), optional: the change of the image whose colour a
     light takes (:func:`_light_colour`); without it the data's.  ``bright``
     (h, w, 3), optional: the photo's luma, headroom and excess over the
-    light-free skin, which bound a light's amplitude (:func:`_bounded`).
+    light-free skin, which bound a light's amplitude (:func:`~.skin_light.bounded_amplitude`).
 
     Greedy: the strongest blob left in the layer (the largest difference of
     Gaussians over positions and :data:`BLOB_SCALES`, which for a Gaussian
@@ -369,7 +353,7 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
         if colour is not None:
             amplitude = _light_colour(amplitude, m, colour[window], support[window])
         if bright is not None:
-            amplitude = _bounded(amplitude, m, bright[window], support[window])
+            amplitude = bounded_amplitude(amplitude, m, bright[window], support[window])
             if float(amplitude @ LUMA) <= 0:
                 continue
         inside = np.zeros(support.shape, np.uint8)
@@ -402,27 +386,6 @@ def _light_colour(amplitude, m, change, support):
     return amplitude * ratio * float(amplitude @ LUMA) / float((amplitude * ratio) @ LUMA)
 
 
-def _bounded(amplitude, m, bright, support):
-    """``amplitude`` scaled down to what the photo shows (the light's peak
-    luma at most the :data:`BOUND_QUANTILE`, over its core where the profile
-    ``m`` is at least :data:`CORE_LEVEL`, of ``bound / m``).
-
-    ``bright`` (h, w, 3): the photo's luma, its headroom to white and its
-    luma above the light-free skin.  The bound is the smallest of
-    :data:`HEADROOM_SHARE` of the headroom, the luma above the light-free
-    skin and the luma above the skin around the light (its
-    :data:`RING_QUANTILE` where ``m`` is within :data:`RING_LEVELS`)."""
-    core = (m >= CORE_LEVEL) & support
-    ring = (m > RING_LEVELS[0]) & (m < RING_LEVELS[1]) & support
-    if not core.any() or not ring.any():
-        return amplitude
-    excess = bright[..., 0] - float(np.quantile(bright[..., 0][ring], RING_QUANTILE))
-    bound = np.minimum(np.minimum(excess, bright[..., 2]), HEADROOM_SHARE * bright[..., 1])
-    limit = max(0.0, float(np.quantile(bound[core] / m[core], BOUND_QUANTILE)))
-    luma = float(amplitude @ LUMA)
-    return amplitude * min(1.0, limit / luma) if luma > 0 else amplitude
-
-
 def _strongest_blob(layer, support):
     """``(amplitude estimate, (row, col), scale, layer smoothed at it)`` of the
     strongest blob of ``layer`` on the support, or None.
@@ -452,25 +415,6 @@ def _strongest_blob(layer, support):
         return None
     response, at, sigma, smooth = best
     return response / DOG_SHARE, at, sigma * np.sqrt(DOG_RATIO), smooth
-
-
-def _shade_support(support, labels_w):
-    """``support`` less the band of :data:`EDGE_BAND` inside the face's
-    outline (the outer contour of the support) and around the border of
-    the neck with the rest of the face."""
-    band = max(1, round(EDGE_BAND * float(np.sqrt(support.sum()))))
-    filled = np.zeros(support.shape, np.uint8)
-    contours, _ = cv2.findContours(support.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_SIMPLE)
-    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
-    inner = cv2.distanceTransform(filled, cv2.DIST_L2, 3) > band
-    if labels_w is not None:
-        neck = (labels_w == NECK).astype(np.uint8)
-        if neck.any() and not neck.all():
-            grown = cv2.dilate(neck, disk(band)) > 0
-            shrunk = cv2.erode(neck, disk(band)) > 0
-            inner &= ~(grown & ~shrunk)
-    return support & inner
 
 
 def _part_label(labels_w, blob):
@@ -590,7 +534,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
                         labels_w, (sx, sy), min_area, colour=smooth - base,
                         bright=np.stack([smooth @ LUMA, 1.0 - np.median(smooth, axis=2),
                                          (smooth - base) @ LUMA], axis=2))
-    shade_support = _shade_support(support_w, labels_w)
+    shade_support = shadow_support(support_w, labels_w, NECK)
     if shade_support.sum() >= 16:
         specs += _candidates("shadow", diffuse - diffuse_base, diffuse_base, shade_support,
                              labels_w, (sx, sy), min_area)

@@ -4,13 +4,17 @@ On the working grid of :mod:`.regions`: the light-free skin ``B``
 (:func:`light_free`, a robust large-scale mean of the skin), the pixels that
 are skin under some light (:func:`same_material`), the added white light of
 each pixel (:func:`added_white`, the highlight layer) and the face's hull
-(:func:`face_hull`).  Blurs wider than :data:`COARSE_BASE_SIGMA` pixels run
+(:func:`face_hull`); the bound on a highlight's amplitude
+(:func:`bounded_amplitude`) and where shadows may lie
+(:func:`shadow_support`).  Blurs wider than :data:`COARSE_BASE_SIGMA` pixels run
 on a coarser grid (their result is smooth at that scale anyway).
 """
 from __future__ import annotations
 
 import cv2
 import numpy as np
+
+from ..filters import disk
 
 #: Width σ of the light-free smoothing, as a fraction of √(support area).
 BASE_SCALE = 0.3
@@ -37,6 +41,23 @@ TEXTURE_SCALE = 1.5
 MAX_TEXTURE = 0.03
 #: Parts of the support at least this share of its largest part make the face (:func:`face_hull`).
 MAIN_PART = 0.2
+#: A highlight's peak (luma) is at most this quantile, over its core (the
+#: profile at least CORE_LEVEL), of the photo's own bound there divided by
+#: the profile: the excess over the skin around it (the RING_QUANTILE of the
+#: luma where the profile is within RING_LEVELS) and over the light-free
+#: skin (a shine is no more than the photo shows above its skin), and
+#: HEADROOM_SHARE of the headroom of the middle channel to white (doubling
+#: it must not clip the skin).
+BOUND_QUANTILE = 0.5
+CORE_LEVEL = 0.6
+RING_LEVELS = (0.02, 0.15)
+RING_QUANTILE = 0.25
+HEADROOM_SHARE = 0.5
+#: Shadows keep off a band inside the face's outline (the jaw line, where
+#: beard, stubble and the neck's edge are dark albedo, not shade) and
+#: around the border between the face and the neck, this share of
+#: √(support area) wide.
+EDGE_BAND = 0.05
 #: Luma weights (ITU-R BT.601).
 LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 
@@ -172,3 +193,74 @@ def face_hull(mask: np.ndarray) -> np.ndarray:
     hull = np.zeros(mask.shape, np.uint8)
     cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
     return hull
+
+
+def bounded_amplitude(amplitude, m, bright, support):
+    """A highlight's amplitude scaled down to what the photo shows.
+
+    Its peak luma is at most the :data:`BOUND_QUANTILE`, over its core (the
+    profile at least :data:`CORE_LEVEL`), of ``bound / m``, where ``bound``
+    is the smallest of :data:`HEADROOM_SHARE` of the headroom, the luma
+    above the light-free skin and the luma above the skin around the light
+    (its :data:`RING_QUANTILE` where ``m`` is within :data:`RING_LEVELS`).
+
+    Parameters
+    ----------
+    amplitude : (3,) float
+        Peak change per channel, colour units.
+    m : (h, w) float32
+        The light's profile on its window, peak 1.
+    bright : (h, w, 3) float32
+        On the same window: the photo's luma, its middle channel's headroom
+        to white, and its luma above the light-free skin.
+    support : (h, w) bool
+
+    Returns
+    -------
+    (3,) float
+        ``amplitude`` times a factor in [0, 1].
+    """
+    core = (m >= CORE_LEVEL) & support
+    ring = (m > RING_LEVELS[0]) & (m < RING_LEVELS[1]) & support
+    if not core.any() or not ring.any():
+        return amplitude
+    excess = bright[..., 0] - float(np.quantile(bright[..., 0][ring], RING_QUANTILE))
+    bound = np.minimum(np.minimum(excess, bright[..., 2]), HEADROOM_SHARE * bright[..., 1])
+    limit = max(0.0, float(np.quantile(bound[core] / m[core], BOUND_QUANTILE)))
+    luma = float(amplitude @ LUMA)
+    return amplitude * min(1.0, limit / luma) if luma > 0 else amplitude
+
+
+def shadow_support(support, labels_w, neck_id):
+    """Where shadows may lie: the support less a band along its outline.
+
+    The band (:data:`EDGE_BAND` of √(support area) wide) runs inside the
+    face's outline (the outer contour of the support) and around the border
+    of the neck with the rest of the face: there the dark is mostly albedo
+    (beard and stubble along the jaw, the neck's edge), not shade.
+
+    Parameters
+    ----------
+    support : (h, w) bool
+    labels_w : (h, w) int or None
+        CelebAMask-HQ labels on the same grid.
+    neck_id : int
+        The neck's label.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    band = max(1, round(EDGE_BAND * float(np.sqrt(support.sum()))))
+    filled = np.zeros(support.shape, np.uint8)
+    contours, _ = cv2.findContours(support.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    inner = cv2.distanceTransform(filled, cv2.DIST_L2, 3) > band
+    if labels_w is not None:
+        neck = (labels_w == neck_id).astype(np.uint8)
+        if neck.any() and not neck.all():
+            grown = cv2.dilate(neck, disk(band)) > 0
+            shrunk = cv2.erode(neck, disk(band)) > 0
+            inner &= ~(grown & ~shrunk)
+    return support & inner

@@ -426,6 +426,23 @@ def as_path(path, what: str = "path"):
     return Path(path)
 
 
+def check_existing(path, what: str, folder: bool = False) -> None:
+    """Refuse a given ``path`` that is not an existing file (or, with
+    ``folder``, folder); None passes.
+
+    Raises
+    ------
+    InputError
+        Naming ``what`` and whether the path is missing or of the other kind.
+    """
+    if path is None or (os.path.isdir(path) if folder else os.path.isfile(path)):
+        return
+    if os.path.exists(path):
+        kind = "a file, not a folder" if folder else "a directory, not a file"
+        raise InputError(f"{what} {str(path)!r} is {kind}")
+    raise InputError(f"{what} {str(path)!r} does not exist")
+
+
 def check_not_input(output, inputs, what: str = "output") -> None:
     """Refuse writing ``output`` when it is the same file as one of ``inputs``.
 

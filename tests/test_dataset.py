@@ -228,6 +228,8 @@ def test_ctrl_c_stops_after_the_images_in_progress(tmp_path):
 @pytest.mark.parametrize("flags, message", [
     (["--edge-model", "nope.onnx"], "edge model 'nope.onnx' does not exist"),
     (["--parsing-dir", "nope"], "folder 'nope' does not exist"),
+    (["--edge-model", "/"], "edge model '/' is a directory, not a file"),
+    (["--retouched-dir", __file__], f"folder {__file__!r} is a file, not a folder"),
     (["--quality", "0"], "--quality must be from 1 to 100, got 0"),
     (["--workers", "0"], "workers must be at least 1, got 0"),
 ])

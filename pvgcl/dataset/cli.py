@@ -13,7 +13,6 @@ the same command resumes).
 """
 from __future__ import annotations
 
-import os
 import sys
 
 #: Exit status when some images failed.
@@ -59,6 +58,7 @@ def add_batch_parser(subparsers):
 
 def batch_command(args) -> int:
     """Run ``pvgcl batch``; returns the exit status."""
+    from .._validate import check_existing
     from ..errors import InputError
     from . import vectorize_dataset
     from .report import summary_lines
@@ -67,10 +67,9 @@ def batch_command(args) -> int:
     if args.render:
         from ..rasterize import parse_levels
         parse_levels(args.render)
-    for what, path in (("edge model", args.edge_model), ("folder", args.retouched_dir),
-                       ("folder", args.parsing_dir)):
-        if path is not None and not (os.path.isdir(path) if what == "folder" else os.path.isfile(path)):
-            raise InputError(f"{what} {path!r} does not exist")
+    check_existing(args.edge_model, "edge model")
+    check_existing(args.retouched_dir, "folder", folder=True)
+    check_existing(args.parsing_dir, "folder", folder=True)
     workers = args.local_workers if args.scheduler else args.workers
     summary = vectorize_dataset(
         args.inputs, args.output, workers=workers, scheduler=args.scheduler,

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .._validate import check_not_input
+from .._validate import check_existing, check_not_input
 from ..errors import InputError
 
 
@@ -45,14 +45,6 @@ def add_vectorize_parser(subparsers):
     return p
 
 
-def _check_file(path, what):
-    if path is None or os.path.isfile(path):
-        return
-    if os.path.isdir(path):
-        raise InputError(f"{what} {str(path)!r} is a directory, not a file")
-    raise InputError(f"{what} {str(path)!r} does not exist")
-
-
 def vectorize_command(args) -> int:
     """Run ``pvgcl vectorize`` for parsed ``args``; returns the exit status (0)."""
     import time
@@ -66,7 +58,7 @@ def vectorize_command(args) -> int:
     folder = os.path.dirname(os.path.abspath(output))
     if not os.path.isdir(folder):
         raise InputError(f"cannot write {output!r}: folder {folder!r} does not exist")
-    _check_file(args.edge_model, "edge model")
+    check_existing(args.edge_model, "edge model")
     inputs = [args.input, args.retouched, args.parsing, args.edge_model]
     check_not_input(output, inputs)
     if args.preview is not None:

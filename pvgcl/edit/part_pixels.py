@@ -12,8 +12,10 @@ photo's) at a small working size and groups the pixels by that map.
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
+
+from ..render_grid import scaled_shape, to_render_coords
+from ..vectorization.fields import nearest_fill
 
 #: Long side (px) of the render the part pixels come from: enough pixels for
 #: a few hundred colour cells, and a render of a few tens of milliseconds.
@@ -56,7 +58,7 @@ def side_samples(pvg, scale: float) -> tuple:
     index = {name: k for k, name in enumerate(names)}
     side_codes = np.array([[-1 if label is None else index[label] for label in c.side_labels]
                            for c in curves], np.int64)
-    path = np.concatenate([c.points for c in curves]) * scale + (0.5 * scale - 0.5)
+    path = to_render_coords(np.concatenate([c.points for c in curves]), scale)
     owner = np.repeat(np.arange(len(curves)), [len(c.points) for c in curves])
     joined = owner[:-1] == owner[1:]          # consecutive vertices of one curve
     start, step, owner = path[:-1][joined], np.diff(path, axis=0)[joined], owner[:-1][joined]
@@ -85,8 +87,7 @@ def part_map(pvg, scale: float) -> tuple:
     names : list of str
         The parts, sorted.
     """
-    height = max(1, int(round(pvg.height * scale)))
-    width = max(1, int(round(pvg.width * scale)))
+    height, width = scaled_shape(pvg, scale)
     points, side_codes, names = side_samples(pvg, scale)
     codes = np.full((height, width), -1, np.int32)
     xy = np.rint(points).astype(np.int64)
@@ -94,10 +95,9 @@ def part_map(pvg, scale: float) -> tuple:
     if not inside.any():
         return codes, names
     codes[xy[inside, 1], xy[inside, 0]] = side_codes[inside]
-    seeds = codes[codes >= 0]       # in raster order, as the transform numbers them
-    _, nearest = cv2.distanceTransformWithLabels((codes < 0).astype(np.uint8), cv2.DIST_L2, 5,
-                                                 labelType=cv2.DIST_LABEL_PIXEL)
-    return seeds[nearest - 1].astype(np.int32), names
+    seeded = codes >= 0
+    nearest = nearest_fill(codes[:, :, None].astype(np.float32), seeded)
+    return nearest[:, :, 0].astype(np.int32), names
 
 
 def part_pixels(pvg, device=None) -> dict:
@@ -116,6 +116,4 @@ def part_pixels(pvg, device=None) -> dict:
     if not names:
         return {}
     image = np.clip(render(pvg, scale=scale, device=device), 0.0, 1.0)
-    if image.shape[:2] != codes.shape:
-        codes = cv2.resize(codes, image.shape[1::-1], interpolation=cv2.INTER_NEAREST)
     return {name: image[codes == k].astype(np.float64) for k, name in enumerate(names)}

@@ -363,13 +363,13 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     maps: dict = {}
     for part in chosen:
         labels = FACE_LABELS if part in FACE_PARTS else PART_GROUPS.get(part, (part,))
-        model = member_distribution(pvg, source_sides[part])[2]
+        model = part_model(pvg, source_sides[part])
         if labels not in maps:
             # A part other than the face counts its pixels by their membership
             # of its curve colours' model: a wall a parser took for hair
             # covers many pixels but carries few curves.
             models = (None, None) if labels == FACE_LABELS else (
-                model, member_distribution(ref, reference_sides[part])[2])
+                model, part_model(ref, reference_sides[part]))
             maps[labels] = pixel_map(_pixels_of(source_pixels, labels),
                                      _pixels_of(reference_pixels, labels), lightness, *models)
         if maps[labels] is None:
@@ -428,14 +428,9 @@ def pixel_map(source, reference, lightness=LIGHTNESS_SHARE, source_model=None,
     return smooth_map(src, shift, src_w)
 
 
-def member_distribution(pvg, sides) -> tuple:
-    """A part's Lab colours, their weights (curve length × membership) and
-    its :class:`PartColours`."""
-    lab, w = part_distribution(pvg, sides)
-    model = PartColours(lab, w)
-    w = w * model.membership(lab)
-    keep = w > MIN_MEMBER_WEIGHT * w.max()
-    return lab[keep], w[keep], model
+def part_model(pvg, sides) -> PartColours:
+    """The robust colour model of a part's curve colours weighted by curve length."""
+    return PartColours(*part_distribution(pvg, sides))
 
 
 def move_sides(curves, sides, colour_map, model, strength=1.0) -> None:

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Whether a blob's background is affine (else constant).
-AFFINE_BACKGROUND = False
 #: A highlight's channels stay within this share of their mean (near-white light).
 MAX_CHROMA = 0.25
 #: A shadow darkens the skin by at most this share.
@@ -17,7 +15,8 @@ MAX_SHADE = 0.9
 class FitArea:
     """What every candidate of one blob is fitted on: the box ``((r0, r1),
     (c0, c1))`` of the weights, the weights ``w`` (n,) and data ``d`` (n, 3)
-    there as float64, ``energy = Σ w·|d|²`` and the profile-free design columns."""
+    there as float64, ``energy = Σ w·|d|²`` and the background's design
+    column (a constant)."""
 
     def __init__(self, box, weight, data):
         (r0, r1), (c0, c1) = self.box = box
@@ -25,10 +24,6 @@ class FitArea:
         self.d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
         self.energy = float(self.w @ (self.d * self.d).sum(axis=1))
         self.columns = [np.ones(self.w.size)]
-        if AFFINE_BACKGROUND:
-            rows, cols = np.mgrid[r0:r1, c0:c1]
-            scale = max(r1 - r0, c1 - c0)
-            self.columns += [(cols.ravel() - c0) / scale, (rows.ravel() - r0) / scale]
 
 
 def fit_area(data, weight):
@@ -43,10 +38,10 @@ def amplitude_fit(kind, prof, area, base):
     :class:`FitArea`): ``(amplitude (3,), residual energy, residual energy
     of the background alone)``; None when the light has the wrong sign.
 
-    The data are fitted as ``amplitude·m̂ + c₀ + c₁x + c₂y`` per channel on
-    the fit area: the affine part takes the smooth light the light-free skin
-    left around the blob (a bright forehead beneath a highlight), so the
-    amplitude is the blob's own."""
+    The data are fitted as ``amplitude·m̂ + c₀`` per channel on the fit
+    area: the constant takes the light the light-free skin left around the
+    blob (a bright forehead beneath a highlight), so the amplitude is the
+    blob's own."""
     y0, x0, m = prof
     (r0, r1), (c0, c1) = area.box
     w, d = area.w, area.d

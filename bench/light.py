@@ -53,6 +53,8 @@ from pvgcl.io.images import read_image  # noqa: E402
 from pvgcl.metrics import flip  # noqa: E402
 from pvgcl.vectorization import Vectorizer  # noqa: E402
 from pvgcl.vectorization.pipeline import SKIN_THRESHOLD  # noqa: E402
+from pvgcl.vectorization.regions import CLIP_LEVEL  # noqa: E402
+from pvgcl.vectorization.skin_light import LUMA  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 MODEL = ROOT.parent / "shared" / "models" / "face_detection_yunet_2026may.onnx"
@@ -68,11 +70,9 @@ DARKENINGS = (0.2, 0.35)
 #: The move, in eye distances along the eye line (towards the face's middle).
 MOVE = 0.35
 EDITS = ("remove", "half", "double", "move")
-#: The oracle's fit window, in σ of the light; a pixel whose middle channel
-#: reaches CLIP_LEVEL is clipped (its light unknown).
+#: The oracle's fit window, in σ of the light (clipped pixels, as the
+#: extraction's CLIP_LEVEL says, left out).
 ORACLE_REACH = 3.0
-CLIP_LEVEL = 0.97
-_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 FACTORS = {"remove": 0.0, "half": 0.5, "double": 2.0}
 
 
@@ -175,7 +175,7 @@ def oracle_edits(image, skin, kind, g, centre, sigma):
     yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
     near = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= (ORACLE_REACH * sigma) ** 2
     window = skin & near & (np.median(image, axis=2) < CLIP_LEVEL)
-    y = image[window] @ _LUMA
+    y = image[window] @ LUMA
     profile = g[..., 0][window]
     if kind == "shadow":                   # the darkening of the skin there
         profile = -profile * float(np.median(y))
@@ -213,6 +213,13 @@ def _flip(face, ref, test):
     return 100.0 * flip(face.crop(ref), face.crop(test))[1]
 
 
+def _reductions(rows, prefix=""):
+    """``1 − FLIP(edit) / FLIP(nothing)`` of removal and ×2, means over ``rows``;
+    ``prefix`` picks the oracle's edits."""
+    return [1 - np.mean([r[prefix + e] for r in rows]) / np.mean([r[e + "_nothing"] for r in rows])
+            for e in ("remove", "double")]
+
+
 def summary(rows):
     found = np.mean([r["found"] for r in rows])
     print(f"\nregion found in {100 * found:.0f} % of {len(rows)} cases (target ≥ 90 %)")
@@ -228,15 +235,12 @@ def summary(rows):
     for kind in ("highlight", "shadow"):
         part = [r for r in rows if r["kind"] == kind]
         if part:
-            red = [1 - np.mean([r[e] for r in part]) / np.mean([r[e + "_nothing"] for r in part])
-                   for e in ("remove", "double")]
+            red = _reductions(part)
             print(f"  {kind}s: found {100 * np.mean([r['found'] for r in part]):.0f} %, "
                   f"reduction removal {100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
     if "oracle_remove" in rows[0]:
         for kind in ("highlight", "shadow"):
-            part = [r for r in rows if r["kind"] == kind]
-            red = [1 - np.mean([r["oracle_" + e] for r in part]) / np.mean([r[e + "_nothing"] for r in part])
-                   for e in ("remove", "double")]
+            red = _reductions([r for r in rows if r["kind"] == kind], "oracle_")
             print(f"  oracle (place and size given), {kind}s: reduction removal "
                   f"{100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
     return found, both

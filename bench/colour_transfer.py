@@ -162,12 +162,11 @@ def run_methods(img, ref, mask, ref_mask, pvg, ref_pvg, ctx):
     return results, statistics.median(times), raster_seconds
 
 
-def scores_of(img, result, ref, mask, ref_mask, ctx) -> tuple:
+def scores_of(img, result, ref, mask, ref_mask, matched, ctx) -> tuple:
     """IS-FLIP-ct, FLIP(M(I, R), J) and FLIP(I, J) of one result on the face;
-    ``ref_mask`` given: M(I, R) maps the face onto the reference's face."""
+    ``ref_mask`` given: M(I, R) maps the face onto the reference's face;
+    ``matched`` is that M(I, R) (the reading's histogram-matching result)."""
     ct = is_flip_ct(img, result, ref, mask=mask, device=ctx, reference_mask=ref_mask)[1]
-    matched = (match_histograms(img, ref) if ref_mask is None
-               else face_histogram_match(img, ref, mask, ref_mask))
     return ct, flip(matched, result, mask=mask, device=ctx)[1], flip(img, result, mask=mask,
                                                                        device=ctx)[1]
 
@@ -237,7 +236,8 @@ def main(argv=None) -> int:
             line = f"    {region:6s}"
             for m in methods:
                 ct, fct, fl = scores_of(img, results[region][m], ref, mask,
-                                        ref_mask if region == "face" else None, vec.ctx)
+                                        ref_mask if region == "face" else None,
+                                        results[region]["hist match"], vec.ctx)
                 for key, v in (("isflip_ct", ct), ("flip_ct", fct), ("flip", fl)):
                     scores[region, m][key].append(v)
                 line += f"  {m}: ct {100 * ct:5.2f} Fct {100 * fct:5.2f} F {100 * fl:5.2f}"

@@ -27,11 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pvgcl.io.images import read_image, read_label_map  # noqa: E402
+from pvgcl import labels as ids  # noqa: E402
 from pvgcl.vectorization.parsing import parse_face  # noqa: E402
 
 #: Part name → CelebAMask-HQ ids scored together.
-PARTS = {"hair": (13,), "face": (1, 2, 4, 5, 6, 7, 10, 11, 12), "background": (0,),
-         "neck": (17,), "eyes": (4, 5), "brows": (6, 7), "nose": (2,), "lips": (11, 12)}
+PARTS = {"hair": (ids.HAIR,), "face": ids.FACE, "background": (ids.BACKGROUND,),
+         "neck": (ids.NECK,), "eyes": (ids.L_EYE, ids.R_EYE),
+         "brows": (ids.L_BROW, ids.R_BROW), "nose": (ids.NOSE,),
+         "lips": (ids.U_LIP, ids.L_LIP)}
 TARGETS = {"hair": 0.75, "face": 0.85}
 
 

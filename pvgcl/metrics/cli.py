@@ -21,11 +21,12 @@ import numpy as np
 
 from .._validate import as_ppd, check_not_input
 from ..errors import InputError
+from ..labels import FACE
 
 METRICS = ("flip", "isflip", "isflip-ct", "ssim", "kl", "hellinger")
 #: CelebAMask-HQ ids of the face region (Table 2's "face"): skin, nose,
 #: eyes, brows, mouth, upper and lower lip.
-FACE_IDS = (1, 2, 4, 5, 6, 7, 10, 11, 12)
+FACE_IDS = FACE
 
 
 def face_mask(labels) -> np.ndarray:

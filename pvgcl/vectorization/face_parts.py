@@ -26,6 +26,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..labels import (BACKGROUND as BG, CLOTH, HAIR, L_BROW, L_EAR, L_EYE, L_LIP, MOUTH, NECK, NOSE,
+                      R_BROW, R_EAR, R_EYE, SKIN, U_LIP)
+
 #: Long side of the working copy: GrabCut's cost grows with the pixel count,
 #: and at 192 px the parse scores within 0.007 IoU of 256 px (bench/parsing.py).
 WORK_SIDE = 192
@@ -64,9 +67,6 @@ LIP_DROP, LIP_HALF_HEIGHT = 0.06, 0.17
 #: Inside the lips, teeth (bright, grey) and the dark mouth cavity: Lab
 #: chroma and lightness bounds.
 TEETH_MAX_CHROMA, TEETH_MIN_L, CAVITY_MAX_L = 14.0, 55.0, 22.0
-#: CelebAMask-HQ ids used here.
-BG, SKIN, NOSE, L_EYE, R_EYE, L_BROW, R_BROW, L_EAR, R_EAR = 0, 1, 2, 4, 5, 6, 7, 8, 9
-MOUTH, U_LIP, L_LIP, HAIR, NECK, CLOTH = 10, 11, 12, 13, 17, 18
 
 
 class FaceFrame:

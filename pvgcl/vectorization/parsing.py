@@ -17,15 +17,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..labels import NAMES
 from ..errors import InputError
 
 #: CelebAMask-HQ label id → name.
-LABELS = {
-    0: "background", 1: "skin", 2: "nose", 3: "eyeglasses", 4: "left_eye", 5: "right_eye",
-    6: "left_brow", 7: "right_brow", 8: "left_ear", 9: "right_ear", 10: "mouth",
-    11: "upper_lip", 12: "lower_lip", 13: "hair", 14: "hat", 15: "earring", 16: "necklace",
-    17: "neck", 18: "cloth",
-}
+LABELS = dict(enumerate(NAMES))
 #: CelebAMask-HQ label id → the curve label of :data:`pvgcl.model.CURVE_LABELS`.
 CURVE_LABEL_OF = {
     0: "background", 1: "skin", 2: "nose", 3: "eyeglasses", 4: "eye", 5: "eye", 6: "brow",

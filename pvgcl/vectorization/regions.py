@@ -48,6 +48,7 @@ import numpy as np
 from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
+from ..labels import ACCESSORIES, FEATURES, L_EAR, NECK, NOSE, R_EAR, SKIN
 from ..light import soft_profile
 from .light_fit import MAX_CHROMA, amplitude_fit, fit_area
 from .skin_light import (BROAD_SCALE, LUMA, MIN_CONTRAST, added_white, blur,
@@ -93,12 +94,12 @@ ELLIPSE_VERTICES = 24
 SUPPORT_EROSION = 1
 #: CelebAMask-HQ parts that are never skin (eyeglasses, eyes, brows, mouth,
 #: lips, hat, earring, necklace): taken out of the support's hull.
-NOT_SKIN = (3, 4, 5, 6, 7, 10, 11, 12, 14, 15, 16)
+NOT_SKIN = FEATURES + ACCESSORIES
 #: Blobs fitted per kind at most (the strongest by mass).
 MAX_CANDIDATES = 10
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
-PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
-NECK = 17
+PART_NAMES = {SKIN: "skin", NOSE: "nose", L_EAR: "ear", R_EAR: "ear",
+              NECK: "neck"}
 
 
 @dataclass

@@ -48,13 +48,14 @@ import numpy as np
 from ..errors import InputError
 from ..filters import disk
 from ..io.images import read_image, read_label_map
+from ..labels import FEATURES, SKIN_PARTS
 
 # -- parsing labels (CelebAMask-HQ) -----------------------------------------
 #: Labels retouched as skin: skin, nose, left/right ear, neck.
-SKIN_LABELS = (1, 2, 8, 9, 17)
+SKIN_LABELS = SKIN_PARTS
 #: Labels that must stay sharp and untouched: eyeglasses, eyes, brows,
 #: mouth, lips.
-FEATURE_LABELS = (3, 4, 5, 6, 7, 10, 11, 12)
+FEATURE_LABELS = FEATURES
 
 # -- retouching strengths ----------------------------------------------------
 #: Fraction of the specular component removed inside the skin.

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..parsing import CURVE_LABEL_PRIORITY, curve_label
+from ...labels import EYEGLASSES, FACE
 from .sides import left_normals, open_polyline
 
 #: Shortest kept curve as a fraction of the image diagonal (≥ MIN_LENGTH_PX).
@@ -50,7 +51,7 @@ FEATURE_NAMES = frozenset({"eye", "brow", "lip", "mouth", "nose"})
 FEATURE_BOOST = 1.5
 #: CelebAMask-HQ ids that make up the face (skin, nose, glasses, eyes, brows,
 #: mouth, lips); the coarse parser's skin blob also holds the neck.
-FACE_IDS = (1, 2, 3, 4, 5, 6, 7, 10, 11, 12)
+FACE_IDS = FACE + (EYEGLASSES,)
 #: Face components smaller than this fraction of the largest one are ignored.
 FACE_COMPONENT_FRACTION = 0.25
 #: Longer side of the grid the face's shape is worked out on.

@@ -121,6 +121,7 @@ def test_a_killed_run_resumes_and_redoes_only_the_rest(tmp_path):
     assert summary["counts"]["ok"] == 5 - len(done) and summary["counts"]["failed"] == 0
     assert summary["removed_temporary_files"] >= 1
     assert _temporary_files(out) == []
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []  # no lock file
     for path, (mtime, content) in before.items():  # not redone
         assert path.stat().st_mtime_ns == mtime and path.read_bytes() == content
     for i, name in enumerate(names):  # every output whole

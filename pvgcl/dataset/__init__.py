@@ -8,7 +8,7 @@
 - **Resume**: an output that is already a whole ``.pvg`` counts as done
   (:func:`.worker.is_complete`); temporary files left by a killed run are
   removed first; ``overwrite=True`` redoes everything.  One run at a time
-  per output folder (a lock file).
+  per output folder (a lock file, removed when the run ends).
 - **Workers**: local processes (``workers=N``, each with one Vectorizer and
   OpenCL context, threads per library limited to cores / N), or Dask
   (``client=``, ``scheduler="ADDRESS"`` or ``"local"`` for a LocalCluster).
@@ -51,13 +51,35 @@ def remove_temporary_files(out_dir) -> int:
 
 
 def _lock(out_dir: Path):
-    fd = os.open(out_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
+    """Hold the output folder's lock file; one run per folder.
+
+    A finished run removes the file (:func:`_unlock`), so a run that opened
+    it just before may lock a file no longer in the folder: it then opens
+    the folder's current file again."""
+    path = out_dir / LOCK_NAME
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise InputError(f"another pvgcl batch is writing to {str(out_dir)!r}") from None
+        try:
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                return fd
+        except FileNotFoundError:
+            pass
         os.close(fd)
-        raise InputError(f"another pvgcl batch is writing to {str(out_dir)!r}") from None
-    return fd
+
+
+def _unlock(out_dir: Path, fd: int) -> None:
+    """Remove the lock file, then release it: a finished run leaves only its
+    outputs and the report (a killed one leaves the file for the next run)."""
+    try:
+        os.unlink(out_dir / LOCK_NAME)
+    except FileNotFoundError:
+        pass
+    os.close(fd)
 
 
 def _progress(total: int, enabled):
@@ -162,7 +184,7 @@ def vectorize_dataset(inputs, out_dir, *, workers=None, client=None, scheduler=N
     finally:
         if report is not None:
             report.close()
-        os.close(lock)
+        _unlock(out_dir, lock)
 
 
 def _run(tasks, settings, report, workers, use_dask, client, scheduler, progress, removed):

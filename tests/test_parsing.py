@@ -113,3 +113,24 @@ def test_parsing_model_of_the_wrong_shape(tmp_path):
 def test_parsing_model_missing_file(tmp_path):
     with pytest.raises(InputError, match="face-parsing model .* does not exist"):
         parsing.parse_face(np.zeros((32, 32, 3), np.float32), model=tmp_path / "none.onnx")
+
+
+@pytest.mark.parametrize("coarse_factor", [1.0, 1.5, 2.0])
+def test_grabcut_coarse_to_fine_finds_a_disc(coarse_factor):
+    # A noisy orange disc on a noisy blue ground, seeded only near its centre
+    # and in the corners: the cut (direct or coarse to fine) is the disc.
+    import cv2
+    from pvgcl.vectorization import face_parts
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[0:160, 0:192]
+    disc = (yy - 84) ** 2 + (xx - 90) ** 2 < 50 ** 2
+    bgr = np.where(disc[..., None], (40, 120, 230), (200, 90, 30)) + rng.normal(0, 18, (160, 192, 3))
+    bgr = np.clip(bgr, 0, 255).astype(np.uint8)
+    trimap = np.full(disc.shape, cv2.GC_PR_BGD, np.uint8)
+    trimap[(yy - 84) ** 2 + (xx - 90) ** 2 < 70 ** 2] = cv2.GC_PR_FGD
+    trimap[(yy - 84) ** 2 + (xx - 90) ** 2 < 10 ** 2] = cv2.GC_FGD
+    trimap[:12, :12] = cv2.GC_BGD
+    cut = face_parts._grabcut(bgr, trimap, coarse_factor)
+    assert cut.shape == disc.shape and cut.dtype == bool
+    assert _iou(cut, disc) > 0.97
+    assert cut[trimap == cv2.GC_FGD].all() and not cut[trimap == cv2.GC_BGD].any()

@@ -58,6 +58,15 @@ HAIR_SEED_DISTANCE = 3.25
 #: in any portrait: rows and half-width.
 SCALP_V, SCALP_HALF_WIDTH = (-1.75, -1.45), 0.5
 GRABCUT_ITERATIONS = 4
+#: The skin cut runs coarse to fine: its iterations on a copy smaller by this
+#: factor, then FINE_ITERATIONS at the working size, from the coarse cut and
+#: its colour models.  The first iterations from the priors alone are the
+#: slow ones (weak colour models, long max-flows); at the working size they
+#: start from nearly the answer.  The person cut stays at the working size:
+#: coarse to fine, its hair-or-background decision flipped on 3 of the 18
+#: bench/parsing.py runs (background IoU 0.755 → 0.692 with YuNet).
+SKIN_COARSE_FACTOR = 2.0
+FINE_ITERATIONS = 1
 #: Ears lie within this distance of the face's centre line.
 EAR_OUTER_U = 1.4
 #: Part shapes in the face frame (units of d).
@@ -150,20 +159,53 @@ def parse_portrait(image, landmarks) -> np.ndarray:
     return labels
 
 
-def _grabcut(bgr, mask) -> np.ndarray:
-    """Foreground of GrabCut from a trimap (cv2.GC_* values), deterministic."""
-    if not np.isin(mask, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
+def _grabcut(bgr, mask, coarse_factor=1.0) -> np.ndarray:
+    """Foreground of GrabCut from a trimap (cv2.GC_* values), deterministic.
+
+    With ``coarse_factor > 1``, the cut runs first on a copy smaller by that
+    factor and is refined at the full size (:data:`SKIN_COARSE_FACTOR`).
+    """
+    fixed_bg, fixed_fg = mask == cv2.GC_BGD, mask == cv2.GC_FGD
+    if not (fixed_bg | (mask == cv2.GC_PR_BGD)).any():
         return np.ones(mask.shape, bool)
-    if not np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD)).any():
+    if not (fixed_fg | (mask == cv2.GC_PR_FGD)).any():
         return np.zeros(mask.shape, bool)
+    h, w = mask.shape
+    size = (max(2, round(w / coarse_factor)), max(2, round(h / coarse_factor)))
+    if coarse_factor <= 1 or min(size) < 8:
+        return _cut(bgr, mask, GRABCUT_ITERATIONS)
+    coarse = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+    cut = _cut(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA), coarse, GRABCUT_ITERATIONS,
+               models=True)
+    if cut is None:
+        return _cut(bgr, mask, GRABCUT_ITERATIONS)
+    coarse_fg, models = cut
+    up = cv2.resize(coarse_fg.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    start = np.where(up, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
+    start[fixed_bg], start[fixed_fg] = cv2.GC_BGD, cv2.GC_FGD
+    if up.all() or not up.any():   # one class left: nothing to refine
+        return np.isin(start, (cv2.GC_FGD, cv2.GC_PR_FGD))
+    return _cut(bgr, start, FINE_ITERATIONS, start_models=models)
+
+
+def _cut(bgr, mask, iterations, models=False, start_models=None):
+    """One ``cv2.grabCut`` from a trimap: the foreground (and, with ``models``,
+    the colour models), or the trimap's own when OpenCV refuses it (None
+    with ``models``).  ``start_models`` continues from earlier models."""
     cv2.setRNGSeed(0)
-    bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
     work = mask.copy()
+    if start_models is None:
+        bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
+        mode = cv2.GC_INIT_WITH_MASK
+    else:
+        bgd, fgd = (m.copy() for m in start_models)
+        mode = cv2.GC_EVAL
     try:
-        cv2.grabCut(bgr, work, None, bgd, fgd, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(bgr, work, None, bgd, fgd, iterations, mode)
     except cv2.error:
-        return np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD))
-    return np.isin(work, (cv2.GC_FGD, cv2.GC_PR_FGD))
+        return None if models else np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD))
+    fg = np.isin(work, (cv2.GC_FGD, cv2.GC_PR_FGD))
+    return (fg, (bgd, fgd)) if models else fg
 
 
 def _person(bgr, frame: FaceFrame) -> np.ndarray:
@@ -196,7 +238,7 @@ def _skin(bgr, frame: FaceFrame, person) -> np.ndarray:
     unlike = _skin_distance(bgr, seeds) > HAIR_SEED_DISTANCE
     around = (r > 1.12) & (V < 0.5 * frame.mouth_v) & (np.abs(U) < HEAD_HALF_WIDTH)
     mask[(V < CROWN_V) | ~person | (person & around & unlike)] = cv2.GC_BGD
-    return _grabcut(bgr, mask) & person
+    return _grabcut(bgr, mask, SKIN_COARSE_FACTOR) & person
 
 
 def _skin_distance(bgr, seeds) -> np.ndarray:

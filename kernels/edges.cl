@@ -34,6 +34,19 @@ inline int mirror(int i, const int n)
     return i < n ? i : period - 1 - i;
 }
 
+// Plain comparisons, not fabs/fmin/fmax/clamp/min: PoCL implements those as
+// NaN-aware library calls that its vectoriser does not see through (the
+// atan2 below: 9.6 -> 1.7 ms at 1 Mpx; cf. CE in median.cl).  They agree
+// for the finite values these kernels see.
+inline float abs_f(const float v) { return v < 0.0f ? -v : v; }
+inline float max_f(const float a, const float b) { return a > b ? a : b; }
+inline float min_f(const float a, const float b) { return a < b ? a : b; }
+inline float clamp_f(const float v, const float lo, const float hi)
+{
+    return min_f(max_f(v, lo), hi);
+}
+inline int min_i(const int a, const int b) { return a < b ? a : b; }
+
 // PoCL's CPU libm calls (pow, cbrt, atan2, sin, cos) are scalar and cost
 // 30-120 ns each, more than everything else in these kernels together.  The
 // three functions needed here are computed with plain arithmetic instead,
@@ -67,8 +80,8 @@ inline float pow_2_4(const float x)
 // degree 17 (max error 6e-9 on [0, 1] before float rounding).
 inline float atan2_fast(const float y, const float x)
 {
-    const float ax = fabs(x), ay = fabs(y);
-    const float hi = fmax(ax, ay), lo = fmin(ax, ay);
+    const float ax = abs_f(x), ay = abs_f(y);
+    const float hi = max_f(ax, ay), lo = min_f(ax, ay);
     const float t = hi > 0.0f ? lo / hi : 0.0f;
     const float z = t * t;
     float p = 0.0024567030f;
@@ -115,9 +128,9 @@ __kernel void lab_layers(__global const float *rgb, __global float *layers,
     const size_t s = (size_t)mirror(py - pad, height) * width + mirror(px - pad, width);
     const size_t i = (size_t)py * pw + px;
     const size_t plane = (size_t)pw * ph;
-    const float r = srgb_to_linear(clamp((rgb[3 * s + 0] - off_r) * scale_r, 0.0f, 1.0f));
-    const float g = srgb_to_linear(clamp((rgb[3 * s + 1] - off_g) * scale_g, 0.0f, 1.0f));
-    const float b = srgb_to_linear(clamp((rgb[3 * s + 2] - off_b) * scale_b, 0.0f, 1.0f));
+    const float r = srgb_to_linear(clamp_f((rgb[3 * s + 0] - off_r) * scale_r, 0.0f, 1.0f));
+    const float g = srgb_to_linear(clamp_f((rgb[3 * s + 1] - off_g) * scale_g, 0.0f, 1.0f));
+    const float b = srgb_to_linear(clamp_f((rgb[3 * s + 2] - off_b) * scale_b, 0.0f, 1.0f));
     const float X = (0.412453f * r + 0.357580f * g + 0.180423f * b) / 0.95047f;
     const float Y = 0.212671f * r + 0.715160f * g + 0.072169f * b;
     const float Z = (0.019334f * r + 0.119193f * g + 0.950227f * b) / 1.08883f;
@@ -127,63 +140,116 @@ __kernel void lab_layers(__global const float *rgb, __global float *layers,
     layers[2 * plane + i] = chroma_gain * 200.0f * (fy - fz);
 }
 
+// The row and column passes loop over the taps, and PoCL vectorises across
+// work-items only kernels without loops: one pixel at a time, they took
+// 26 + 15 ms at 342².  So each work-item computes VX consecutive outputs of a
+// row with VX-wide vectors (-DVX from the host: 16 on CPUs, 5-10x faster;
+// 1 on the GPU code paths, the plain one-pixel kernels); every lane does the
+// same sums in the same order as one pixel alone, so the results are equal.
+#ifndef VX
+#define VX 1
+#endif
+#if VX == 1
+typedef float floatv;
+#define VLOAD(p) (*(p))
+#define VSTORE(v, p) (*(p) = (v))
+#elif VX == 16
+typedef float16 floatv;
+#define VLOAD(p) vload16(0, (p))
+#define VSTORE(v, p) vstore16((v), 0, (p))
+#else
+#error "VX must be 1 or 16"
+#endif
+
+// One row output (VX lanes, or one pixel: the _1 forms) of every factor.
+#define STEP_ROW(T, LOAD, STORE)                                               \
+    {                                                                           \
+        T acc[NFACTORS];                                                        \
+        for (int f = 0; f < NFACTORS; ++f) acc[f] = (T)(0.0f);                  \
+        for (int t = 0; t < taps; ++t) {                                        \
+            const T v = LOAD(row + t);                                          \
+            for (int f = 0; f < NFACTORS; ++f) acc[f] += factors[f * taps + t] * v; \
+        }                                                                       \
+        for (int f = 0; f < NFACTORS; ++f) STORE(acc[f], out + f * plane);      \
+    }
+#define LOAD_1(p) (*(p))
+#define STORE_1(v, p) (*(p) = (v))
+
 // Row pass over the padded layers (radius = pad): rows plane (l, f) of size
 // (H+2r)×W = layer l correlated along x with factor f.  factors:
 // NFACTORS × (2r+1); 0..RANK-1 are the x-factors v_k of G_x, RANK..2·RANK-1
-// the x-factors u_k of G_y.
+// the x-factors u_k of G_y.  Work-items: (ceil(W / VX), H+2r, layers).
 __kernel void step_rows(__global const float *layers, __constant float *factors,
                         __global float *rows, const int width, const int height,
                         const int radius)
 {
-    const int x = get_global_id(0);
+    const int x0 = get_global_id(0) * VX;
     const int py = get_global_id(1);
     const int l = get_global_id(2);
     const int pw = width + 2 * radius, ph = height + 2 * radius;
-    if (x >= width || py >= ph) return;
+    if (x0 >= width || py >= ph) return;
     const int taps = 2 * radius + 1;
-    __global const float *row = layers + ((size_t)l * ph + py) * pw + x;
-    float acc[NFACTORS];
-    for (int f = 0; f < NFACTORS; ++f) acc[f] = 0.0f;
-    for (int t = 0; t < taps; ++t) {
-        const float v = row[t];
-        for (int f = 0; f < NFACTORS; ++f) acc[f] += factors[f * taps + t] * v;
-    }
     const size_t plane = (size_t)width * ph;
-    for (int f = 0; f < NFACTORS; ++f)
-        rows[((size_t)l * NFACTORS + f) * plane + (size_t)py * width + x] = acc[f];
+    if (x0 + VX <= width) {
+        __global const float *row = layers + ((size_t)l * ph + py) * pw + x0;
+        __global float *out = rows + (size_t)l * NFACTORS * plane + (size_t)py * width + x0;
+        STEP_ROW(floatv, VLOAD, VSTORE)
+        return;
+    }
+    for (int x = x0; x < width; ++x) {          // the row's last, partial group
+        __global const float *row = layers + ((size_t)l * ph + py) * pw + x;
+        __global float *out = rows + (size_t)l * NFACTORS * plane + (size_t)py * width + x;
+        STEP_ROW(float, LOAD_1, STORE_1)
+    }
 }
+
+// The column sums of one output (VX lanes or one pixel) into a, b, d.
+#define STEP_TENSOR(T, LOAD)                                                   \
+    for (int l = 0; l < nlayers; ++l) {                                         \
+        __global const float *base = rows + (size_t)l * NFACTORS * rplane + i;  \
+        T jx = (T)(0.0f), jy = (T)(0.0f);                                       \
+        for (int t = 0; t < taps; ++t) {                                        \
+            __global const float *p = base + (size_t)t * width;                 \
+            for (int k = 0; k < RANK; ++k) {                                    \
+                jx += factors[k * taps + t] * LOAD(p + k * rplane);             \
+                jy += factors[(RANK + k) * taps + t] * LOAD(p + (RANK + k) * rplane); \
+            }                                                                   \
+        }                                                                       \
+        a += jx * jx;                                                           \
+        b += jx * jy;                                                           \
+        d += jy * jy;                                                           \
+    }
 
 // Column pass and tensor.  factors as in step_rows but holding the y-factors
 // (u_k of G_x first, then v_k of G_y).  tensor: planes a, b, d of H×W.
+// Work-items: (ceil(W / VX), H).
 __kernel void step_tensor(__global const float *rows, __constant float *factors,
                           __global float *tensor, const int width, const int height,
                           const int nlayers, const int radius)
 {
-    const int x = get_global_id(0);
+    const int x0 = get_global_id(0) * VX;
     const int y = get_global_id(1);
-    if (x >= width || y >= height) return;
+    if (x0 >= width || y >= height) return;
     const int taps = 2 * radius + 1;
     const size_t rplane = (size_t)width * (height + 2 * radius);
-    float a = 0.0f, b = 0.0f, d = 0.0f;
-    for (int l = 0; l < nlayers; ++l) {
-        __global const float *base = rows + (size_t)l * NFACTORS * rplane + (size_t)y * width + x;
-        float jx = 0.0f, jy = 0.0f;
-        for (int t = 0; t < taps; ++t) {
-            __global const float *p = base + (size_t)t * width;
-            for (int k = 0; k < RANK; ++k) {
-                jx += factors[k * taps + t] * p[k * rplane];
-                jy += factors[(RANK + k) * taps + t] * p[(RANK + k) * rplane];
-            }
-        }
-        a += jx * jx;
-        b += jx * jy;
-        d += jy * jy;
-    }
-    const size_t i = (size_t)y * width + x;
     const size_t plane = (size_t)width * height;
-    tensor[i] = a;
-    tensor[plane + i] = b;
-    tensor[2 * plane + i] = d;
+    if (x0 + VX <= width) {
+        const size_t i = (size_t)y * width + x0;
+        floatv a = (floatv)(0.0f), b = (floatv)(0.0f), d = (floatv)(0.0f);
+        STEP_TENSOR(floatv, VLOAD)
+        VSTORE(a, tensor + i);
+        VSTORE(b, tensor + plane + i);
+        VSTORE(d, tensor + 2 * plane + i);
+        return;
+    }
+    for (int x = x0; x < width; ++x) {          // the row's last, partial group
+        const size_t i = (size_t)y * width + x;
+        float a = 0.0f, b = 0.0f, d = 0.0f;
+        STEP_TENSOR(float, LOAD_1)
+        tensor[i] = a;
+        tensor[plane + i] = b;
+        tensor[2 * plane + i] = d;
+    }
 }
 
 // strength = sqrt(lambda_max); orientation = angle of the edge tangent
@@ -201,13 +267,13 @@ __kernel void tensor_eigen(__global const float *tensor, __global float *strengt
     if (x >= width || y >= height) return;
     const size_t i = (size_t)y * width + x;
     const size_t plane = (size_t)width * height;
-    const float a = fmax(tensor[i], 0.0f);
+    const float a = max_f(tensor[i], 0.0f);
     const float b = tensor[plane + i];
-    const float d = fmax(tensor[2 * plane + i], 0.0f);
+    const float d = max_f(tensor[2 * plane + i], 0.0f);
     const float half_trace = 0.5f * (a + d);
     const float det = a * d - b * b;
-    const float lambda = half_trace + sqrt(fmax(half_trace * half_trace - det, 0.0f));
-    strength[i] = sqrt(fmax(lambda, 0.0f));
+    const float lambda = half_trace + sqrt(max_f(half_trace * half_trace - det, 0.0f));
+    strength[i] = sqrt(max_f(lambda, 0.0f));
     const float pi = 3.14159265358979f;
     float theta = 0.5f * atan2_fast(2.0f * b, a - d) + 0.5f * pi;
     if (theta >= pi) theta -= pi;
@@ -218,8 +284,8 @@ __kernel void tensor_eigen(__global const float *tensor, __global float *strengt
     // wraps to theta = 0, normal (0, -1).
     const float r = sqrt(4.0f * b * b + (a - d) * (a - d));
     const float c2 = r > 0.0f ? (a - d) / r : 1.0f;
-    float nx = sqrt(fmax(0.5f * (1.0f + c2), 0.0f));
-    float ny = sqrt(fmax(0.5f * (1.0f - c2), 0.0f));
+    float nx = sqrt(max_f(0.5f * (1.0f + c2), 0.0f));
+    float ny = sqrt(max_f(0.5f * (1.0f - c2), 0.0f));
     if (b < 0.0f) ny = -ny;
     if (nx == 0.0f) ny = -1.0f;
     normal[i] = nx;
@@ -229,12 +295,12 @@ __kernel void tensor_eigen(__global const float *tensor, __global float *strengt
 inline float bilinear(__global const float *img, float fx, float fy,
                       const int width, const int height)
 {
-    fx = clamp(fx, 0.0f, (float)(width - 1));
-    fy = clamp(fy, 0.0f, (float)(height - 1));
-    const int x0 = min((int)fx, width - 1);
-    const int y0 = min((int)fy, height - 1);
-    const int x1 = min(x0 + 1, width - 1);
-    const int y1 = min(y0 + 1, height - 1);
+    fx = clamp_f(fx, 0.0f, (float)(width - 1));
+    fy = clamp_f(fy, 0.0f, (float)(height - 1));
+    const int x0 = min_i((int)fx, width - 1);
+    const int y0 = min_i((int)fy, height - 1);
+    const int x1 = min_i(x0 + 1, width - 1);
+    const int y1 = min_i(y0 + 1, height - 1);
     const float tx = fx - x0, ty = fy - y0;
     const float top = img[y0 * width + x0] * (1.0f - tx) + img[y0 * width + x1] * tx;
     const float bot = img[y1 * width + x0] * (1.0f - tx) + img[y1 * width + x1] * tx;
@@ -242,13 +308,17 @@ inline float bilinear(__global const float *img, float fx, float fy,
 }
 
 // Keep a pixel whose strength is a maximum along the edge normal within
-// `radius` pixels (bilinear samples at 1, 2, ... px); ties are broken towards
-// the positive normal so a two-pixel plateau keeps exactly one pixel.
-// Pixels weaker than `floor` are zeroed without looking (hysteresis would
-// drop them anyway).
+// NMS_RADIUS pixels (bilinear samples at 1, 2, ... px); ties are broken
+// towards the positive normal so a two-pixel plateau keeps exactly one pixel.
+// Pixels weaker than `floor` are zeroed (hysteresis would drop them anyway).
+// The radius is a build option, so the loop unrolls and the kernel has no
+// branch left: PoCL vectorises it across work-items.
+#ifndef NMS_RADIUS
+#error "build with -DNMS_RADIUS=<pixels>"
+#endif
 __kernel void edge_nms(__global const float *strength, __global const float *normal,
                        __global float *out, const int width, const int height,
-                       const int radius, const float floor)
+                       const float floor)
 {
     const int x = get_global_id(0);
     const int y = get_global_id(1);
@@ -257,10 +327,10 @@ __kernel void edge_nms(__global const float *strength, __global const float *nor
     const float s = strength[i];
     const float nx = normal[i], ny = normal[(size_t)width * height + i];
     int keep = s > 0.0f && s >= floor;
-    for (int r = 1; r <= radius && keep; ++r) {
+    for (int r = 1; r <= NMS_RADIUS; ++r) {
         const float fwd = bilinear(strength, x + r * nx, y + r * ny, width, height);
         const float bwd = bilinear(strength, x - r * nx, y - r * ny, width, height);
-        keep = s > fwd && s >= bwd;
+        keep = keep & (s > fwd) & (s >= bwd);
     }
     out[i] = keep ? s : 0.0f;
 }

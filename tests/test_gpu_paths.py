@@ -111,3 +111,22 @@ def test_kernels_accepting_smaller_work_groups_get_them(ctx, gpu_like, monkeypat
     assert (scorer.local_size, scorer._reduce_size) == (kernel_limit, kernel_limit)
     assert correctness.check_render(ctx)["passed"]
     assert correctness.check_flip(ctx)["passed"]
+
+
+def test_edge_kernels_on_gpu_paths_equal_the_cpu_paths(ctx, monkeypatch):
+    # One pixel per work-item (GPU) and 16-wide rows with a partial last
+    # group (CPU, 83 = 5·16 + 3 columns) sum the same terms in the same order.
+    from scipy import ndimage
+    from pvgcl.vectorization import dcmask, edges
+    rng = np.random.default_rng(5)
+    img = ndimage.gaussian_filter(rng.random((61, 83, 3)), (1.5, 1.5, 0)).astype(np.float32)
+    img = (img - img.min()) / np.ptp(img)
+    cpu = edges.probability_edges(img, ctx)
+    cpu_drop = dcmask.rank_drop(cpu.strength, ctx=ctx)
+    monkeypatch.setenv(GPU_PATHS_ENV, "1")
+    monkeypatch.setenv(MAX_WORK_GROUP_ENV, str(SMALL_GROUP))
+    gpu = edges.probability_edges(img, ctx)
+    assert cpu.thin.any() and 0 < (cpu_drop > 0).mean() < 1
+    for name in ("strength", "orientation", "nms", "thin"):
+        np.testing.assert_array_equal(getattr(gpu, name), getattr(cpu, name))
+    np.testing.assert_array_equal(dcmask.rank_drop(cpu.strength, ctx=ctx), cpu_drop)

@@ -32,6 +32,7 @@ import numpy as np
 from .._validate import as_real_rgb, check_map
 from ..device import get_context
 from ..errors import InputError
+from .edges import launch_per_pixel
 
 # -- smoothing (paper §4, edges.md) ------------------------------------------
 #: Gaussian σ (pixels) of the two smoothing steps; truncated at 3σ.
@@ -114,9 +115,8 @@ def rank_drop(prob: np.ndarray, window: int = RANK_WINDOW, fraction: float = RAN
     h, w = prob.shape
     src = ctx.to_device(np.ascontiguousarray(prob, dtype=np.float32))
     dst = ctx.empty((h, w), np.float32)
-    ctx.kernel("edges", "rank_drop", ("-DRANK=3",))(
-        ctx.queue, (w, h), None, src.data, dst.data, np.int32(w), np.int32(h),
-        np.int32(window // 2), np.int32(drop))
+    launch_per_pixel(ctx, "rank_drop", w, h, src.data, dst.data, np.int32(w), np.int32(h),
+                     np.int32(window // 2), np.int32(drop))
     return dst.get()
 
 

@@ -55,6 +55,12 @@ NMS_RADIUS = 2
 #: pixels are ≥ LOW and which reach HIGH somewhere.
 HYSTERESIS_LOW = 0.02
 HYSTERESIS_HIGH = 0.06
+#: Outputs per work-item along x of the row and column passes on CPU devices
+#: (``VX`` of ``kernels/edges.cl``); the GPU code paths take one.
+CPU_VECTOR_WIDTH = 16
+#: Work-group shape of the per-pixel kernels on CPU devices (PoCL's own choice
+#: for a 1024² launch ran ``tensor_eigen`` 2–3× slower); GPUs choose their own.
+CPU_LOCAL_SIZE = (8, 4)
 
 
 @dataclass
@@ -126,6 +132,24 @@ def _factors(radius: int):
             np.ascontiguousarray(col, dtype=np.float32))
 
 
+def kernel_options(ctx) -> tuple:
+    """Build options of ``kernels/edges.cl`` on a context (shared by every
+    kernel of the file, so that it is built once)."""
+    vx = 1 if ctx.gpu_code_paths else CPU_VECTOR_WIDTH
+    return (f"-DRANK={FILTER_RANK}", f"-DVX={vx}", f"-DNMS_RADIUS={NMS_RADIUS}")
+
+
+def launch_per_pixel(ctx, name: str, width: int, height: int, *args) -> None:
+    """Run the ``edges.cl`` kernel ``name`` on one work-item per pixel of a
+    ``width × height`` grid (its own bounds checks drop the padding items)."""
+    local = None
+    size = (width, height)
+    if not ctx.gpu_code_paths:
+        local = CPU_LOCAL_SIZE
+        size = tuple(-(-n // m) * m for n, m in zip(size, local))
+    ctx.kernel("edges", name, kernel_options(ctx))(ctx.queue, size, local, *args)
+
+
 def _work_factor(height: int, width: int) -> int:
     return max(1, math.ceil(window_radius(height, width) / MAX_WORK_RADIUS))
 
@@ -150,7 +174,8 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
     hi = img.reshape(-1, 3).max(axis=0)
     # A constant channel carries no edge; scale 0 maps it to a constant layer.
     scale = np.where(hi - lo > 1e-6, 1.0 / np.maximum(hi - lo, 1e-6), 0.0)
-    opts = (f"-DRANK={FILTER_RANK}",)
+    opts = kernel_options(ctx)
+    vx = 1 if ctx.gpu_code_paths else CPU_VECTOR_WIDTH
     row_f, col_f = (ctx.to_device(f) for f in _factors(radius))
     src = ctx.to_device(img)
     pw, ph = w + 2 * radius, h + 2 * radius
@@ -161,11 +186,11 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
         np.float32(CHROMA_GAIN))
     rows = ctx.empty((3, 2 * FILTER_RANK, ph, w), np.float32)
     ctx.kernel("edges", "step_rows", opts)(
-        ctx.queue, (w, ph, 3), None, layers.data, row_f.data, rows.data,
+        ctx.queue, (-(-w // vx), ph, 3), None, layers.data, row_f.data, rows.data,
         np.int32(w), np.int32(h), np.int32(radius))
     tensor = ctx.empty((3, h, w), np.float32)
     ctx.kernel("edges", "step_tensor", opts)(
-        ctx.queue, (w, h), None, rows.data, col_f.data, tensor.data,
+        ctx.queue, (-(-w // vx), h), None, rows.data, col_f.data, tensor.data,
         np.int32(w), np.int32(h), np.int32(3), np.int32(radius))
     return tensor.get()
 
@@ -205,14 +230,12 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
         tensor = np.stack([cv2.resize(p, (w, h), interpolation=cv2.INTER_CUBIC) for p in coarse])
     else:
         tensor = structure_tensor(img, ctx)
-    opts = (f"-DRANK={FILTER_RANK}",)
     t_dev = ctx.to_device(np.ascontiguousarray(tensor, dtype=np.float32))
     strength = ctx.empty((h, w), np.float32)
     orientation = ctx.empty((h, w), np.float32)
     normal = ctx.empty((2, h, w), np.float32)
-    ctx.kernel("edges", "tensor_eigen", opts)(
-        ctx.queue, (w, h), None, t_dev.data, strength.data, orientation.data, normal.data,
-        np.int32(w), np.int32(h))
+    launch_per_pixel(ctx, "tensor_eigen", w, h, t_dev.data, strength.data, orientation.data,
+                     normal.data, np.int32(w), np.int32(h))
     s = strength.get()
     lo, hi = float(s.min()), float(s.max())
     span = hi - lo
@@ -221,9 +244,8 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
         return EdgeMap(zeros, orientation.get(), np.zeros((h, w), bool), zeros.copy(),
                        window_radius(h, w))
     ridge = ctx.empty((h, w), np.float32)
-    ctx.kernel("edges", "edge_nms", opts)(
-        ctx.queue, (w, h), None, strength.data, normal.data, ridge.data,
-        np.int32(w), np.int32(h), np.int32(NMS_RADIUS), np.float32(lo + low * span))
+    launch_per_pixel(ctx, "edge_nms", w, h, strength.data, normal.data, ridge.data,
+                     np.int32(w), np.int32(h), np.float32(lo + low * span))
     s = (s - lo) / span
     nms = ridge.get()
     nms = np.where(nms > 0, (nms - lo) / span, 0.0).astype(np.float32)

@@ -43,6 +43,7 @@ import numpy as np
 
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_host as laplacian
+from ..strips import by_strips
 
 #: Step of the lossless 16-bit ``sum`` image when it is not on the 8-bit grid.
 FINE_STEP = 1.0 / 4080.0
@@ -79,9 +80,13 @@ def _channel_range(p: np.ndarray):
     return np.array([r[0] for r in ranges]), np.array([r[1] for r in ranges])
 
 
-def _grid_offset(values: np.ndarray) -> np.ndarray:
-    """Per-channel shift (in steps) that puts ``values`` (in steps) nearest to integers."""
-    angle = 2 * np.pi * values[::7, ::7].reshape(-1, values.shape[2])
+#: The grid offset is measured on every GRID_SAMPLE-th row and column.
+GRID_SAMPLE = 7
+
+
+def _grid_offset(samples: np.ndarray) -> np.ndarray:
+    """Per-channel shift (in steps) that puts ``samples`` (h×w×C, in steps) nearest to integers."""
+    angle = 2 * np.pi * samples.reshape(-1, samples.shape[2])
     phase = np.arctan2(np.sin(angle).mean(0), np.cos(angle).mean(0)) / (2 * np.pi)
     return -phase
 
@@ -102,19 +107,21 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
     """Code an H×W×3 image ``p`` (colour units); returns ``(spec, bytes)``.
 
     ``spec`` holds the codec, step and per-channel offset such that the
-    decoded image is ``(stored − offset)·step``.
+    decoded image is ``(stored − offset)·step``.  The per-pixel work runs on
+    row strips (:func:`pvgcl.strips.by_strips`, the same values).
     """
     p = np.asarray(p, dtype=np.float32)
     if lossless:
-        units = p * np.float32(255.0)
-        offset = _grid_offset(units)
-        low = np.rint(_channel_range(units)[0] + offset)
+        # fl(255·x) is monotonic: the range of the units is the units of the range
+        offset = _grid_offset(p[::GRID_SAMPLE, ::GRID_SAMPLE] * np.float32(255.0))
+        low = np.rint((_channel_range(p)[0].astype(np.float32) * np.float32(255.0)) + offset)
         offset = (offset - low).astype(np.float32)  # the smallest value becomes 0
-        shifted = add_constant(units, offset)
-        q = np.rint(shifted)
-        if cv2.norm(shifted, q, cv2.NORM_INF) <= GRID_TOLERANCE and q.max() <= 255:
+        errors = []
+        q = by_strips(lambda rows: _on_grid(rows, offset, errors), [p])
+        # the largest distance to the grid and the largest rounded value
+        if max(e for e, _ in errors) <= GRID_TOLERANCE and max(m for _, m in errors) <= 255:
             spec = {"codec": "webp", "step": 1 / 255, "offset": offset.tolist()}
-            return spec, _webp(q.astype(np.uint8), 100)
+            return spec, _webp(q, 100)
         return _png16(p.astype(np.float64), FINE_STEP)
     low, high = _channel_range(p)
     center = (low + high) / 2 if center is None else np.asarray(center, np.float64)
@@ -124,7 +131,8 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
         return _png16(p.astype(np.float64), FINE_STEP)
     step = 1.0 / (255.0 * scale)
     offset = 128.0 - center / step
-    q = np.clip(np.rint(add_constant(p * np.float32(1 / step), offset)), 0, 255).astype(np.uint8)
+    q = by_strips(lambda rows: np.clip(np.rint(add_constant(rows * np.float32(1 / step), offset)),
+                                       0, 255).astype(np.uint8), [p])
     spec = {"codec": "webp", "step": step, "offset": offset.tolist()}
     # a detail-rich portrait may need a higher quality to stay within the RMS
     # limit; a field that is not a photo's detail (noise) is stored lossless
@@ -135,6 +143,15 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
         if rms <= SPLIT_RMS_LIMIT:
             return dict(spec, lossy_rms=rms, quality=level), data
     return spec, _webp(q, 100)
+
+
+def _on_grid(rows: np.ndarray, offset: np.ndarray, errors: list) -> np.ndarray:
+    """Rows of colours in [0, 1] as 8-bit steps ``rint(255·rows + offset)``;
+    appends their largest distance to those steps and largest step to ``errors``."""
+    shifted = add_constant(rows * np.float32(255.0), offset)
+    q = np.rint(shifted)
+    errors.append((cv2.norm(shifted, q, cv2.NORM_INF), float(q.max(initial=0))))
+    return q.astype(np.uint8)
 
 
 def _png16(p: np.ndarray, step: float):
@@ -188,6 +205,10 @@ def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
         raise PVGFormatError(f"unknown image codec {codec!r}")
     if codec != "webp":  # fine steps: keep the precision
         return ((stored.astype(np.float64) - offset) * step).astype(np.float32)
+    return by_strips(lambda rows: _from_steps(rows, offset, step), [stored])
+
+
+def _from_steps(stored: np.ndarray, offset: np.ndarray, step: float) -> np.ndarray:
     image = add_constant(stored.astype(np.float32), -offset.astype(np.float32))
     return cv2.multiply(image, float(np.float32(step)), dst=image)
 

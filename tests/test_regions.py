@@ -164,3 +164,32 @@ def test_dark_band_along_the_face_outline_is_no_shadow():
     specs = extract_regions(shaded, support=support)
     assert [s.kind for s in specs] == ["shadow"]
     np.testing.assert_allclose(specs[0].polygon.mean(axis=0), (64, 50), atol=3)
+
+
+
+def test_amplitude_fit_is_the_weighted_least_squares_of_profile_and_constant():
+    """On a profile window that overlaps part of the fit area, the fit is
+    numpy's least squares of ``[m̂, 1]`` (the profile zero off its window)."""
+    from pvgcl.vectorization.light_fit import MAX_CHROMA, amplitude_fit, fit_area
+    rng = np.random.default_rng(7)
+    weight = np.zeros((40, 50), np.float32)
+    weight[5:30, 8:45] = rng.random((25, 37), dtype=np.float32)
+    m = rng.random((20, 30), dtype=np.float32)
+    y0, x0 = 18, 2                    # the window sticks out of the area's box
+    full = np.zeros((40, 50), np.float64)
+    full[y0:y0 + 20, x0:x0 + 30] = m
+    light = np.array([0.3, 0.2, 0.25])
+    data = (full[..., None] * light + 0.05 * rng.normal(size=(40, 50, 3))).astype(np.float32)
+    amp, left, before = amplitude_fit("highlight", (y0, x0, m), fit_area(data, weight), None)
+
+    root_w = np.sqrt(weight.ravel().astype(np.float64))[:, None]
+    target = data.reshape(-1, 3).astype(np.float64) * root_w
+    design = np.stack([full.ravel(), np.ones(full.size)], axis=1) * root_w
+    coef = np.linalg.lstsq(design, target, rcond=None)[0]
+    background = np.linalg.lstsq(design[:, 1:], target, rcond=None)[0]
+    mean = coef[0].mean()
+    np.testing.assert_allclose(amp, mean + np.clip(coef[0] - mean, -MAX_CHROMA * mean,
+                                                   MAX_CHROMA * mean), rtol=1e-9)
+    np.testing.assert_allclose([left, before],
+                               [((target - design @ coef) ** 2).sum(),
+                                ((target - design[:, 1:] @ background) ** 2).sum()], rtol=1e-9)

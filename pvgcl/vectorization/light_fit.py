@@ -14,16 +14,18 @@ MAX_SHADE = 0.9
 
 class FitArea:
     """What every candidate of one blob is fitted on: the box ``((r0, r1),
-    (c0, c1))`` of the weights, the weights ``w`` (n,) and data ``d`` (n, 3)
-    there as float64, ``energy = Σ w·|d|²`` and the background's design
-    column (a constant)."""
+    (c0, c1))`` of the weights, the weights ``w`` (h, w) and data ``d``
+    (h, w, 3) there as float64, ``energy = Σ w·|d|²`` and the background's
+    sums ``Σ w`` and ``Σ w·d`` (its design column is a constant)."""
 
     def __init__(self, box, weight, data):
         (r0, r1), (c0, c1) = self.box = box
-        self.w = weight[r0:r1, c0:c1].ravel().astype(np.float64)
-        self.d = data[r0:r1, c0:c1].reshape(-1, 3).astype(np.float64)
-        self.energy = float(self.w @ (self.d * self.d).sum(axis=1))
-        self.columns = [np.ones(self.w.size)]
+        self.w = weight[r0:r1, c0:c1].astype(np.float64)
+        self.d = data[r0:r1, c0:c1].astype(np.float64)
+        flat_w, flat_d = self.w.ravel(), self.d.reshape(-1, 3)
+        self.energy = float(flat_w @ (flat_d * flat_d).sum(axis=1))
+        self.sum_w = float(flat_w.sum())
+        self.sum_wd = flat_w @ flat_d
 
 
 def fit_area(data, weight):
@@ -44,25 +46,26 @@ def amplitude_fit(kind, prof, area, base):
     blob's own."""
     y0, x0, m = prof
     (r0, r1), (c0, c1) = area.box
-    w, d = area.w, area.d
-    mm = np.zeros((r1 - r0, c1 - c0), np.float32)
-    # the profile on the fit area (both are windows of the working grid)
+    # the profile is zero outside its window: the sums run over the part of
+    # the window on the fit area (both are windows of the working grid)
     ya, yb = max(y0, r0), min(y0 + m.shape[0], r1)
     xa, xb = max(x0, c0), min(x0 + m.shape[1], c1)
     if yb <= ya or xb <= xa:
         return None
-    mm[ya - r0:yb - r0, xa - c0:xb - c0] = m[ya - y0:yb - y0, xa - x0:xb - x0]
-    design = np.stack([mm.ravel()] + area.columns, axis=1).astype(np.float64)
-    wx = design * w[:, None]
-    normal = design.T @ wx
-    if abs(np.linalg.det(normal)) < 1e-12 or normal[0, 0] < 1e-9:
+    mm = m[ya - y0:yb - y0, xa - x0:xb - x0].astype(np.float64).ravel()
+    w = area.w[ya - r0:yb - r0, xa - c0:xb - c0].ravel()
+    d = area.d[ya - r0:yb - r0, xa - c0:xb - c0].reshape(-1, 3)
+    wm = w * mm
+    # the normal equations of the design [m̂, 1] and their right-hand side
+    n00, n01, n11 = float(wm @ mm), float(wm.sum()), area.sum_w
+    det = n00 * n11 - n01 * n01
+    if abs(det) < 1e-12 or n00 < 1e-9:
         return None
-    rhs = wx.T @ d
-    coef = np.linalg.solve(normal, rhs)
+    rhs0, rhs1 = wm @ d, area.sum_wd
+    coef = np.array([n11 * rhs0 - n01 * rhs1, n00 * rhs1 - n01 * rhs0]) / det
     energy = area.energy
-    plane = np.linalg.solve(normal[1:, 1:], rhs[1:])
-    before = energy - float(np.einsum("ij,ij->", plane, rhs[1:]))
-    left = energy - float(np.einsum("ij,ij->", coef, rhs))
+    before = energy - float(rhs1 @ rhs1) / n11
+    left = energy - float(coef[0] @ rhs0 + coef[1] @ rhs1)
     amp = coef[0].copy()
     if kind == "highlight":
         mean = float(amp.mean())
@@ -70,8 +73,7 @@ def amplitude_fit(kind, prof, area, base):
             return None
         amp = mean + np.clip(amp - mean, -MAX_CHROMA * mean, MAX_CHROMA * mean)
     else:
-        wm = w * design[:, 0]
-        colour = (wm @ base[r0:r1, c0:c1].reshape(-1, 3)) / max(float(wm.sum()), 1e-12)
+        colour = (wm @ base[ya:yb, xa:xb].reshape(-1, 3)) / max(n01, 1e-12)
         shade = -float(amp @ colour) / max(float(colour @ colour), 1e-12)
         if shade <= 0:
             return None

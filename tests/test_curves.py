@@ -261,3 +261,17 @@ def test_face_saliency_scales_with_the_face():
     assert fs.weight[125, 207] == curves.FACE_INTERIOR_BOOST
     assert fs.weight[140, 275] == curves.FACE_NEAR_BOOST and fs.weight[10, 10] == 1.0
     assert curves.face_saliency(np.zeros((64, 64), np.uint8)) is None
+
+
+def test_chain_lengths_agree_with_chain_length():
+    rng = np.random.default_rng(3)
+    mask = rng.random((60, 80)) > 0.8
+    chains = curves.trace_chains(mask)
+    assert len(chains) > 5
+    from pvgcl.vectorization.curves.tracing import chain_lengths
+    expected = [curves.chain_length(c.pixels[:, ::-1], c.closed) for c in chains]
+    np.testing.assert_allclose(chain_lengths(chains), expected, rtol=1e-12, atol=1e-12)
+    # a loop's closing step counts, a single pixel has no length
+    square = curves.Chain(np.array([[0, 0], [0, 1], [1, 1], [1, 0]]), True)
+    dot = curves.Chain(np.array([[5, 5]]), True)
+    np.testing.assert_allclose(chain_lengths([square, dot]), [4.0, 0.0])

@@ -24,8 +24,11 @@ from .selection import (LENGTH_BUDGET, CurveLabels, Piece, curve_labels, default
                         face_saliency, select)
 from .sides import gradient_magnitude, side_colors_many, side_reach
 from .simplification import COLOR_TOLERANCE, GEOMETRY_TOLERANCE, simplify, simplify_many
-from .tracing import chain_length, trace_chains
+from .tracing import chain_length, chain_lengths, trace_chains
 
+#: Chains shorter than the minimum by more than this (pixels) by
+#: :func:`chain_lengths` are dropped before their exact length is taken.
+LENGTH_MARGIN = 1e-6
 #: A curve point is in the DC mask when I_m exceeds this within MASK_REACH px.
 MASK_LEVEL = 0.05
 MASK_REACH = 2
@@ -171,7 +174,11 @@ def _pieces(edges, near_mask, min_length, face) -> list:
     strength = np.asarray(edges.strength, np.float32)
     face_min = face.min_length if face is not None else min_length
     pieces = []
-    for rc, closed in trace_chains(edges.thin):
+    chains = trace_chains(edges.thin)
+    # most chains are specks: ruled out by their batched lengths
+    for (rc, closed), rough in zip(chains, chain_lengths(chains)):
+        if rough < face_min - LENGTH_MARGIN:
+            continue
         xy = rc[:, ::-1].astype(np.float64)
         length = chain_length(xy, closed)
         if length < face_min:

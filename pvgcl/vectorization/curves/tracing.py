@@ -286,3 +286,26 @@ def chain_length(points: np.ndarray, closed: bool = False) -> float:
     if closed and len(p) > 1:
         p = np.vstack([p, p[:1]])
     return float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
+
+
+def chain_lengths(chains) -> np.ndarray:
+    """:func:`chain_length` of every :class:`Chain` at once, (n,) float64.
+
+    Summed in another order than :func:`chain_length` sums one chain, so
+    the two agree to float rounding (relative 1e-13 for any real chain),
+    not bit for bit: use it to rule chains out, with a margin.
+    """
+    if not chains:
+        return np.zeros(0)
+    sizes = np.fromiter((len(c.pixels) for c in chains), np.int64, len(chains))
+    pts = np.concatenate([c.pixels for c in chains]).astype(np.float64)
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    steps = np.hypot(*np.diff(pts, axis=0).T)
+    steps[ends[:-1] - 1] = 0.0                      # no step from one chain to the next
+    total = np.concatenate([[0.0], np.cumsum(steps)])
+    lengths = total[ends - 1] - total[starts]
+    closed = np.fromiter((c.closed for c in chains), bool, len(chains)) & (sizes > 1)
+    gap = pts[ends[closed] - 1] - pts[starts[closed]]
+    lengths[closed] += np.hypot(gap[:, 0], gap[:, 1])
+    return lengths

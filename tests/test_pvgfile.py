@@ -418,3 +418,24 @@ def test_manifest_bounds_with_and_without_the_text_prefilters(tmp_path, text, me
     else:
         with pytest.raises(PVGFormatError, match=message):
             _manifest_of(tmp_path, text)
+
+
+def test_manifest_curves_write_whole_points_as_integers_and_constant_sides_once(tmp_path):
+    pvg = HierarchicalPVG(20, 20)
+    pvg.add_curve([[0, 0], [1.5, 2]], [[0.1, 0.2, 0.3]] * 2, [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
+    pvg.add_curve([[0, 0], [3, 2], [4, 4]], [[0.1, 0.2, 0.3]] * 3, [[0.2, 0.2, 0.3]] * 3)
+    pvg.add_curve([[5, 5], [6, 7.25]], [[0.5, 0.5, 0.5], [0.5, 0.5, 0.25]], [[0, 0, 0]] * 2)
+    path = tmp_path / "c.pvg"
+    save(pvg, path)
+    with zipfile.ZipFile(path) as zf:
+        entries = json.loads(zf.read("manifest.json"))["curves"]
+    assert [e["points"] for e in entries] == [[[0, 0], [1.5, 2]], [[0, 0], [3, 2], [4, 4]],
+                                              [[5, 5], [6, 7.25]]]
+    assert isinstance(entries[1]["points"][1][0], int) and isinstance(entries[0]["points"][0][0], float)
+    assert entries[0]["left"] == [0.1, 0.2, 0.3] and entries[0]["right"] == [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]]
+    assert entries[1]["right"] == [0.2, 0.2, 0.3] and entries[2]["right"] == [0, 0, 0]
+    assert entries[2]["left"] == [[0.5, 0.5, 0.5], [0.5, 0.5, 0.25]]
+    back = load(path)
+    for a, b in zip(pvg.curves, back.curves):
+        for name in ("points", "left", "right"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))

@@ -134,12 +134,6 @@ def decode_field(d: np.ndarray, mean, step: float = FIELD_STEP) -> np.ndarray:
 
 
 # -------------------------------------------------------------- manifest
-def _colors_json(colors: np.ndarray):
-    if len(colors) and np.all(colors == colors[0]):
-        return colors[0].tolist()
-    return colors.tolist()
-
-
 def _light_json(state: dict) -> dict:
     """A region's (or origin's) strength and falloff keys: ``profile`` plus
     ``amplitude``/``feather`` (soft) or ``laplacian``/``delta`` (mesa)."""
@@ -162,23 +156,39 @@ def _region_json(r) -> dict:
             "label": r.label, "origin": origin}
 
 
-def _numbers(array: np.ndarray) -> list:
-    """``array.tolist()``, whole numbers written without ``.0`` (reads back the same)."""
-    if np.all(np.mod(array, 1) == 0) and np.abs(array).max(initial=0) < 2 ** 53:
-        return array.astype(np.int64).tolist()
-    return array.tolist()
+def _curve_arrays_json(curves):
+    """``(points, left, right)`` of every curve as JSON lists, computed for all
+    curves at once (a portrait has hundreds): points whose coordinates are
+    all whole numbers as integers (no ``.0``; they read back the same), and
+    a side whose colours are all the same as that one colour."""
+    if not curves:
+        return [], [], []
+    sizes = np.fromiter((len(c.points) for c in curves), np.int64, len(curves))
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    points = np.concatenate([c.points for c in curves])
+    whole = (np.logical_and.reduceat(np.all(np.mod(points, 1) == 0, axis=1), starts)
+             & (np.maximum.reduceat(np.abs(points).max(axis=1), starts) < 2 ** 53))
+    as_int = np.where(whole[np.repeat(np.arange(len(curves)), sizes)][:, None], points, 0)
+    rows_int, rows_float = as_int.astype(np.int64).tolist(), points.tolist()
+    out_points = [(rows_int if w else rows_float)[a:a + n] for a, n, w in zip(starts, sizes, whole)]
+    colours = []
+    for side in ("left", "right"):
+        values = np.concatenate([getattr(c, side) for c in curves])
+        firsts = np.repeat(starts, sizes)
+        flat = np.logical_and.reduceat(np.all(values == values[firsts], axis=1), starts)
+        rows = values.tolist()
+        colours.append([rows[a] if f else rows[a:a + n] for a, n, f in zip(starts, sizes, flat)])
+    return out_points, colours[0], colours[1]
 
 
 def manifest_of(pvg: HierarchicalPVG, arrays: dict, quality: int = fieldcodec.DEFAULT_QUALITY) -> dict:
     """The JSON manifest of ``pvg``; the array members it names go into ``arrays``."""
     curves = [{
-        "points": _numbers(c.points),
-        "left": _colors_json(c.left),
-        "right": _colors_json(c.right),
+        "points": points, "left": left, "right": right,
         "label": c.label,
         "side_labels": list(c.side_labels_as_given),
         "in_mask": c.in_mask,
-    } for c in pvg.curves]
+    } for c, points, left, right in zip(pvg.curves, *_curve_arrays_json(pvg.curves))]
     regions = [_region_json(r) for r in pvg.regions]
     fields, top = _top_level(pvg, arrays, quality)
     return {

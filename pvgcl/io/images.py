@@ -73,7 +73,11 @@ def _to_unit_float(arr: np.ndarray, what: str) -> np.ndarray:
         if not np.isfinite(out).all():
             bad = int(np.count_nonzero(~np.isfinite(out)))
             raise InputError(f"{what} contains {bad} NaN or infinite values")
-        lo, hi = float(out.min()), float(out.max())
+        if out.ndim in (2, 3) and out.size and out.flags.c_contiguous:
+            import cv2  # both in one pass (exact: minMaxLoc keeps the values)
+            lo, hi = cv2.minMaxLoc(out.reshape(out.shape[0], -1))[:2]
+        else:
+            lo, hi = float(out.min()), float(out.max())
         if lo < -FLOAT_TOLERANCE or hi > 1.0 + FLOAT_TOLERANCE:
             raise InputError(f"{what} is a float image with values in [{lo:.6g}, {hi:.6g}]; "
                              "float images must lie in [0, 1] (divide 8-bit data by 255)")

@@ -107,4 +107,6 @@ def simplify_many(items, tolerance=GEOMETRY_TOLERANCE, color_tolerance=COLOR_TOL
     starts = ends - np.asarray(lengths)
     keep = _simplify_core(pts, cols, tolerance, color_tolerance,
                           np.concatenate([starts, ends - 1]))
-    return [keep[(keep >= a) & (keep < b)] - a for a, b in zip(starts, ends)]
+    # keep is increasing: each polyline's vertices are one slice of it
+    cuts = np.searchsorted(keep, np.append(starts, ends[-1]))
+    return [keep[cuts[k]:cuts[k + 1]] - starts[k] for k in range(len(items))]

@@ -67,6 +67,9 @@ def main():
     save("transfer", moved)
     save("transfer_half", pvgcl.transfer_colors(pvg, ref, strength=0.5))
     save("transfer_hair_only", pvgcl.transfer_colors(pvg, ref, parts="hair"))
+    # A hair colour is mostly its lightness: take the reference hair's in full.
+    save("transfer_hair_full_lightness", pvgcl.transfer_colors(pvg, ref,
+                                                               lightness={"hair": 1.0}))
 
     save("hair_auburn", pvgcl.recolor(pvg, "hair", color="#6b3a2a"))
     save("hair_auburn_same_lightness", pvgcl.recolor(pvg, "hair", color="#6b3a2a",
@@ -76,7 +79,7 @@ def main():
     longest = sorted(hair, key=lambda i: -pvg.curves[i].length)[:STREAKS]
     save("hair_highlights", pvgcl.recolor(pvg, "hair", transform=streak, curves=longest))
     print(f"wrote {args.output}/: portrait, reference, transfer, transfer_half, "
-          f"transfer_hair_only, hair_auburn, hair_auburn_same_lightness, hair_highlights "
+          f"transfer_hair_only, transfer_hair_full_lightness, hair_auburn, hair_auburn_same_lightness, hair_highlights "
           f"(.pvg and .png)")
 
 

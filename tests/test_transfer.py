@@ -122,6 +122,39 @@ def test_each_part_moves_to_the_reference_pixels(lightness):
             assert np.linalg.norm(out - b) < 0.2 * np.linalg.norm(a - b), (part, a, b, out)
 
 
+
+@pytest.mark.parametrize("lightness", [{"hair": 1.0, "nose": 0.0}, "hair=1, nose=0"])
+def test_lightness_per_part(lightness):
+    # Naming the nose names the skin's group; each part's lightness moves by
+    # its own share (the hair's hue and chroma in full as well); a part not
+    # named takes the default share.
+    src, ref = _halves(*_source_sets()), _halves(*_reference_sets(), seed=1)
+    before, target = _half_means(src), _half_means(ref)
+    after = _half_means(transfer_colors(src, ref, lightness=lightness))
+    for part, share in (("hair", 1.0), ("skin", 0.0)):
+        a, b, out = before[part], target[part], after[part]
+        assert abs((out[0] - a[0]) / (b[0] - a[0]) - share) < 0.15, (part, a, b, out)
+    a, b, out = before["hair"], target["hair"], after["hair"]
+    assert np.linalg.norm(out[1:] - b[1:]) < 0.3 * np.linalg.norm(a[1:] - b[1:])
+    unnamed = transfer_colors(src, ref, lightness={"hair": 1.0})
+    default = transfer_colors(src, ref)
+    skin = [i for i, c in enumerate(src.curves) if c.side_labels == ("skin", "skin")]
+    assert skin
+    for i in skin:
+        np.testing.assert_array_equal(unnamed.curves[i].left, default.curves[i].left)
+
+
+@pytest.mark.parametrize("lightness, message", [
+    ("hair=1,skin", "lightness 'skin': expected PART=SHARE, e.g. hair=1"),
+    ("hair=x", "lightness of 'hair' must be a number in [0, 1], got 'x'"),
+    ({"hair": 2}, "lightness of 'hair' must be in [0, 1], got 2"),
+    ("dark", "lightness must be a number in [0, 1], got 'dark'"),
+])
+def test_bad_lightness_is_one_clear_error(lightness, message):
+    with pytest.raises(InputError) as err:
+        transfer_colors(_source(), _reference(), lightness=lightness)
+    assert str(err.value) == message
+
 def test_border_curves_move_each_side_by_its_own_part():
     src, ref = _halves(*_source_sets()), _halves(*_reference_sets(), seed=1)
     out = transfer_colors(src, ref, lightness=1.0)
@@ -276,6 +309,10 @@ def test_cli_transfer_recolor_and_errors(tmp_path, capsys):
     assert out.is_file()
     assert main(["transfer", str(src), str(ref), "-o", str(out), "--lightness", "1.5"]) == 2
     assert capsys.readouterr().err.strip() == "pvgcl: error: lightness must be in [0, 1], got 1.5"
+    assert main(["transfer", str(src), str(ref), "-o", str(out), "--lightness", "hair=1"]) == 0
+    assert main(["transfer", str(src), str(ref), "-o", str(out), "--lightness", "hair:1"]) == 2
+    assert capsys.readouterr().err.strip().endswith(
+        "pvgcl: error: lightness must be a number in [0, 1], got 'hair:1'")
     assert main(["recolor", str(src), "--part", "hair", "--color", "#6b3a2a", "-o", str(out)]) == 0
     assert main(["recolor", str(src), "--part", "hair", "--color", "#zz0000", "-o", str(out)]) == 2
     err = capsys.readouterr().err

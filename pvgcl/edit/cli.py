@@ -3,7 +3,7 @@
 ::
 
     pvgcl transfer in.pvg reference.(pvg|png|jpg) -o out.pvg [--parts hair,skin]
-                   [--strength 0.8] [--lightness 0.5] [--render out.png] [--device D]
+                   [--strength 0.8] [--lightness 0.5 | hair=1,skin=0.3] [--render out.png] [--device D]
     pvgcl recolor in.pvg --part hair --color '#6b3a2a' -o out.pvg [--keep-lightness]
                   [--render out.png] [--device D]
 
@@ -102,9 +102,10 @@ def add_transfer_parser(subparsers):
                    help="comma-separated parts, e.g. hair,skin,background (default: every part but the background)")
     p.add_argument("--strength", type=float, default=1.0,
                    help="0 (no change) to 1 (full transfer; default)")
-    p.add_argument("--lightness", type=float, default=LIGHTNESS_SHARE,
+    p.add_argument("--lightness", default=LIGHTNESS_SHARE,
                    help="share of each part's mean lightness shift applied: 0 keeps the input's "
-                        f"lightness, 1 takes the reference's (default {LIGHTNESS_SHARE})")
+                        "lightness, 1 takes the reference's; one number, or per part, e.g. "
+                        f"hair=1,skin=0.3 (parts not named, and the default: {LIGHTNESS_SHARE})")
     _common(p)
     p.set_defaults(func=transfer_command)
     return p

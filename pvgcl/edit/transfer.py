@@ -302,6 +302,34 @@ def _chosen_parts(parts, source_sides, reference_sides) -> list:
     return chosen
 
 
+def _share(value, name: str) -> float:
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            raise InputError(f"{name} must be a number in [0, 1], got {value!r}") from None
+    return as_number(value, name, 0.0, 1.0)
+
+
+def lightness_shares(lightness):
+    """``part -> share`` of the mean lightness shift, from a number (every
+    part), a dict ``{part: share}`` or a string (``"0.7"``, or
+    ``"hair=1,skin=0.3"``); parts not named take :data:`LIGHTNESS_SHARE`.
+    Raises :class:`InputError` naming the entry that cannot be read."""
+    if isinstance(lightness, str) and "=" in lightness:
+        entries = {}
+        for item in (i.strip() for i in lightness.split(",")):
+            name, _, value = item.partition("=")
+            if "=" not in item or not name.strip():
+                raise InputError(f"lightness {item!r}: expected PART=SHARE, e.g. hair=1")
+            entries[name.strip()] = value.strip()
+        lightness = entries
+    if not isinstance(lightness, dict):
+        share = _share(lightness, "lightness")
+        return lambda part: share
+    shares = {part_of(str(p)): _share(v, f"lightness of {p!r}") for p, v in lightness.items()}
+    return lambda part: shares.get(part_of(part), LIGHTNESS_SHARE)
+
 def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
                     vectorizer=None, lightness=LIGHTNESS_SHARE, device=None) -> HierarchicalPVG:
     """Semantic colour transfer from a reference portrait (see the module).
@@ -328,10 +356,13 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
         transferred colour (1), linearly in RGB.
     vectorizer : Vectorizer, optional
         Used only when ``reference`` is an image.
-    lightness : float in [0, 1]
+    lightness : float in [0, 1], dict or str, optional
         Share of each part's mean lightness (L*) shift applied: 0 keeps the
         input's mean lightness, 1 takes the reference's; hue and chroma
-        always move in full (default :data:`LIGHTNESS_SHARE`).
+        always move in full.  One number for every part, or per part: a
+        dict ``{part: share}`` or a string ``"hair=1,skin=0.3"``, the parts
+        not named taking :data:`LIGHTNESS_SHARE` (the default for all).
+        Naming a member of a group (:data:`PART_GROUPS`) names its group.
     device : optional
         Device of the working-size renders (see :func:`pvgcl.device.get_context`).
 
@@ -343,12 +374,13 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     Raises
     ------
     InputError
-        If ``strength`` or ``lightness`` is not in [0, 1], or the reference
+        If ``strength`` or a lightness share is not in [0, 1], ``lightness``
+        names no part in a form that can be read, or the reference
         has no face (an image in which no face is found, or a PVG none of
         whose curves borders skin).
     """
     strength = as_number(strength, "strength", 0.0, 1.0)
-    lightness = as_number(lightness, "lightness", 0.0, 1.0)
+    share_of = lightness_shares(lightness)
     ref = _as_reference(reference, vectorizer)
     source_sides, reference_sides = part_sides(pvg), part_sides(ref)
     if FACE_PART not in reference_sides:
@@ -362,21 +394,23 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
     source_pixels, reference_pixels = part_pixels(pvg, device), part_pixels(ref, device)
     maps: dict = {}
     for part in chosen:
-        labels = FACE_LABELS if part in FACE_PARTS else PART_GROUPS.get(part, (part,))
+        face = part in FACE_PARTS
+        labels = FACE_LABELS if face else PART_GROUPS.get(part, (part,))
         model = part_model(pvg, source_sides[part])
-        if labels not in maps:
+        share = share_of(part)
+        key = (labels, share)
+        if key not in maps:
             # A part other than the face counts its pixels by their membership
             # of its curve colours' model: a wall a parser took for hair
             # covers many pixels but carries few curves.
-            models = (None, None) if labels == FACE_LABELS else (
-                model, part_model(ref, reference_sides[part]))
-            maps[labels] = pixel_map(_pixels_of(source_pixels, labels),
-                                     _pixels_of(reference_pixels, labels), lightness, *models)
-        if maps[labels] is None:
+            models = (None, None) if face else (model, part_model(ref, reference_sides[part]))
+            maps[key] = pixel_map(_pixels_of(source_pixels, labels),
+                                  _pixels_of(reference_pixels, labels), share, *models)
+        if maps[key] is None:
             warnings.warn(f"part {part!r} covers too few pixels to transfer; skipped",
                           stacklevel=2)
             continue
-        move_sides(out.curves, source_sides[part], maps[labels], model, strength)
+        move_sides(out.curves, source_sides[part], maps[key], model, strength)
     return out
 
 

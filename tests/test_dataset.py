@@ -238,3 +238,31 @@ def test_bad_settings_are_one_line_errors(tmp_path, capsys, flags, message):
     from pvgcl.cli import main
     assert main(["batch", str(tmp_path), "-o", str(tmp_path / "out"), *flags]) == 2
     assert capsys.readouterr().err.strip() == f"pvgcl: error: {message}"
+
+
+FAULTS_PROBE = """
+import resource, sys
+import numpy as np
+from pvgcl.dataset.worker import relax_allocator
+print(relax_allocator())
+a = np.ones((1024, 1024, 3), np.float32); del a
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(10):
+    a = np.ones((1024, 1024, 3), np.float32) * 2; b = a + 1; del a, b
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's allocator")
+def test_a_dask_like_trim_threshold_is_relaxed_so_arrays_reuse_memory(tmp_path):
+    """Under Dask's MALLOC_TRIM_THRESHOLD_ every 12 MB array is faulted in anew
+    (thousands of page faults); relaxed, the second image's arrays reuse the
+    first's memory.  Without the variable nothing is changed."""
+    def probe(env):
+        out = subprocess.run([sys.executable, "-c", FAULTS_PROBE], capture_output=True, text=True,
+                             env=env, check=True).stdout.split()
+        return out[0] == "True", int(out[1])
+    base = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    relaxed, faults = probe(dict(base, MALLOC_TRIM_THRESHOLD_="65536"))
+    assert relaxed and faults < 2000
+    assert probe(base)[0] is False

@@ -27,6 +27,20 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 _STATE: dict = {}
 _LOCK = threading.Lock()
 
+#: Dask's nannies start their workers with MALLOC_TRIM_THRESHOLD_=65536, which
+#: also turns off glibc's adaptive mmap threshold: every array of more than
+#: 128 KiB was then a fresh mapping, faulted in anew, and a Dask worker spent
+#: about twice a local worker's CPU per image (a third of it in the kernel).
+#: In such a process the worker sets glibc's thresholds back to large ones:
+#: arrays up to MMAP_THRESHOLD bytes from the heap (a 1 Mpx float64 RGB image
+#: is 24 MiB), up to TRIM_THRESHOLD bytes of freed heap kept.  Without the
+#: variable glibc's own adaptive thresholds are left alone (on local workers
+#: setting them gained nothing measurable).
+TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+MMAP_THRESHOLD = 32 * 2 ** 20     # glibc's largest
+TRIM_THRESHOLD = 256 * 2 ** 20
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3   # mallopt parameters (malloc.h)
+
 
 def thread_environment(threads: int) -> dict:
     """The environment entries that give a worker ``threads`` threads per library."""
@@ -56,12 +70,28 @@ def _limit_threads(threads):
     cv2.setNumThreads(int(threads))
 
 
+def relax_allocator() -> bool:
+    """Where the environment sets :data:`TRIM_VARIABLE` (a Dask worker), set
+    glibc's mmap and trim thresholds to :data:`MMAP_THRESHOLD` and
+    :data:`TRIM_THRESHOLD`; whether it did (never off glibc)."""
+    if TRIM_VARIABLE not in os.environ:
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL("libc.so.6")
+        return bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+                    and libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+    except (OSError, AttributeError):
+        return False
+
+
 def vectorizer(settings: dict):
     """This process's Vectorizer for ``settings`` (built on first use)."""
     key = (settings.get("device"), settings.get("edge_model"))
     if _STATE.get("key") != key:
         from ..vectorization import Vectorizer
         _limit_threads(settings.get("threads"))
+        relax_allocator()
         _STATE["vectorizer"] = Vectorizer(device=settings.get("device"),
                                           edge_model=settings.get("edge_model"))
         _STATE["key"] = key

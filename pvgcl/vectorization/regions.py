@@ -49,10 +49,10 @@ from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
 from ..light import soft_profile
-from .light_fit import MAX_CHROMA, amplitude_fit, fit_area
-from .skin_light import (BROAD_SCALE, LUMA, MIN_CONTRAST, added_white, blur,
-                         bounded_amplitude, face_hull, light_free, normalized_blur,
-                         same_material, shadow_support)
+from .light_fit import MAX_CHROMA, MAX_SHADE, amplitude_fit, fit_area
+from .skin_light import (BROAD_SCALE, CORE_LEVEL, LUMA, MIN_CONTRAST, added_white, blur,
+                         bounded_amplitude, bounded_shade, face_hull, light_free,
+                         normalized_blur, same_material, shadow_support)
 
 #: The paper keeps "no more than ten" middle-level PRs so a user can edit them.
 MAX_REGIONS = 10
@@ -79,6 +79,11 @@ MAX_EXTENT = 2.5
 DISC_RADII = (0.7, 1.2)
 #: Candidate falloffs σ, in units of the blob's scale.
 FEATHERS = (0.4, 0.7, 1.0)
+#: A highlight's falloff σ is at least this share of its outline's minor
+#: semi-axis: a shine is a lobe, a bell, and a wide outline with a narrow
+#: falloff renders a plateau with a rim (a sticker).  A shadow may be a
+#: plateau with a soft rim (a cast shadow and its penumbra).
+BELL_SHARE = 0.6
 #: Weight of the pixels off the skin near a blob, where a light must not show.
 SPILL_WEIGHT = 0.5
 #: A blob's fit sees the support within this many scales of its centre.
@@ -96,6 +101,10 @@ SUPPORT_EROSION = 1
 NOT_SKIN = (3, 4, 5, 6, 7, 10, 11, 12, 14, 15, 16)
 #: Blobs fitted per kind at most (the strongest by mass).
 MAX_CANDIDATES = 10
+#: A blob found again in a kept light's core, with a falloff within this
+#: factor of its σ, is that light: the greedy fit took out too little of it
+#: the first time (a light at the support's edge), and its amplitudes add.
+SAME_SIGMA = 1.5
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {1: "skin", 2: "nose", 8: "ear", 9: "ear", 17: "neck"}
 NECK = 17
@@ -180,8 +189,11 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
         return None
     best = None
     for polygon in _blob_polygons(smooth, centre, scale, support):
+        narrowest = BELL_SHARE * _minor_semi_axis(polygon) if kind == "highlight" else 0.0
         for factor in FEATHERS:
             sigma = max(0.8, factor * scale)
+            if sigma < narrowest:
+                continue
             prof = soft_profile(polygon, (), sigma, 1.0, wshape)
             fit = None if prof is None else amplitude_fit(kind, prof, area, base)
             if fit is not None and (best is None or fit[1] < best[1]):
@@ -190,6 +202,12 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
         return None
     polygon, _, sigma, amplitude, prof = best
     return polygon, sigma, amplitude, prof
+
+
+def _minor_semi_axis(polygon):
+    """The minor semi-axis of an outline sampled evenly on an ellipse (the
+    vertices of an ellipse of semi-axis a have variance a²/2 along it)."""
+    return float(np.sqrt(2.0 * max(np.linalg.eigvalsh(np.cov(polygon.T))[0], 0.0)))
 
 
 def _blob_polygons(smooth, centre, scale, support):
@@ -249,7 +267,7 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
     luma_base = np.maximum(base @ LUMA, 1e-3)
     floor = MIN_CONTRAST if kind == "highlight" else MIN_SHADE
     sx, sy = scale_xy
-    specs = []
+    kept = []
     for _ in range(MAX_CANDIDATES):
         blob = _strongest_blob(_layer(kind, data, luma_base), support)
         if blob is None or blob[0] < floor:
@@ -272,14 +290,41 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
             amplitude = bounded_amplitude(amplitude, m, bright[window], support[window])
             if float(amplitude @ LUMA) <= 0:
                 continue
+        same = next((k for k in kept if _same_light(k, centre, sigma)), None)
+        if same is not None:              # found again: the first fit fell short
+            _merge(same, amplitude, kind, base, bright, support, sx * sy)
+            continue
         inside = np.zeros(support.shape, np.uint8)
         cv2.fillPoly(inside, [np.rint(polygon).astype(np.int32)], 1)
-        specs.append(RegionSpec(
+        spec = RegionSpec(
             kind=kind, polygon=_to_image(polygon, sx, sy), holes=[], amplitude=amplitude,
             feather=float(sigma * np.sqrt(sx * sy)), area=area * sx * sy,
             mass=float(np.abs(amplitude).mean() * m.sum()) * sx * sy,
-            label=_part_label(labels_w, inside > 0)))
-    return specs
+            label=_part_label(labels_w, inside > 0))
+        kept.append((spec, m, window, sigma))
+    return [k[0] for k in kept]
+
+
+def _same_light(kept, centre, sigma):
+    """Whether a blob at ``centre`` (row, col) fitted with falloff ``sigma``
+    is the light ``kept`` (its spec, profile, window and σ) found again:
+    its centre in the kept light's core and its σ within :data:`SAME_SIGMA`."""
+    _, m, (rows, cols), kept_sigma = kept
+    r, c = centre[0] - rows.start, centre[1] - cols.start
+    inside = 0 <= r < m.shape[0] and 0 <= c < m.shape[1] and m[r, c] >= CORE_LEVEL
+    return inside and 1 / SAME_SIGMA <= sigma / kept_sigma <= SAME_SIGMA
+
+
+def _merge(kept, amplitude, kind, base, bright, support, pixel_area):
+    """Add ``amplitude`` to the kept light, bounded as one light is."""
+    spec, m, window, _ = kept
+    total = spec.amplitude + amplitude
+    if kind == "highlight" and bright is not None:
+        total = bounded_amplitude(total, m, bright[window], support[window])
+    elif kind == "shadow":
+        total = bounded_shade(total, m, base[window], support[window], MAX_SHADE)
+    spec.amplitude = total
+    spec.mass = float(np.abs(total).mean() * m.sum()) * pixel_area
 
 
 def _light_colour(amplitude, m, change, support):

@@ -36,9 +36,13 @@ MIN_SATURATION = 0.05
 CHROMA_TOLERANCE = 0.4
 SHADING_RANGE = (0.5, 1.6)
 #: Texture test of :func:`same_material`: Gaussian scale (working-grid pixels)
-#: and the largest local luma deviation of skin.
+#: and the largest local luma deviation of skin; where that leaves less
+#: than TEXTURED_SHARE of the support, the skin itself is textured (wrinkled,
+#: grainy, a small photo) and the largest is TEXTURE_RATIO times its median.
 TEXTURE_SCALE = 1.5
 MAX_TEXTURE = 0.03
+TEXTURED_SHARE = 0.25
+TEXTURE_RATIO = 1.5
 #: Parts of the support at least this share of its largest part make the face (:func:`face_hull`).
 MAIN_PART = 0.2
 #: A highlight's peak (luma) is at most this quantile, over its core (the
@@ -129,8 +133,9 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
     chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
     Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
     on a coarse skin mask fail it; so do textured pixels (beard, stubble,
-    hair strands: local luma deviation over :data:`MAX_TEXTURE` at the scale
-    :data:`TEXTURE_SCALE`), since light on skin is smooth.
+    hair strands: local luma deviation at the scale :data:`TEXTURE_SCALE`
+    over :data:`MAX_TEXTURE`, or over :data:`TEXTURE_RATIO` times its median
+    on a support that is mostly textured), since light on skin is smooth.
 
     Returns
     -------
@@ -146,8 +151,11 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
     y = image_w @ LUMA
     detail = y - cv2.GaussianBlur(y, (0, 0), TEXTURE_SCALE)
     texture = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), TEXTURE_SCALE))
+    smooth = texture <= MAX_TEXTURE
+    if support.any() and smooth[support].mean() < TEXTURED_SHARE:
+        smooth = texture <= TEXTURE_RATIO * float(np.median(texture[support]))
     return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) \
-        & (luma >= lo) & (texture <= MAX_TEXTURE)
+        & (luma >= lo) & smooth
 
 
 def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
@@ -229,6 +237,24 @@ def bounded_amplitude(amplitude, m, bright, support):
     limit = max(0.0, float(np.quantile(bound[core] / m[core], BOUND_QUANTILE)))
     luma = float(amplitude @ LUMA)
     return amplitude * min(1.0, limit / luma) if luma > 0 else amplitude
+
+
+def bounded_shade(amplitude, m, base, support, limit):
+    """A shadow's amplitude scaled down to a relative darkening of at most
+    ``limit`` of the light-free skin ``base`` (h, w, 3) beneath its profile
+    ``m`` (h, w, peak 1; mean over ``support``).
+
+    Returns
+    -------
+    (3,) float
+        ``amplitude`` times a factor in [0, 1].
+    """
+    w = m * support
+    if float(w.sum()) <= 1e-9:
+        return amplitude
+    colour = np.einsum("ij,ijc->c", w, base) / float(w.sum())
+    shade = -float(amplitude @ LUMA) / max(float(colour @ LUMA), 1e-3)
+    return amplitude * min(1.0, limit / shade) if shade > 0 else amplitude
 
 
 def shadow_support(support, labels_w, neck_id):

@@ -487,7 +487,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     # skin texture is not light
     smooth = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx)
     broad = light_free(image_w, support_w, BROAD_SCALE)
-    white = added_white(smooth, base, broad, support_w)
+    white = added_white(smooth, broad, support_w)
     diffuse = smooth - white[..., None]
     diffuse_base = light_free(diffuse, support_w)
     min_area = max(4.0, MIN_AREA_FRACTION * float(support_w.sum()))

@@ -3,7 +3,8 @@
 On the working grid of :mod:`.regions`: the light-free skin ``B``
 (:func:`light_free`, a robust large-scale mean of the skin), the pixels that
 are skin under some light (:func:`same_material`), the added white light of
-each pixel (:func:`added_white`, the highlight layer) and the face's hull
+each pixel (:func:`added_white`, the highlight layer, against the skin's
+diffuse saturation, :func:`diffuse_saturation`) and the face's hull
 (:func:`face_hull`); the bound on a highlight's amplitude
 (:func:`bounded_amplitude`) and where shadows may lie
 (:func:`shadow_support`).  Blurs wider than :data:`COARSE_BASE_SIGMA` pixels run
@@ -158,19 +159,25 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
         & (luma >= lo) & smooth
 
 
-def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
-                support: np.ndarray) -> np.ndarray:
+def added_white(image_w: np.ndarray, broad: np.ndarray, support: np.ndarray) -> np.ndarray:
     """The white light added to each pixel of the skin (the highlight layer).
 
     Shading scales a colour, so it keeps its saturation ``|I − mean(I)| /
     mean(I)``; white light ``h`` adds to the mean and leaves the chroma
-    ``I − mean(I)`` as it is.  With the skin's saturation ``S`` (the
-    light-free skin's, smoothed robustly), a pixel of chroma magnitude ``c``
-    has the diffuse brightness ``c / S`` and the added white
-    ``h = mean(I) − c / S ≥ 0``: a bright forehead that is only shading
-    has none, a shine has its own.  ``h`` is at most how much brighter the
-    pixel is than the light-free skin, so paler skin (less saturated but
-    not brighter) carries none either.
+    ``I − mean(I)`` as it is.  With the skin's diffuse saturation ``S``
+    (:func:`diffuse_saturation`), a pixel of chroma magnitude ``c`` has the
+    diffuse brightness ``c / S`` and the added white ``h = mean(I) − c / S
+    ≥ 0``: a bright forehead that is only shading has none, a shine has its
+    own, and ``S`` being the unlit skin's, adding ``a·G`` to a pixel adds
+    exactly ``a·G`` to its ``h``.  ``h`` is at most how much brighter the
+    pixel is than the broad light-free skin ``broad`` (h, w, 3), so paler
+    skin (less saturated but not brighter) carries none.
+
+    Parameters
+    ----------
+    image_w : (h, w, 3) float32
+    broad : (h, w, 3) float32
+    support : (h, w) bool
 
     Returns
     -------
@@ -178,13 +185,35 @@ def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
     """
     chroma = np.sqrt(((image_w - image_w.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
     mean = image_w.mean(axis=2)
-    sat_base = np.sqrt(((base - base.mean(axis=2, keepdims=True)) ** 2).sum(axis=2)) \
-        / np.maximum(base.mean(axis=2), 1e-3)
-    white = mean - chroma / np.maximum(sat_base, MIN_SATURATION)
+    white = mean - chroma / np.maximum(diffuse_saturation(image_w, support), MIN_SATURATION)
     # and no more than the pixel is brighter than the light-free skin: paler
     # skin (less saturated, not brighter) is not a highlight
     white = np.minimum(white, mean - broad.mean(axis=2))
     return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
+
+
+def saturation(image):
+    """``|I − mean(I)| / mean(I)`` per pixel of an (h, w, 3) image."""
+    chroma = np.sqrt(((image - image.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
+    return chroma / np.maximum(image.mean(axis=2), 1e-3)
+
+
+def diffuse_saturation(image_w, support):
+    """The skin's saturation without its lights, (h, w) float32.
+
+    White light lowers a pixel's saturation and shading keeps it, so the
+    unlit skin is the more saturated part: a local mean (the light-free
+    smoothing's width, :data:`BASE_SCALE`) over the support, re-estimated
+    :data:`BASE_ITERATIONS` times on the pixels at least as saturated as
+    the estimate.  The light-free skin ``B`` itself would not do: it
+    averages the lights in, and a broad shine lowers its saturation."""
+    sat = saturation(image_w)
+    sigma = max(2.0, BASE_SCALE * float(np.sqrt(support.sum())))
+    weight = support.astype(np.float32)
+    for _ in range(BASE_ITERATIONS):
+        est = normalized_blur(sat[..., None], weight, sigma)[..., 0]
+        weight = (support & (sat >= est)).astype(np.float32)
+    return normalized_blur(sat[..., None], weight, sigma)[..., 0]
 
 
 def face_hull(mask: np.ndarray) -> np.ndarray:

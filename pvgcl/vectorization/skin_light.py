@@ -3,7 +3,8 @@
 On the working grid of :mod:`.regions`: the light-free skin ``B``
 (:func:`light_free`, a robust large-scale mean of the skin), the pixels that
 are skin under some light (:func:`same_material`), the added white light of
-each pixel (:func:`added_white`, the highlight layer) and the face's hull
+each pixel (:func:`added_white`, the highlight layer, against the skin's
+diffuse saturation, :func:`diffuse_saturation`) and the face's hull
 (:func:`face_hull`); the bound on a highlight's amplitude
 (:func:`bounded_amplitude`) and where shadows may lie
 (:func:`shadow_support`).  Blurs wider than :data:`COARSE_BASE_SIGMA` pixels run
@@ -36,9 +37,13 @@ MIN_SATURATION = 0.05
 CHROMA_TOLERANCE = 0.4
 SHADING_RANGE = (0.5, 1.6)
 #: Texture test of :func:`same_material`: Gaussian scale (working-grid pixels)
-#: and the largest local luma deviation of skin.
+#: and the largest local luma deviation of skin; where that leaves less
+#: than TEXTURED_SHARE of the support, the skin itself is textured (wrinkled,
+#: grainy, a small photo) and the largest is TEXTURE_RATIO times its median.
 TEXTURE_SCALE = 1.5
 MAX_TEXTURE = 0.03
+TEXTURED_SHARE = 0.25
+TEXTURE_RATIO = 1.5
 #: Parts of the support at least this share of its largest part make the face (:func:`face_hull`).
 MAIN_PART = 0.2
 #: A highlight's peak (luma) is at most this quantile, over its core (the
@@ -129,8 +134,9 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
     chroma, and its luma is at least ``SHADING_RANGE[0]`` of the skin's.
     Eyes (grey sclera, dark iris), brows, lashes, lips and glasses frames
     on a coarse skin mask fail it; so do textured pixels (beard, stubble,
-    hair strands: local luma deviation over :data:`MAX_TEXTURE` at the scale
-    :data:`TEXTURE_SCALE`), since light on skin is smooth.
+    hair strands: local luma deviation at the scale :data:`TEXTURE_SCALE`
+    over :data:`MAX_TEXTURE`, or over :data:`TEXTURE_RATIO` times its median
+    on a support that is mostly textured), since light on skin is smooth.
 
     Returns
     -------
@@ -146,23 +152,32 @@ def same_material(image_w: np.ndarray, base: np.ndarray, support: np.ndarray) ->
     y = image_w @ LUMA
     detail = y - cv2.GaussianBlur(y, (0, 0), TEXTURE_SCALE)
     texture = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), TEXTURE_SCALE))
+    smooth = texture <= MAX_TEXTURE
+    if support.any() and smooth[support].mean() < TEXTURED_SHARE:
+        smooth = texture <= TEXTURE_RATIO * float(np.median(texture[support]))
     return support & (misfit <= CHROMA_TOLERANCE) & (ratio >= lo) & (ratio <= hi) \
-        & (luma >= lo) & (texture <= MAX_TEXTURE)
+        & (luma >= lo) & smooth
 
 
-def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
-                support: np.ndarray) -> np.ndarray:
+def added_white(image_w: np.ndarray, broad: np.ndarray, support: np.ndarray) -> np.ndarray:
     """The white light added to each pixel of the skin (the highlight layer).
 
     Shading scales a colour, so it keeps its saturation ``|I − mean(I)| /
     mean(I)``; white light ``h`` adds to the mean and leaves the chroma
-    ``I − mean(I)`` as it is.  With the skin's saturation ``S`` (the
-    light-free skin's, smoothed robustly), a pixel of chroma magnitude ``c``
-    has the diffuse brightness ``c / S`` and the added white
-    ``h = mean(I) − c / S ≥ 0``: a bright forehead that is only shading
-    has none, a shine has its own.  ``h`` is at most how much brighter the
-    pixel is than the light-free skin, so paler skin (less saturated but
-    not brighter) carries none either.
+    ``I − mean(I)`` as it is.  With the skin's diffuse saturation ``S``
+    (:func:`diffuse_saturation`), a pixel of chroma magnitude ``c`` has the
+    diffuse brightness ``c / S`` and the added white ``h = mean(I) − c / S
+    ≥ 0``: a bright forehead that is only shading has none, a shine has its
+    own, and ``S`` being the unlit skin's, adding ``a·G`` to a pixel adds
+    exactly ``a·G`` to its ``h``.  ``h`` is at most how much brighter the
+    pixel is than the broad light-free skin ``broad`` (h, w, 3), so paler
+    skin (less saturated but not brighter) carries none.
+
+    Parameters
+    ----------
+    image_w : (h, w, 3) float32
+    broad : (h, w, 3) float32
+    support : (h, w) bool
 
     Returns
     -------
@@ -170,13 +185,35 @@ def added_white(image_w: np.ndarray, base: np.ndarray, broad: np.ndarray,
     """
     chroma = np.sqrt(((image_w - image_w.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
     mean = image_w.mean(axis=2)
-    sat_base = np.sqrt(((base - base.mean(axis=2, keepdims=True)) ** 2).sum(axis=2)) \
-        / np.maximum(base.mean(axis=2), 1e-3)
-    white = mean - chroma / np.maximum(sat_base, MIN_SATURATION)
+    white = mean - chroma / np.maximum(diffuse_saturation(image_w, support), MIN_SATURATION)
     # and no more than the pixel is brighter than the light-free skin: paler
     # skin (less saturated, not brighter) is not a highlight
     white = np.minimum(white, mean - broad.mean(axis=2))
     return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
+
+
+def saturation(image):
+    """``|I − mean(I)| / mean(I)`` per pixel of an (h, w, 3) image."""
+    chroma = np.sqrt(((image - image.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
+    return chroma / np.maximum(image.mean(axis=2), 1e-3)
+
+
+def diffuse_saturation(image_w, support):
+    """The skin's saturation without its lights, (h, w) float32.
+
+    White light lowers a pixel's saturation and shading keeps it, so the
+    unlit skin is the more saturated part: a local mean (the light-free
+    smoothing's width, :data:`BASE_SCALE`) over the support, re-estimated
+    :data:`BASE_ITERATIONS` times on the pixels at least as saturated as
+    the estimate.  The light-free skin ``B`` itself would not do: it
+    averages the lights in, and a broad shine lowers its saturation."""
+    sat = saturation(image_w)
+    sigma = max(2.0, BASE_SCALE * float(np.sqrt(support.sum())))
+    weight = support.astype(np.float32)
+    for _ in range(BASE_ITERATIONS):
+        est = normalized_blur(sat[..., None], weight, sigma)[..., 0]
+        weight = (support & (sat >= est)).astype(np.float32)
+    return normalized_blur(sat[..., None], weight, sigma)[..., 0]
 
 
 def face_hull(mask: np.ndarray) -> np.ndarray:
@@ -229,6 +266,24 @@ def bounded_amplitude(amplitude, m, bright, support):
     limit = max(0.0, float(np.quantile(bound[core] / m[core], BOUND_QUANTILE)))
     luma = float(amplitude @ LUMA)
     return amplitude * min(1.0, limit / luma) if luma > 0 else amplitude
+
+
+def bounded_shade(amplitude, m, base, support, limit):
+    """A shadow's amplitude scaled down to a relative darkening of at most
+    ``limit`` of the light-free skin ``base`` (h, w, 3) beneath its profile
+    ``m`` (h, w, peak 1; mean over ``support``).
+
+    Returns
+    -------
+    (3,) float
+        ``amplitude`` times a factor in [0, 1].
+    """
+    w = m * support
+    if float(w.sum()) <= 1e-9:
+        return amplitude
+    colour = np.einsum("ij,ijc->c", w, base) / float(w.sum())
+    shade = -float(amplitude @ LUMA) / max(float(colour @ LUMA), 1e-3)
+    return amplitude * min(1.0, limit / shade) if shade > 0 else amplitude
 
 
 def shadow_support(support, labels_w, neck_id):

@@ -134,3 +134,44 @@ def test_grabcut_coarse_to_fine_finds_a_disc(coarse_factor):
     assert cut.shape == disc.shape and cut.dtype == bool
     assert _iou(cut, disc) > 0.97
     assert cut[trimap == cv2.GC_FGD].all() and not cut[trimap == cv2.GC_BGD].any()
+
+
+def test_texture_energy_tells_strands_from_a_blur_at_any_brightness():
+    import cv2
+    from pvgcl.vectorization.face_parts import texture_energy
+    rng = np.random.default_rng(2)
+    strands = np.repeat(rng.uniform(0.3, 0.7, (1, 256)), 256, axis=0)     # vertical strands
+    strands = cv2.GaussianBlur(strands.astype(np.float32), (0, 0), 0.7)
+    blurred = cv2.GaussianBlur(strands, (0, 0), 8)
+    rgb = lambda grey: np.repeat(grey[..., None], 3, axis=2)              # noqa: E731
+    e_strands = texture_energy(rgb(strands), (64, 64))[16:48, 16:48].mean()
+    e_blur = texture_energy(rgb(blurred), (64, 64))[16:48, 16:48].mean()
+    e_dark = texture_energy(rgb(0.3 * strands), (64, 64))[16:48, 16:48].mean()
+    assert e_strands > 10 * e_blur
+    assert 0.6 < e_dark / e_strands < 1.2         # contrast, not brightness
+
+
+def test_smooth_hair_beside_the_head_is_background():
+    # A parse with hair all around the face: a smooth blob of "hair" that
+    # joins the background becomes background; textured hair, and a smooth
+    # patch enclosed by hair or on the face's edge, stay.
+    from pvgcl.vectorization import face_parts as fp
+    shape = (192, 192)
+    frame = fp.FaceFrame(np.array([[80.0, 80], [112, 80], [96, 100], [84, 118], [108, 118]]), shape)
+    labels = np.zeros(shape, np.uint8)
+    head = ((frame.U - frame.centre_u) / 1.8) ** 2 + ((frame.V + 0.4) / 2.0) ** 2 < 1
+    labels[head] = fp.HAIR
+    labels[frame.face_radius() < 1] = fp.SKIN
+    energy = np.ones(shape, np.float32)
+    yy, xx = np.mgrid[0:192, 0:192]
+    wall = head & (xx > 140) & (yy > 60) & (yy < 120)            # reaches the head's edge
+    enclosed = head & ((xx - 96) ** 2 + (yy - 28) ** 2 < 8 ** 2)  # inside the crown's hair
+    rim = (frame.face_radius() > 1) & (frame.face_radius() < 1.1) & head
+    for patch in (wall, enclosed, rim):
+        energy[patch] = 0.05
+    fp._drop_smooth_hair(labels, energy, frame)
+    assert (labels[wall & ~(frame.face_radius(fp.SMOOTH_HAIR_FACE_MARGIN) < 1)] == fp.BG).mean() > 0.95
+    assert (labels[enclosed] == fp.HAIR).all()
+    assert (labels[rim] == fp.HAIR).all()
+    textured = head & (labels != fp.SKIN) & (energy == 1) & (xx < 60)
+    assert textured.any() and (labels[textured] == fp.HAIR).all()

@@ -67,6 +67,17 @@ GRABCUT_ITERATIONS = 4
 #: bench/parsing.py runs (background IoU 0.755 → 0.692 with YuNet).
 SKIN_COARSE_FACTOR = 2.0
 FINE_ITERATIONS = 1
+#: Texture cue (:func:`texture_energy`): computed on a copy of this long
+#: side, detail below a blur of this σ (px of that copy), a floor on the
+#: local mean luminance; hair smoother than this share of the crown hair's
+#: median, outside the face outline grown by the margin, is background
+#: (its mask median-filtered over SMOOTH_HAIR_MEDIAN px of the working size).
+TEXTURE_SIDE = 512
+TEXTURE_SIGMA = 1.0
+TEXTURE_FLOOR = 0.05
+SMOOTH_HAIR_SHARE = 0.25
+SMOOTH_HAIR_FACE_MARGIN = 1.15
+SMOOTH_HAIR_MEDIAN = 7
 #: Ears lie within this distance of the face's centre line.
 EAR_OUTER_U = 1.4
 #: Part shapes in the face frame (units of d).
@@ -153,6 +164,7 @@ def parse_portrait(image, landmarks) -> np.ndarray:
     person = _person(bgr, frame)
     skin = _skin(bgr, frame, person)
     labels = _assign_parts(small, frame, person, skin)
+    _drop_smooth_hair(labels, texture_energy(image, small.shape[:2]), frame)
     _draw_features(labels, small, frame)
     if (labels.shape[0], labels.shape[1]) != (h, w):
         labels = upsample_labels(labels, (h, w))
@@ -278,6 +290,46 @@ def _assign_parts(small, frame: FaceFrame, person, skin) -> np.ndarray:
                                rest & (np.abs(U) < 1.0) & (V > frame.chin_v + 0.6))
         labels[rest & ~(hair_like & (np.abs(U) < HEAD_HALF_WIDTH))] = CLOTH
     return labels
+
+
+def texture_energy(image, shape) -> np.ndarray:
+    """Fine-scale contrast of ``image`` (RGB, [0, 1]) at ``shape``: the local
+    RMS of its luminance minus a blur of :data:`TEXTURE_SIGMA`, over the
+    local mean luminance.  Strands make hair textured; an out-of-focus
+    background is smooth at any brightness."""
+    h, w = image.shape[:2]
+    scale = min(1.0, TEXTURE_SIDE / max(h, w))
+    if scale < 1:
+        image = cv2.resize(image, (max(2, round(w * scale)), max(2, round(h * scale))),
+                           interpolation=cv2.INTER_AREA)
+    y = cv2.cvtColor(np.clip(image, 0, 1).astype(np.float32), cv2.COLOR_RGB2GRAY)
+    sigma = TEXTURE_SIGMA * max(image.shape[:2]) / TEXTURE_SIDE
+    mean = cv2.GaussianBlur(y, (0, 0), sigma)
+    detail = y - mean
+    rms = np.sqrt(cv2.GaussianBlur(detail * detail, (0, 0), 4 * sigma))
+    contrast = rms / (cv2.GaussianBlur(y, (0, 0), 4 * sigma) + TEXTURE_FLOOR)
+    return cv2.resize(contrast, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
+
+
+def _drop_smooth_hair(labels, energy, frame: FaceFrame) -> None:
+    """Hair away from the face that is far smoother than the crown's hair
+    (a blurred wall or glow GrabCut took for hair by its colour) and joins
+    the background becomes background."""
+    hair = labels == HAIR
+    crown = hair & (frame.V < CROWN_V + 0.6) & (np.abs(frame.U - frame.centre_u) < 1.0)
+    if crown.sum() < 10:
+        return
+    smooth = hair & (energy < SMOOTH_HAIR_SHARE * float(np.median(energy[crown])))
+    smooth &= frame.face_radius(SMOOTH_HAIR_FACE_MARGIN) > 1
+    # A median, not an opening: whole blobs of wall, no speckle of single pixels
+    smooth = cv2.medianBlur(smooth.astype(np.uint8), SMOOTH_HAIR_MEDIAN).astype(bool) & hair
+    if not smooth.any():
+        return
+    outside = np.pad(labels == BG, 1, constant_values=True)    # beyond the frame is background
+    beside = cv2.dilate(outside.astype(np.uint8), np.ones((3, 3), np.uint8))[1:-1, 1:-1] > 0
+    n, comp = cv2.connectedComponents(smooth.astype(np.uint8), connectivity=8)
+    joined = np.unique(comp[beside & smooth])
+    labels[np.isin(comp, joined[joined > 0])] = BG
 
 
 def _nearer_to(image, where, first, second) -> np.ndarray:

@@ -175,3 +175,38 @@ def test_smooth_hair_beside_the_head_is_background():
     assert (labels[rim] == fp.HAIR).all()
     textured = head & (labels != fp.SKIN) & (energy == 1) & (xx < 60)
     assert textured.any() and (labels[textured] == fp.HAIR).all()
+
+
+def _full_haar_scan(image):
+    """The face box of a scan from HAAR_MIN_FACE, neighbours 5 then 3 (the
+    reference the coarse-first scan must agree with)."""
+    import cv2
+    scale = min(1.0, parsing.HAAR_SIDE / max(image.shape[:2]))
+    gray = cv2.cvtColor((np.clip(image, 0, 1) * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    if scale < 1:
+        gray = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    side = max(12, int(parsing.HAAR_MIN_FACE * max(gray.shape)))
+    for neighbours in (5, 3):
+        faces = parsing._haar_cascade().detectMultiScale(gray, 1.1, neighbours, minSize=(side, side))
+        for box in sorted(faces, key=lambda f: -f[2] * f[3]):
+            if parsing._has_eyes(gray, *box[:3]):
+                return np.asarray(box, np.float64) / scale
+    return None
+
+
+def test_haar_face_scans_coarse_first_and_finds_the_full_scans_box(monkeypatch):
+    """A face that fills most of the image is taken from the coarse scan; a
+    small one (the astronaut's) from the full scan; both boxes are the full
+    scan's."""
+    img = _astronaut()
+    tight = img[45:182, 151:288]                 # her face fills 70 % of it
+    scans = []
+    original = parsing._largest_with_eyes
+    monkeypatch.setattr(parsing, "_largest_with_eyes",
+                        lambda c, g, n, m: scans.append(m) or original(c, g, n, m))
+    for image, coarse_only in ((tight, True), (img, False)):
+        scans.clear()
+        face = parsing._haar_face(image)
+        np.testing.assert_array_equal(face["box"], _full_haar_scan(image))
+        long_side = min(max(image.shape[:2]), parsing.HAAR_SIDE)
+        assert (max(12, int(parsing.HAAR_MIN_FACE * long_side)) not in scans) == coarse_only

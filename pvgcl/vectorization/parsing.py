@@ -40,6 +40,17 @@ HAAR_LANDMARKS = np.array([[0.323, 0.391], [0.687, 0.392], [0.515, 0.613],
                            [0.337, 0.763], [0.661, 0.767]])
 #: Long side the Haar cascade runs at, and its smallest face (fraction of it).
 HAAR_SIDE, HAAR_MIN_FACE = 320, 0.12
+#: The cascade first scans only for faces of at least HAAR_COARSE_FACE of the
+#: long side (half the time: the small windows are most of the scan), and
+#: keeps its face when it is at least HAAR_COARSE_MARGIN times that size;
+#: else it scans from HAAR_MIN_FACE.  OpenCV groups windows transitively,
+#: each with those at most 1.4× wider or narrower (eps 0.2): the skipped
+#: windows could change such a face's box only through a chain of four or
+#: more windows each similar to the next (1.4³ < 3).  On the 15 shared
+#: portraits the box is the full scan's on all.
+HAAR_COARSE_FACE, HAAR_COARSE_MARGIN = 0.2, 3.0
+#: A face is a group of more than HAAR_NEIGHBOURS[0] windows, else of the second.
+HAAR_NEIGHBOURS = (5, 3)
 #: A face's eye band is at most this fraction as bright as its cheeks.
 EYE_BAND_CONTRAST = 0.95
 #: The face-parsing network: input side when the model leaves it open, and
@@ -123,14 +134,29 @@ def _haar_face(image):
     if scale < 1:
         gray = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
     side = max(12, int(HAAR_MIN_FACE * max(gray.shape)))
-    for neighbours in (5, 3):
-        faces = cascade.detectMultiScale(gray, 1.1, neighbours, minSize=(side, side))
-        for fx, fy, fw, fh in sorted(faces, key=lambda f: -f[2] * f[3]):
-            if _has_eyes(gray, fx, fy, fw):
-                landmarks = np.array([fx, fy]) + HAAR_LANDMARKS * fw
-                landmarks = _fit_to_eyes(landmarks, _haar_eyes(gray, fx, fy, fw))
-                return {"box": np.array([fx, fy, fw, fh], np.float64) / scale,
-                        "landmarks": landmarks / scale}
+    coarse = int(HAAR_COARSE_FACE * max(gray.shape))
+    face = _largest_with_eyes(cascade, gray, HAAR_NEIGHBOURS[0], coarse) if coarse > side else None
+    if face is not None and face[2] < HAAR_COARSE_MARGIN * coarse:
+        face = None                      # not large enough to be sure of: scan it all
+    for neighbours in HAAR_NEIGHBOURS if face is None else ():
+        face = _largest_with_eyes(cascade, gray, neighbours, side)
+        if face is not None:
+            break
+    if face is None:
+        return None
+    fx, fy, fw, fh = face
+    landmarks = np.array([fx, fy]) + HAAR_LANDMARKS * fw
+    landmarks = _fit_to_eyes(landmarks, _haar_eyes(gray, fx, fy, fw))
+    return {"box": np.array([fx, fy, fw, fh], np.float64) / scale, "landmarks": landmarks / scale}
+
+
+def _largest_with_eyes(cascade, gray, neighbours, min_side):
+    """The largest face box (x, y, w, h) of the cascade with ``neighbours``
+    and ``min_side`` whose eye band is dark (:func:`_has_eyes`), or None."""
+    faces = cascade.detectMultiScale(gray, 1.1, neighbours, minSize=(min_side, min_side))
+    for fx, fy, fw, fh in sorted(faces, key=lambda f: -f[2] * f[3]):
+        if _has_eyes(gray, fx, fy, fw):
+            return fx, fy, fw, fh
     return None
 
 

@@ -398,7 +398,7 @@ def upsample_labels(labels: np.ndarray, shape) -> np.ndarray:
     out = np.zeros((h, w), np.uint8)
     for i in np.unique(labels):
         vote = cv2.resize((labels == i).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-        better = vote > best
-        out[better] = i
-        best[better] = vote[better]
+        # masked copies, not boolean-index scatters (several times slower at 1 Mpx)
+        np.copyto(out, i, where=vote > best)
+        np.maximum(best, vote, out=best)
     return out

@@ -98,6 +98,9 @@ def _greedy_clusters(smin: np.ndarray, smax: np.ndarray) -> np.ndarray:
         seed = remaining[0]
         dist = np.abs(smin[remaining] - smin[seed]) + np.abs(smax[remaining] - smax[seed])
         joins = dist < threshold
+        if k == 0 and joins.all():   # one cluster (most portraits): no gathers
+            labels.fill(0)
+            return labels
         labels[remaining[joins]] = k
         remaining = remaining[~joins]
         k += 1
@@ -109,6 +112,8 @@ def _reassign(smin: np.ndarray, smax: np.ndarray, labels: np.ndarray) -> np.ndar
     k = int(labels.max()) + 1
     if k > MAX_CLUSTERS:  # pragma: no cover - geometrically impossible, kept as the author's guard
         return labels
+    if k == 1:                    # every feature is nearest to the only mean
+        return np.zeros(labels.size, dtype=np.int32)
     counts = np.bincount(labels, minlength=k).astype(np.float64)
     mean_min = (np.bincount(labels, weights=smin, minlength=k) / counts).astype(np.float32)
     mean_max = (np.bincount(labels, weights=smax, minlength=k) / counts).astype(np.float32)
@@ -128,9 +133,12 @@ def _cluster_ratios(labels, imax, irange, mean_min: float, k: int) -> np.ndarray
     usable = irange > np.float32(mean_min)
     q = imax[usable] / (irange[usable] + np.float32(RATIO_EPS))
     q_labels = labels[usable]
-    order = np.argsort(q_labels, kind="stable")
-    q_sorted_by_label = q[order]
-    bounds = np.searchsorted(q_labels[order], np.arange(k + 1))
+    if k == 1:                    # one cluster: the stable order is the identity
+        q_sorted_by_label, bounds = q, np.array([0, q.size])
+    else:
+        order = np.argsort(q_labels, kind="stable")
+        q_sorted_by_label = q[order]
+        bounds = np.searchsorted(q_labels[order], np.arange(k + 1))
     for j in range(k):
         values = q_sorted_by_label[bounds[j]:bounds[j + 1]]
         n = values.size

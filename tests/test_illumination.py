@@ -143,3 +143,17 @@ def test_highlights_and_shadows_together_match_the_separate_calls():
     img = rng.random((40, 50, 3)).astype(np.float32)
     h, s = highlights_and_shadows(img)
     assert np.array_equal(h, highlights(img)) and np.array_equal(s, shadows(img))
+
+
+def test_one_material_is_one_cluster_as_the_per_pixel_definition():
+    """The usual portrait case (one cluster) takes its own shortcuts; the
+    result is still the literal definition's."""
+    rng = np.random.default_rng(5)
+    image = np.float32([0.8, 0.55, 0.45]) * (0.8 + 0.2 * rng.random((24, 28, 1)))
+    image = image + rng.random((24, 28, 1)) ** 8 * 0.3
+    image = np.clip(image, 0, 1).astype(np.float32)
+    ref_s, ref_labels = _reference(image)
+    got = decompose(image)
+    assert got.ratios.size == 1
+    np.testing.assert_array_equal(got.labels, ref_labels)
+    np.testing.assert_array_equal(got.specular, ref_s)

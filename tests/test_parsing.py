@@ -210,3 +210,12 @@ def test_haar_face_scans_coarse_first_and_finds_the_full_scans_box(monkeypatch):
         np.testing.assert_array_equal(face["box"], _full_haar_scan(image))
         long_side = min(max(image.shape[:2]), parsing.HAAR_SIDE)
         assert (max(12, int(parsing.HAAR_MIN_FACE * long_side)) not in scans) == coarse_only
+
+
+def test_parts_mask_is_isin_for_any_label_map():
+    from pvgcl.labels import FACE, SKIN_PARTS, parts_mask
+    rng = np.random.default_rng(0)
+    for dtype in (np.uint8, np.int32):
+        lab = rng.integers(0, 19, (50, 60)).astype(dtype)
+        for ids in (SKIN_PARTS, FACE, (), (300, 1, -2), np.array([1, 17])):
+            np.testing.assert_array_equal(parts_mask(lab, ids), np.isin(lab, ids))

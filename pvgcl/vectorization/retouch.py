@@ -48,7 +48,7 @@ import numpy as np
 from ..errors import InputError
 from ..filters import disk
 from ..io.images import read_image, read_label_map
-from ..labels import FEATURES, SKIN_PARTS
+from ..labels import FEATURES, SKIN_PARTS, parts_mask
 
 # -- parsing labels (CelebAMask-HQ) -----------------------------------------
 #: Labels retouched as skin: skin, nose, left/right ear, neck.
@@ -166,8 +166,8 @@ def _soften(hard: np.ndarray, unit: float) -> np.ndarray:
 
 
 def _mask_from_parsing(labels: np.ndarray) -> np.ndarray:
-    skin = np.isin(labels, SKIN_LABELS)
-    features = np.isin(labels, FEATURE_LABELS)
+    skin = parts_mask(labels, SKIN_LABELS)
+    features = parts_mask(labels, FEATURE_LABELS)
     unit = _face_unit(skin)
     # Stay a few units away from the features: the soft edge must not reach them.
     near_features = cv2.dilate(features.astype(np.uint8), disk(3.0 * unit)).astype(bool)

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from ..parsing import CURVE_LABEL_PRIORITY, curve_label
-from ...labels import EYEGLASSES, FACE
+from ...labels import EYEGLASSES, FACE, parts_mask
 from .sides import left_normals, open_polyline
 
 #: Shortest kept curve as a fraction of the image diagonal (≥ MIN_LENGTH_PX).
@@ -219,7 +219,7 @@ def face_saliency(labels, min_length=None):
     """
     lab = np.asarray(labels)
     h, w = lab.shape
-    face = np.isin(lab, FACE_IDS).astype(np.uint8)
+    face = parts_mask(lab, FACE_IDS).astype(np.uint8)
     if not face.any():
         return None
     # the shape work runs on a coarse grid (the face is large and smooth)

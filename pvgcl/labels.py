@@ -4,6 +4,8 @@ A label map (what :func:`pvgcl.parse_face` returns and ``--parsing`` reads)
 is an H×W uint8 array of these ids.  The groups below are the parts the
 pipeline, the edits and the metrics treat alike.
 """
+import numpy as np
+
 #: Label names in id order (CelebAMask-HQ's 19 classes).
 NAMES = ("background", "skin", "nose", "eyeglasses", "left_eye", "right_eye", "left_brow",
          "right_brow", "left_ear", "right_ear", "mouth", "upper_lip", "lower_lip", "hair", "hat",
@@ -28,7 +30,6 @@ def parts_mask(labels, ids):
     A uint8 map (every label map of the pipeline) goes through a 256-entry
     lookup table, a fifth of ``np.isin``'s time at a megapixel.
     """
-    import numpy as np
     labels = np.asarray(labels)
     if labels.dtype != np.uint8:
         return np.isin(labels, ids)

@@ -319,8 +319,8 @@ def lightness_shares(lightness):
     if isinstance(lightness, str) and "=" in lightness:
         entries = {}
         for item in (i.strip() for i in lightness.split(",")):
-            name, _, value = item.partition("=")
-            if "=" not in item or not name.strip():
+            name, sep, value = item.partition("=")
+            if not sep or not name.strip():
                 raise InputError(f"lightness {item!r}: expected PART=SHARE, e.g. hair=1")
             entries[name.strip()] = value.strip()
         lightness = entries
@@ -329,6 +329,7 @@ def lightness_shares(lightness):
         return lambda part: share
     shares = {part_of(str(p)): _share(v, f"lightness of {p!r}") for p, v in lightness.items()}
     return lambda part: shares.get(part_of(part), LIGHTNESS_SHARE)
+
 
 def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
                     vectorizer=None, lightness=LIGHTNESS_SHARE, device=None) -> HierarchicalPVG:

@@ -171,10 +171,10 @@ def _curve_arrays_json(curves):
     as_int = np.where(whole[np.repeat(np.arange(len(curves)), sizes)][:, None], points, 0)
     rows_int, rows_float = as_int.astype(np.int64).tolist(), points.tolist()
     out_points = [(rows_int if w else rows_float)[a:a + n] for a, n, w in zip(starts, sizes, whole)]
+    firsts = np.repeat(starts, sizes)            # each vertex's curve's first vertex
     colours = []
     for side in ("left", "right"):
         values = np.concatenate([getattr(c, side) for c in curves])
-        firsts = np.repeat(starts, sizes)
         flat = np.logical_and.reduceat(np.all(values == values[firsts], axis=1), starts)
         rows = values.tolist()
         colours.append([rows[a] if f else rows[a:a + n] for a, n, f in zip(starts, sizes, flat)])

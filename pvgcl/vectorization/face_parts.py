@@ -327,7 +327,7 @@ def _drop_smooth_hair(labels, energy, frame: FaceFrame) -> None:
         return
     outside = np.pad(labels == BG, 1, constant_values=True)    # beyond the frame is background
     beside = cv2.dilate(outside.astype(np.uint8), np.ones((3, 3), np.uint8))[1:-1, 1:-1] > 0
-    n, comp = cv2.connectedComponents(smooth.astype(np.uint8), connectivity=8)
+    _, comp = cv2.connectedComponents(smooth.astype(np.uint8), connectivity=8)
     joined = np.unique(comp[beside & smooth])
     labels[np.isin(comp, joined[joined > 0])] = BG
 

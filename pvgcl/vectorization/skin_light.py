@@ -183,23 +183,24 @@ def added_white(image_w: np.ndarray, broad: np.ndarray, support: np.ndarray) -> 
     -------
     (h, w) float32, zero off the support
     """
-    chroma = np.sqrt(((image_w - image_w.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
-    mean = image_w.mean(axis=2)
-    white = mean - chroma / np.maximum(diffuse_saturation(image_w, support), MIN_SATURATION)
+    chroma, mean = _chroma_and_mean(image_w)
+    saturation = chroma / np.maximum(mean, 1e-3)
+    white = mean - chroma / np.maximum(diffuse_saturation(saturation, support), MIN_SATURATION)
     # and no more than the pixel is brighter than the light-free skin: paler
     # skin (less saturated, not brighter) is not a highlight
     white = np.minimum(white, mean - broad.mean(axis=2))
     return np.where(support, np.clip(white, 0.0, None), 0.0).astype(np.float32)
 
 
-def saturation(image):
-    """``|I − mean(I)| / mean(I)`` per pixel of an (h, w, 3) image."""
-    chroma = np.sqrt(((image - image.mean(axis=2, keepdims=True)) ** 2).sum(axis=2))
-    return chroma / np.maximum(image.mean(axis=2), 1e-3)
+def _chroma_and_mean(image):
+    """``|I − mean(I)|`` and ``mean(I)`` per pixel of an (h, w, 3) image."""
+    mean = image.mean(axis=2)
+    return np.sqrt(((image - mean[..., None]) ** 2).sum(axis=2)), mean
 
 
-def diffuse_saturation(image_w, support):
-    """The skin's saturation without its lights, (h, w) float32.
+def diffuse_saturation(sat, support):
+    """The skin's saturation without its lights, (h, w) float32, from the
+    per-pixel saturation ``sat = |I − mean(I)| / mean(I)`` (h, w).
 
     White light lowers a pixel's saturation and shading keeps it, so the
     unlit skin is the more saturated part: a local mean (the light-free
@@ -207,7 +208,6 @@ def diffuse_saturation(image_w, support):
     :data:`BASE_ITERATIONS` times on the pixels at least as saturated as
     the estimate.  The light-free skin ``B`` itself would not do: it
     averages the lights in, and a broad shine lowers its saturation."""
-    sat = saturation(image_w)
     sigma = max(2.0, BASE_SCALE * float(np.sqrt(support.sum())))
     weight = support.astype(np.float32)
     for _ in range(BASE_ITERATIONS):

@@ -170,8 +170,23 @@ def _decompose_rgb(rgb: np.ndarray, with_diffuse: bool) -> Decomposition:
     None unless ``with_diffuse`` (the highlight and shadow images do not need
     it, and it is a full-size pass of its own)."""
     height, width, _ = rgb.shape
-    # contiguous channel planes: every pass below reads them, strided it is slower
-    r, g, b = (plane.ravel() for plane in cv2.split(np.ascontiguousarray(rgb)))
+    specular, labels_full, ratios, mean_min = _decompose_planes(_planes(rgb), height, width)
+    specular = specular.reshape(height, width)
+    diffuse = np.clip(rgb - specular[:, :, None], 0.0, 1.0) if with_diffuse else None
+    return Decomposition(specular, diffuse, labels_full.reshape(height, width), ratios,
+                         mean_min)
+
+
+def _planes(rgb: np.ndarray) -> tuple:
+    """The flat, contiguous R, G and B planes of an H×W×3 float32 image (every
+    pass of :func:`_decompose_planes` reads them; strided it is slower)."""
+    return tuple(plane.ravel() for plane in cv2.split(np.ascontiguousarray(rgb)))
+
+
+def _decompose_planes(planes, height: int, width: int):
+    """Steps 1-6 of :func:`decompose` on the flat R, G, B planes: ``(specular,
+    labels, ratios, mean_min)``, the first two flat."""
+    r, g, b = planes
     imin = np.minimum(np.minimum(r, g), b)
     imax = np.maximum(np.maximum(r, g), b)
     irange = imax - imin
@@ -193,10 +208,7 @@ def _decompose_rgb(rgb: np.ndarray, with_diffuse: bool) -> Decomposition:
         ratios = _cluster_ratios(labels, p_max, p_range, mean_min, k)
         specular[processed] = np.maximum(p_max - ratios[labels] * p_range, np.float32(0.0))
         labels_full[processed] = labels
-    specular = specular.reshape(height, width)
-    diffuse = np.clip(rgb - specular[:, :, None], 0.0, 1.0) if with_diffuse else None
-    return Decomposition(specular, diffuse, labels_full.reshape(height, width), ratios,
-                         mean_min)
+    return specular, labels_full, ratios, mean_min
 
 
 def highlights(image) -> np.ndarray:
@@ -231,8 +243,13 @@ def shadows(image) -> np.ndarray:
 def highlights_and_shadows(image):
     """``(highlights(image), shadows(image))``, validating the image once."""
     rgb = read_image(image)
-    return (_decompose_rgb(rgb, with_diffuse=False).specular,
-            _decompose_rgb(1.0 - rgb, with_diffuse=False).specular)
+    height, width, _ = rgb.shape
+    planes = _planes(rgb)
+    # the planes of 1 − I are those of I inverted (the same float32 values
+    # as splitting the inverted image): one split serves both
+    highlight = _decompose_planes(planes, height, width)[0]
+    shadow = _decompose_planes(tuple(1.0 - plane for plane in planes), height, width)[0]
+    return highlight.reshape(height, width), shadow.reshape(height, width)
 
 
 def diffuse(image) -> np.ndarray:

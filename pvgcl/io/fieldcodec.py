@@ -41,6 +41,7 @@ import io
 import cv2
 import numpy as np
 
+from ..channels import channel_range
 from ..errors import InputError, PVGFormatError
 from ..laplacian import laplacian_host as laplacian
 from ..strips import by_strips
@@ -76,8 +77,8 @@ def add_constant(image: np.ndarray, constant, out=None) -> np.ndarray:
 
 def _channel_range(p: np.ndarray):
     """Per-channel minimum and maximum of an H×W×3 image (float64 (3,) each)."""
-    ranges = [cv2.minMaxLoc(np.ascontiguousarray(p[:, :, k]))[:2] for k in range(p.shape[2])]
-    return np.array([r[0] for r in ranges]), np.array([r[1] for r in ranges])
+    low, high = channel_range(p)
+    return low.astype(np.float64), high.astype(np.float64)
 
 
 #: The grid offset is measured on every GRID_SAMPLE-th row and column.
@@ -264,6 +265,8 @@ def boundary_rule(boundary, p, mask, values, nearest_fill):
     :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
     """
     b = np.asarray(boundary, dtype=np.float32)
+    if b is p:   # the potential is the boundary itself (the fPR offsets): c = 0 exactly
+        return {"rule": "potential", "constant": [0.0, 0.0, 0.0]}
     # every 8th row first: where the rule fails there, the whole check is skipped
     low, high = _channel_range(cv2.subtract(b[::8], p[::8]))
     if (high - low).max() <= 2 * RULE_TOLERANCE:

@@ -58,8 +58,10 @@ FORMAT_NAME = "pvgcl.pvg"
 FORMAT_VERSION = 2
 #: Versions :func:`load` reads.
 READABLE_VERSIONS = (1, 2)
-#: Deflate level of the manifest (curves and regions as JSON).
-MANIFEST_COMPRESSION = 6
+#: Deflate level of the manifest (curves and regions as JSON).  Level 4, not
+#: zlib's default 6: over the 13 shared portraits 3.0 instead of 8.8 ms of a
+#: save for 3 KB (0.5 %) more per file.
+MANIFEST_COMPRESSION = 4
 #: Version 2 members of the top level (see :mod:`.fieldcodec`).
 SUM_MEMBER = "fields/sum.img"
 FINE_MEMBER = "fields/split.img"

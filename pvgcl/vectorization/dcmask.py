@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from .._validate import as_real_rgb, check_map
+from ..channels import channel_mean, channel_sum
 from ..device import get_context
 from ..errors import InputError
 from .edges import launch_per_pixel
@@ -320,8 +321,8 @@ def material_edges(image_rh, highlight, shadow, parsing=None) -> np.ndarray:
     # so its direction (hue) is invariant to both.  The soft normalisation
     # fades near-grey pixels, whose hue is noise, towards zero, which also
     # keeps saturation changes from grey (eye whites) visible.
-    opponent = img - img.mean(axis=2, keepdims=True)
-    norm = np.sqrt((opponent * opponent).sum(axis=2, keepdims=True) + HUE_SOFTNESS ** 2)
+    opponent = img - channel_mean(img)[:, :, None]
+    norm = np.sqrt(channel_sum(opponent * opponent)[:, :, None] + HUE_SOFTNESS ** 2)
     g_hue = _gradient(opponent / norm)
     # Inside strong highlights or shadows (on both sides of an edge: the
     # local minimum) hue is unreliable (clipping, noise): damp it there.

@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 from .._validate import as_real_rgb
+from ..channels import channel_range
 from ..device import get_context
 from ..errors import InputError
 
@@ -170,8 +171,7 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
     ctx = get_context(ctx)
     h, w = img.shape[:2]
     radius = window_radius(h, w)
-    lo = img.reshape(-1, 3).min(axis=0)
-    hi = img.reshape(-1, 3).max(axis=0)
+    lo, hi = channel_range(img)
     # A constant channel carries no edge; scale 0 maps it to a constant layer.
     scale = np.where(hi - lo > 1e-6, 1.0 / np.maximum(hi - lo, 1e-6), 0.0)
     opts = kernel_options(ctx)

@@ -118,6 +118,7 @@ class FaceFrame:
         self.mouth_u = float((mouth - self.eye_mid) @ self.u / self.d)
         self.centre_u = YAW_SHIFT * float((lm[2] - self.eye_mid) @ self.u / self.d)
         self.chin_v = CHIN_BASE + CHIN_PER_MOUTH * self.mouth_v
+        self._radii: dict = {}
 
     def coords(self, point):
         """``(U, V)`` of one image point."""
@@ -125,13 +126,25 @@ class FaceFrame:
         return float(rel @ self.u / self.d), float(rel @ self.v / self.d)
 
     def face_radius(self, scale=1.0):
-        """Normalised radius of the face outline (< 1 inside), grown by ``scale``."""
+        """Normalised radius of the face outline (< 1 inside), grown by ``scale``
+        (computed once per scale; read-only)."""
+        radius = self._radii.get(scale)
+        if radius is None:
+            radius = self._face_radius(scale)
+            radius.setflags(write=False)
+            self._radii[scale] = radius
+        return radius
+
+    def _face_radius(self, scale):
         du = np.abs(self.U - self.centre_u) / (FACE_HALF_WIDTH * scale)
         dv = self.V - FACE_CENTRE_V
-        upper = du ** 2 + (dv / ((FACE_CENTRE_V - FACE_TOP_V) * scale)) ** 2
+        squared = du ** 2 + (dv / ((FACE_CENTRE_V - FACE_TOP_V) * scale)) ** 2
+        # the jaw's superellipse (three powers per pixel) only below the centre row
+        below = dv >= 0
         lower_height = (self.chin_v - FACE_CENTRE_V) * scale
-        lower = (du ** JAW_EXPONENT + np.abs(dv / lower_height) ** JAW_EXPONENT) ** (2 / JAW_EXPONENT)
-        return np.sqrt(np.where(dv < 0, upper, lower))
+        squared[below] = (du[below] ** JAW_EXPONENT + np.abs(dv[below] / lower_height)
+                          ** JAW_EXPONENT) ** (2 / JAW_EXPONENT)
+        return np.sqrt(squared)
 
     def ellipse(self, centre_uv, half_uv, rows=None):
         """Pixels inside an axis-aligned ellipse of the face frame."""

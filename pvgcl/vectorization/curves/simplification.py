@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...channels import channel_max
+
 #: Douglas–Peucker tolerance of the geometry, pixels.
 GEOMETRY_TOLERANCE = 0.75
 #: Largest error of the linearly interpolated boundary colours between kept
@@ -65,7 +67,7 @@ def _simplify_core(p, c, tolerance, color_tolerance, forced):
             span = arc[j] - arc[i]
             t = np.where(span > 0, (arc[idx] - arc[i]) / np.where(span > 0, span, 1.0), 0.0)
             interp = c[i] + (c[j] - c[i]) * t[:, None]
-            err = np.maximum(err, np.abs(c[idx] - interp).max(axis=1) / color_tolerance)
+            err = np.maximum(err, channel_max(np.abs(c[idx] - interp)) / color_tolerance)
         err[keep[idx]] = 0.0
         # worst vertex of each segment (the first one on ties): seg is
         # sorted, so each segment's maximum is one reduceat away.

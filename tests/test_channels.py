@@ -46,3 +46,18 @@ def test_channel_range_refuses_what_is_not_an_image():
         channel_range(np.zeros((4, 3)))
     with pytest.raises(ValueError):
         channel_range(np.zeros((0, 4, 3)))
+
+
+def test_repeat_plane_arithmetic_equals_numpy_broadcasting():
+    import cv2
+    from pvgcl.channels import repeat_plane
+    rng = np.random.default_rng(3)
+    image = (rng.standard_normal((30, 41, 3)) * 10.0 ** rng.integers(-3, 3, (30, 41, 3))
+             ).astype(np.float32)
+    plane = (np.abs(rng.standard_normal((30, 41))) + 0.05).astype(np.float32)
+    planes = repeat_plane(plane)
+    assert planes.shape == (30, 41, 3) and np.array_equal(planes[:, :, 2], plane)
+    np.testing.assert_array_equal(cv2.subtract(image, planes), image - plane[:, :, None])
+    np.testing.assert_array_equal(cv2.multiply(image, planes), image * plane[:, :, None])
+    np.testing.assert_array_equal(cv2.divide(image, planes), image / plane[:, :, None])
+    np.testing.assert_array_equal(cv2.add(image, planes), image + plane[:, :, None])

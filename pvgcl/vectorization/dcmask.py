@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from .._validate import as_real_rgb, check_map
-from ..channels import channel_mean, channel_sum
+from ..channels import channel_mean, channel_sum, repeat_plane
 from ..device import get_context
 from ..errors import InputError
 from .edges import launch_per_pixel
@@ -321,9 +321,9 @@ def material_edges(image_rh, highlight, shadow, parsing=None) -> np.ndarray:
     # so its direction (hue) is invariant to both.  The soft normalisation
     # fades near-grey pixels, whose hue is noise, towards zero, which also
     # keeps saturation changes from grey (eye whites) visible.
-    opponent = img - channel_mean(img)[:, :, None]
-    norm = np.sqrt(channel_sum(opponent * opponent)[:, :, None] + HUE_SOFTNESS ** 2)
-    g_hue = _gradient(opponent / norm)
+    opponent = cv2.subtract(img, repeat_plane(channel_mean(img)))
+    norm = np.sqrt(channel_sum(opponent * opponent) + HUE_SOFTNESS ** 2)
+    g_hue = _gradient(cv2.divide(opponent, repeat_plane(norm)))
     # Inside strong highlights or shadows (on both sides of an edge: the
     # local minimum) hue is unreliable (clipping, noise): damp it there.
     k = np.ones((3, 3), np.uint8)

@@ -45,6 +45,7 @@ import functools
 import cv2
 import numpy as np
 
+from ..channels import repeat_plane
 from ..errors import InputError
 from ..filters import disk
 from ..io.images import read_image, read_label_map
@@ -245,13 +246,6 @@ def _reduction(size_px: float, min_px: float) -> int:
     return 1
 
 
-def _planes3(plane: np.ndarray) -> np.ndarray:
-    """An H×W plane as H×W×3 (the same values in each channel), for OpenCV's
-    arithmetic: numpy's broadcast of ``plane[:, :, None]`` over 3 channels
-    takes several times as long as the whole operation at a megapixel."""
-    return cv2.merge([plane, plane, plane])
-
-
 def _shrink(image: np.ndarray, factor: int) -> np.ndarray:
     """Area-average reduction by an integer factor (identity for 1)."""
     if factor == 1:
@@ -329,11 +323,11 @@ def _fill_from_surroundings(rgb: np.ndarray, holes: np.ndarray, unit: float,
         factor, step_sigma = 1, sigma
     else:
         step_sigma = sigma / factor
-    num = cv2.GaussianBlur(_shrink(cv2.multiply(rgb, _planes3(weight)), factor), (0, 0),
+    num = cv2.GaussianBlur(_shrink(cv2.multiply(rgb, repeat_plane(weight)), factor), (0, 0),
                            step_sigma)
     den = cv2.GaussianBlur(_shrink(weight, factor), (0, 0), step_sigma)
     fill = _expand(num / np.maximum(den, 1e-4)[:, :, None], holes.shape)
-    return cv2.add(rgb, cv2.multiply(cv2.subtract(fill, rgb), _planes3(holes)))
+    return cv2.add(rgb, cv2.multiply(cv2.subtract(fill, rgb), repeat_plane(holes)))
 
 
 def _box(plane: np.ndarray, radius: int) -> np.ndarray:
@@ -446,7 +440,7 @@ def _retouch_window(original: np.ndarray, region: np.ndarray, unit: float) -> np
     # on a reduced copy and enlarged.
     factor = _reduction(2.0 * SHINE_DETAIL * unit, 1.5)
     glare = _shine(_shrink(original, factor), _shrink(region, factor), unit / factor)
-    work = cv2.subtract(original, _planes3(_expand(glare.astype(np.float32), region.shape)))
+    work = cv2.subtract(original, repeat_plane(_expand(glare.astype(np.float32), region.shape)))
     np.maximum(work, 0.0, out=work)
 
     # Blemishes: small spots in the luminance, filled from the surrounding skin.
@@ -476,14 +470,14 @@ def _retouch_window(original: np.ndarray, region: np.ndarray, unit: float) -> np
     safe = np.maximum(luma, CHROMA_MIN_LUMA)
     target = new_luma + (safe - luma)         # = new_luma except in deep shadow
     if CHROMA_KEEP >= 1.0:
-        return cv2.multiply(work, _planes3(target / safe))
+        return cv2.multiply(work, repeat_plane(target / safe))
     sigma = CHROMA_SIGMA * unit
     factor = _reduction(sigma, CHROMA_MIN_STEP)
     small = _shrink(work, factor) / np.maximum(_shrink(luma, factor), CHROMA_MIN_LUMA)[:, :, None]
     weight = (_shrink(region, factor) > 0.5).astype(np.float32)
     even = _expand(_masked_blur(small, weight, sigma / factor, reduce=False), luma.shape)
-    return cv2.add(cv2.multiply(work, _planes3(CHROMA_KEEP * target / safe)),
-                   cv2.multiply(even, _planes3((1.0 - CHROMA_KEEP) * target)))
+    return cv2.add(cv2.multiply(work, repeat_plane(CHROMA_KEEP * target / safe)),
+                   cv2.multiply(even, repeat_plane((1.0 - CHROMA_KEEP) * target)))
 
 
 def _support(mask: np.ndarray, margin: int):
@@ -546,6 +540,6 @@ def auto_retouch(image, skin_mask=None, parsing=None, highlight=None) -> np.ndar
     original = rgb[rows, cols]
     skin = _retouch_window(original, region, unit)
     out = rgb.copy()
-    blended = cv2.add(original, cv2.multiply(_planes3(region), cv2.subtract(skin, original)))
+    blended = cv2.add(original, cv2.multiply(repeat_plane(region), cv2.subtract(skin, original)))
     out[rows, cols] = np.clip(blended, 0.0, 1.0, out=blended)
     return out

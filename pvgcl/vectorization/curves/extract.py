@@ -276,12 +276,24 @@ def anchor_curve(image_rh) -> CurveSpec:
 COLOUR_DECIMALS = 4
 
 
+def _rounded_colours(colours: list) -> list:
+    """Each curve's colours clipped to [0, 1] and rounded to COLOUR_DECIMALS.
+
+    Per-vertex colours (N×3) of one dtype go through in one pass over all
+    curves (elementwise: the same values as curve by curve, in a fraction of
+    the calls); anything else curve by curve."""
+    if not all(np.ndim(c) == 2 for c in colours) or len({np.asarray(c).dtype for c in colours}) > 1:
+        return [np.round(np.clip(c, 0, 1), COLOUR_DECIMALS) for c in colours]
+    ends = np.cumsum([len(c) for c in colours])[:-1]
+    return np.split(np.round(np.clip(np.concatenate(colours), 0, 1), COLOUR_DECIMALS), ends)
+
+
 def add_curves(pvg, specs):
     """Add :class:`CurveSpec` curves to a PVG's base level; returns the new curves."""
-    out = []
-    for spec in specs:
-        left, right = (np.round(np.clip(c, 0, 1), COLOUR_DECIMALS) for c in (spec.left, spec.right))
-        out.append(pvg.add_curve(spec.points, left, right,
-                                 label=spec.label, in_mask=spec.in_mask,
-                                 side_labels=spec.side_labels))
-    return out
+    if not specs:
+        return []
+    lefts, rights = (_rounded_colours([getattr(spec, side) for spec in specs])
+                     for side in ("left", "right"))
+    return [pvg.add_curve(spec.points, left, right, label=spec.label, in_mask=spec.in_mask,
+                          side_labels=spec.side_labels)
+            for spec, left, right in zip(specs, lefts, rights)]

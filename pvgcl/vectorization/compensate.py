@@ -20,6 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ..channels import repeat_plane
 from ..errors import InputError
 from ..io.images import read_image
 
@@ -94,7 +95,9 @@ def highlight_compensated(image, retouched, highlight):
     image, retouched, h = _inputs(image, retouched, highlight)
     eps = _strength(image, retouched, h)
     out = np.multiply(h, np.float32(eps))
-    out = np.add(retouched, out)
+    if out.shape[2] == 1:   # OpenCV's add of the repeated plane: numpy's broadcast is slower
+        out = repeat_plane(out[:, :, 0])
+    out = cv2.add(retouched, out)
     return np.clip(out, 0.0, 1.0, out=out), eps
 
 

@@ -13,7 +13,10 @@ light's kind whose light reaches the centre (``pvg.regions_at``) are taken,
 and they are edited: removed (×0), ×0.5, ×2 and moved by a known offset.
 Each edit's render is compared (FLIP, on the face box) with the photo relit
 exactly (the synthetic light scaled, or moved) and so is doing nothing (the
-unedited render).  Reported: the share of cases where a region was found,
+unedited render).  Reported: the share of cases where a region was found
+(by kind, by σ and by place; a miss is told apart as ``cut``, a light of
+the kind fitted at the centre but left out by the cap of regions, or
+``missed``, none fitted there at all),
 mean FLIP per edit for both, and the reduction
 ``1 − FLIP(edit) / FLIP(nothing)``; the acceptance figure is that
 reduction averaged over removal and ×2.
@@ -53,7 +56,7 @@ from pvgcl.io.images import read_image  # noqa: E402
 from pvgcl.metrics import flip  # noqa: E402
 from pvgcl.vectorization import Vectorizer  # noqa: E402
 from pvgcl.vectorization.pipeline import SKIN_THRESHOLD  # noqa: E402
-from pvgcl.vectorization.regions import CLIP_LEVEL  # noqa: E402
+from pvgcl.vectorization.regions import CLIP_LEVEL, add_regions, extract_regions  # noqa: E402
 from pvgcl.vectorization.skin_light import LUMA  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
@@ -194,10 +197,12 @@ def run_case(vectorizer, photo, face, case, oracle=False):
     pvg, inter = vectorizer.run(image, return_intermediates=True)
     unedited = pvgcl.render(pvg)
     found = [r for r in pvg.regions_at(*centre) if r.kind == kind]
+    miss = None if found else _why_missed(inter, kind, centre)
     moved = gaussian(photo.shape[:2], centre + offset, sigma)
     truth = {"remove": photo, "half": lit(photo, kind, 0.5 * strength, g),
              "double": lit(photo, kind, 2 * strength, g), "move": lit(photo, kind, strength, moved)}
-    row = {"found": bool(found), "regions": len(found), "kind": kind}
+    row = {"found": bool(found), "regions": len(found), "kind": kind, "miss": miss,
+           "sigma": sigma / face.d, "place": place}
     for edit in EDITS:
         render = edit_render(pvg, found, edit, offset) if found else unedited
         row[edit] = _flip(face, truth[edit], render)
@@ -207,6 +212,16 @@ def run_case(vectorizer, photo, face, case, oracle=False):
         for edit, est in oracle_edits(image, skin, kind, g, centre, sigma).items():
             row["oracle_" + edit] = _flip(face, truth[edit], np.clip(est, 0, 1))
     return row
+
+
+def _why_missed(inter, kind, centre):
+    """``"cut"`` when the extraction, without its cap of regions, fits a light
+    of ``kind`` reaching ``centre`` (the cap left it out), else ``"missed"``."""
+    specs = extract_regions(inter.image, support=np.asarray(inter.skin) > SKIN_THRESHOLD,
+                            labels=inter.labels, max_regions=1 << 20)
+    probe = pvgcl.HierarchicalPVG(width=inter.image.shape[1], height=inter.image.shape[0])
+    add_regions(probe, [s for s in specs if s.kind == kind])
+    return "cut" if probe.regions_at(*centre) else "missed"
 
 
 def _flip(face, ref, test):
@@ -237,7 +252,15 @@ def summary(rows):
         if part:
             red = _reductions(part)
             print(f"  {kind}s: found {100 * np.mean([r['found'] for r in part]):.0f} %, "
-                  f"reduction removal {100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
+                  f"reduction removal {100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %; misses: "
+                  f"{sum(r['miss'] == 'cut' for r in part)} cut by the cap, "
+                  f"{sum(r['miss'] == 'missed' for r in part)} never fitted")
+            for key, fmt in (("sigma", "σ={:.2f}d"), ("place", "{}")):
+                shares = []
+                for value in sorted({r[key] for r in part}):
+                    sub = [r for r in part if r[key] == value]
+                    shares.append(f"{fmt.format(value)} {100 * np.mean([r['found'] for r in sub]):.0f} %")
+                print("    found by " + key + ": " + ", ".join(shares))
     if "oracle_remove" in rows[0]:
         for kind in ("highlight", "shadow"):
             red = _reductions([r for r in rows if r["kind"] == kind], "oracle_")
@@ -323,7 +346,7 @@ def main(argv=None):
             rows.append(row)
             kind, place, sigma, strength = case[:4]
             print(f"{path.name:24s} {kind:9s} {place:11s} σ={sigma / face.d:.2f}d s={strength:.2f} "
-                  f"found={row['regions']} " + " ".join(
+                  f"found={row['regions'] or row['miss']} " + " ".join(
                       f"{e}={row[e]:.2f}/{row[e + '_nothing']:.2f}" for e in EDITS), flush=True)
     if rows:
         summary(rows)

@@ -242,7 +242,11 @@ def shadows(image) -> np.ndarray:
 
 def highlights_and_shadows(image):
     """``(highlights(image), shadows(image))``, validating the image once."""
-    rgb = read_image(image)
+    return _highlights_and_shadows(read_image(image))
+
+
+def _highlights_and_shadows(rgb: np.ndarray):
+    """:func:`highlights_and_shadows` of a validated H×W×3 float32 image."""
     height, width, _ = rgb.shape
     planes = _planes(rgb)
     # the planes of 1 − I are those of I inverted (the same float32 values

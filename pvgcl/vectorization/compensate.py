@@ -92,7 +92,11 @@ def highlight_compensated(image, retouched, highlight):
     InputError
         If the shapes disagree or an input is not a valid image.
     """
-    image, retouched, h = _inputs(image, retouched, highlight)
+    return _compensated(*_inputs(image, retouched, highlight))
+
+
+def _compensated(image, retouched, h):
+    """:func:`highlight_compensated` of validated float32 inputs (``h`` H×W×1 or H×W×3)."""
     eps = _strength(image, retouched, h)
     out = np.multiply(h, np.float32(eps))
     if out.shape[2] == 1:   # OpenCV's add of the repeated plane: numpy's broadcast is slower

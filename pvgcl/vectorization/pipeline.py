@@ -47,15 +47,18 @@ import numpy as np
 
 from ..device import get_context
 from ..errors import InputError
-from ..illumination import highlights_and_shadows
+# the stages' cores, for images validated once by the read stage (see _skin)
+from ..illumination import _highlights_and_shadows
 from .._validate import VECTORIZE_BYTES_PER_PIXEL, check_job_memory
 from ..io.images import image_shape, read_image, read_label_map
 from ..model import HierarchicalPVG
 from ..rasterize import rasterize_base
-from . import compensate, curves, dcmask, edges, retouch
+from . import curves, dcmask, edges
+from .compensate import _compensated
 from .fields import top_fields
 from .parsing import parse_face
 from .regions import add_regions, extract_regions
+from .retouch import _auto_retouch, _mask_from_parsing
 
 #: The stages in the order they run.
 STAGES = ("read", "parsing", "skin", "illumination", "retouch", "compensate", "edges",
@@ -260,25 +263,30 @@ class Vectorizer:
         return pvg, inter
 
     # ------------------------------------------------------------ stages
+    # The read stage validates the image, the retouch and the label map once;
+    # the skin, illumination, retouch and compensation stages take them as
+    # they are (the public functions would check and copy each again, ~4 ms
+    # per 1 Mpx image each), as read-only views: none may change them.
     def _parsing(self, inter):
         inter.labels = parse_face(inter.image, model=self.face_model, detector=self.face_detector)
 
     def _skin(self, inter):
-        inter.skin = retouch.skin_mask(inter.image, inter.labels)
+        inter.skin = _mask_from_parsing(read_label_map(inter.labels, inter.image.shape))
 
     def _illumination(self, inter):
-        inter.highlight, inter.shadow = highlights_and_shadows(inter.image)
+        inter.highlight, inter.shadow = _highlights_and_shadows(_frozen(inter.image))
 
     def _retouch(self, inter):
-        inter.retouched = retouch.auto_retouch(inter.image, skin_mask=inter.skin,
-                                               highlight=inter.highlight)
+        inter.retouched = _auto_retouch(_frozen(inter.image), inter.skin, None,
+                                        inter.highlight)
 
     def _compensate(self, inter):
         # The retouch only acts on the skin, so only there were highlights
         # removed to be put back; elsewhere I_h responds to eyes, teeth and
         # background, and adding it would brighten them (I_r = I there).
-        inter.image_rh, inter.eps = compensate.highlight_compensated(
-            inter.image, inter.retouched, inter.highlight * np.asarray(inter.skin))
+        inter.image_rh, inter.eps = _compensated(
+            _frozen(inter.image), _frozen(inter.retouched),
+            (inter.highlight * np.asarray(inter.skin)).astype(np.float32, copy=False)[:, :, None])
 
     def _edges(self, inter):
         inter.edges = edges.probability_edges(inter.image_rh, ctx=self.ctx)
@@ -317,6 +325,13 @@ class Vectorizer:
             "residual": lambda: np.moveaxis(top.residual, 2, 0),
         })
         inter.fields = top
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array``."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
 
 
 def _read_inputs(image, retouched, parsing) -> Intermediates:

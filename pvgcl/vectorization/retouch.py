@@ -518,13 +518,18 @@ def auto_retouch(image, skin_mask=None, parsing=None, highlight=None) -> np.ndar
     InputError
         For an invalid image or a mask of the wrong shape or range.
     """
-    rgb = read_image(image)
+    return _auto_retouch(read_image(image), skin_mask, parsing, highlight)
+
+
+def _auto_retouch(rgb, skin_mask, parsing, highlight) -> np.ndarray:
+    """:func:`auto_retouch` of a validated H×W×3 float32 image (left as it is:
+    the result is always a new array)."""
     if skin_mask is None:
         mask = _skin_mask(rgb, parsing)
     else:
         mask = _check_mask(skin_mask, rgb.shape[:2])
     if not mask.any():
-        return rgb
+        return rgb.copy()
     unit = _face_unit(mask > 0.5)
 
     # The shine model is local (see _shine): Shen & Zheng's image-wide

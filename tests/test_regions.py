@@ -193,3 +193,48 @@ def test_amplitude_fit_is_the_weighted_least_squares_of_profile_and_constant():
     np.testing.assert_allclose([left, before],
                                [((target - design @ coef) ** 2).sum(),
                                 ((target - design[:, 1:] @ background) ** 2).sum()], rtol=1e-9)
+
+
+def test_joint_refit_recovers_the_strengths_of_overlapping_lights():
+    """Two overlapping profiles given wrong strengths (as a greedy fit leaves
+    them) on a layer that is exactly their sum at the true strengths plus a
+    level: the joint refit gives the true strengths."""
+    from pvgcl.vectorization.regions import RegionSpec, _refit_jointly
+    support = np.ones((SIZE, SIZE), bool)
+    broad, small = _gaussian(14.0, (64, 64))[..., 0], _gaussian(4.0, (72, 58))[..., 0]
+    layer = 0.08 * broad + 0.15 * small + 0.02
+
+    def kept():
+        return [(RegionSpec("highlight", np.zeros((3, 2)), amplitude=np.full(3, a)), m,
+                 (slice(0, SIZE), slice(0, SIZE)), 1.0)
+                for a, m in ((0.2, small), (0.03, broad))]
+
+    out = _refit_jointly(kept(), layer.astype(np.float32), support, None, 1.0, 0.01)
+    np.testing.assert_allclose([k[0].amplitude.mean() for k in out], [0.15, 0.08], rtol=1e-4)
+    # lights the layer does not hold are dropped; a light that overlaps no
+    # other keeps its own fit
+    assert _refit_jointly(kept(), np.zeros((SIZE, SIZE), np.float32), support, None, 1.0,
+                          0.01) == []
+    alone = _refit_jointly(kept()[:1], np.zeros((SIZE, SIZE), np.float32), support, None, 1.0,
+                           0.01)
+    np.testing.assert_allclose(alone[0][0].amplitude, 0.2)
+
+
+#: Removing every extracted highlight of a broad light with a small bright
+#: one on its flank leaves at most this share of the lights' total (L1, mean
+#: over three pairs); the greedy fit alone left 0.18.
+OVERLAP_TOLERANCE = 0.17
+
+
+def test_a_broad_highlight_under_a_small_bright_one_is_removed_with_it():
+    skin = np.ones((SIZE, SIZE, 1), np.float32) * SKIN
+    errors = []
+    for broad, peak, small, bright, offset in ((14, 0.08, 4, 0.15, 10), (12, 0.06, 3, 0.12, 8),
+                                               (16, 0.10, 5, 0.15, 12)):
+        light = peak * _gaussian(broad, (64, 64)) + bright * _gaussian(small, (64 + offset,
+                                                                             64 - offset))
+        specs = extract_regions(np.clip(skin + light, 0, 1))
+        g = sum((_light_image(s) for s in specs if s.kind == "highlight"),
+                np.zeros((SIZE, SIZE, 3), np.float32))
+        errors.append(np.abs(g.mean(axis=2) - light[..., 0]).sum() / light.sum())
+    assert np.mean(errors) <= OVERLAP_TOLERANCE

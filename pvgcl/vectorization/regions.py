@@ -24,7 +24,8 @@ vertices and time):
    :data:`LEVELS` or a disc of :data:`DISC_RADII`, the falloff σ a multiple
    of the blob's scale among :data:`FEATHERS`; for each pair the best
    amplitude is solved in closed form, and the pair with the smallest
-   residual wins.  A highlight's amplitude is per channel: the colour of the
+   residual wins.  Highlights that overlap are then refitted together
+   (:func:`_refit_jointly`).  A highlight's amplitude is per channel: the colour of the
    image's change beneath it (a shine, white light added in linear light,
    raises sRGB's darker channels more), kept near grey (the illuminant)
    within :data:`MAX_CHROMA`; a shadow's is ``−s · B̄``
@@ -44,6 +45,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from scipy.optimize import nnls
 
 from ..errors import InputError
 from .._validate import check_map
@@ -106,6 +108,9 @@ MAX_CANDIDATES = 10
 #: factor of its σ, is that light: the greedy fit took out too little of it
 #: the first time (a light at the support's edge), and its amplitudes add.
 SAME_SIGMA = 1.5
+#: After the greedy fit, a highlight whose jointly refitted peak (luma) falls
+#: below this share of the blob floor is no light: dropped.
+MIN_REFIT_SHARE = 0.5
 #: CelebAMask-HQ parts a region may be named after (the ids of the support).
 PART_NAMES = {SKIN: "skin", NOSE: "nose", L_EAR: "ear", R_EAR: "ear",
               NECK: "neck"}
@@ -265,6 +270,7 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
     light of any size is the same share of its amplitude) is fitted, its
     light taken out of the data, and so on, until no blob reaches the floor."""
     data = data * support[..., None].astype(np.float32)      # no light off the skin
+    layer0 = _layer(kind, data, 1.0) if kind == "highlight" else None
     luma_base = np.maximum(base @ LUMA, 1e-3)
     floor = MIN_CONTRAST if kind == "highlight" else MIN_SHADE
     sx, sy = scale_xy
@@ -303,7 +309,71 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
             mass=float(np.abs(amplitude).mean() * m.sum()) * sx * sy,
             label=_part_label(labels_w, inside > 0))
         kept.append((spec, m, window, sigma))
+    if layer0 is not None and kept:
+        kept = _refit_jointly(kept, layer0, support, bright, sx * sy, MIN_REFIT_SHARE * floor)
     return [k[0] for k in kept]
+
+
+def _refit_jointly(kept, layer, support, bright, pixel_area, min_peak):
+    """The kept highlights, those that overlap another refitted together.
+
+    Added white light is additive, so the highlight layer (``layer``, h×w,
+    the added white before any light was taken out) is the sum of the lights
+    on the unlit skin's level: one non-negative factor per light and a
+    constant, by least squares on the support where those lights reach.  A
+    light that overlaps no other keeps its own fit.  The greedy fit measured each
+    light against a constant of its own neighbourhood, after the lights
+    fitted before it were taken out, so where lights overlap it gave the
+    first too much and the next too little (a broad light under a small
+    bright one came out weak or not at all).  Each light is then bounded
+    again by what the photo shows (:func:`~.skin_light.bounded_amplitude`);
+    one whose peak falls below ``min_peak`` (luma) is dropped.
+
+    Parameters
+    ----------
+    kept : list of (RegionSpec, m, window, σ)
+    layer : (h, w) float32
+    support : (h, w) bool
+    bright : (h, w, 3) float32 or None
+        As :func:`_candidates` takes it.
+    pixel_area : float
+        Input pixels per working-grid pixel (the mass's unit).
+    min_peak : float
+
+    Returns
+    -------
+    list of (RegionSpec, m, window, σ)
+    """
+    profiles = []
+    for spec, m, window, _ in kept:
+        full = np.zeros(support.shape, np.float32)
+        full[window] = m * float(spec.amplitude @ LUMA)
+        profiles.append(full)
+    seen = [support & (np.abs(p) > 0) for p in profiles]
+    # a light that overlaps no other keeps its own fit (factor 1)
+    alone = [not any((a & b).any() for j, b in enumerate(seen) if j != i)
+             for i, a in enumerate(seen)]
+    joint = [i for i, lone in enumerate(alone) if not lone]
+    factors = np.ones(len(kept))
+    if joint:
+        reach = np.any([seen[i] for i in joint], axis=0)
+        one = np.ones(int(reach.sum()))
+        # the constant may take either sign: two non-negative columns
+        design = np.stack([profiles[i][reach] for i in joint] + [one, -one], axis=1)
+        solved, _ = nnls(design.astype(np.float64), layer[reach].astype(np.float64))
+        factors[joint] = solved[:len(joint)]
+    out = []
+    for item, factor in zip(kept, factors):
+        spec, m, window, _ = item
+        amplitude = spec.amplitude * float(factor)
+        if bright is not None:
+            amplitude = bounded_amplitude(amplitude, m, bright[window], support[window])
+        if float(amplitude @ LUMA) < min_peak:
+            continue
+        spec.amplitude = amplitude
+        spec.mass = float(np.abs(amplitude).mean() * m.sum()) * pixel_area
+        out.append(item)
+    return out
 
 
 def _same_light(kept, centre, sigma):

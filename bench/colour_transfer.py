@@ -32,7 +32,10 @@ work on the face regions (I's face onto R's face), as when only faces are
 compared (the paper: "we calculate IS-FLIP and FLIP for the facial
 regions, since the existing intrinsic image decomposition can only process
 the face regions": the methods transfer faces), and ``transfer face`` is
-the like-for-like transfer.  The highlight and shadow images of IS-FLIP
+the like-for-like transfer; ``parts`` — as ``face``, but the raster
+methods also map the hair, ears, neck and cloth each onto the reference's
+same part (:data:`RASTER_PARTS`), as the default ``transfer`` moves them:
+its like-for-like peer.  The highlight and shadow images of IS-FLIP
 depend on whole-image statistics (the mean of I_min, the clusters), so
 recolouring the hair changes the face's δE_i too.  Also the time of
 ``transfer_colors`` given both PVGs (median of 5, per pair, with the
@@ -65,6 +68,7 @@ import pvgcl  # noqa: E402
 from pvgcl.edit.transfer import (FACE_PARTS, lab_to_rgb, omt_displacements,  # noqa: E402
                                  quantise, rgb_to_lab, smooth_map, transfer_colors)
 from pvgcl.io.images import read_image, read_label_map  # noqa: E402
+from pvgcl.labels import CLOTH, HAIR, L_EAR, NECK, R_EAR  # noqa: E402
 from pvgcl.metrics import flip, is_flip_ct, match_histograms  # noqa: E402
 from pvgcl.metrics.cli import face_mask  # noqa: E402
 
@@ -76,6 +80,13 @@ SAMPLES = 200_000
 #: Weighted Lab cells of the raster OMT's distributions: 256, its better
 #: setting here (with 128 its IS-FLIP-ct is 12-15 % higher).
 RASTER_CLUSTERS = 256
+#: The ``parts`` reading's raster methods map each of these label groups of
+#: the photo onto the same group of the reference (and the face onto the
+#: face), as :func:`pvgcl.transfer_colors` moves hair, ears, neck and cloth
+#: by maps of their own; a group with fewer pixels than
+#: :data:`MIN_PART_PIXELS` on either side is left as it is.
+RASTER_PARTS = {"hair": (HAIR,), "ears": (L_EAR, R_EAR), "neck": (NECK,), "cloth": (CLOTH,)}
+MIN_PART_PIXELS = 256
 #: Side of each panel of the sheet.
 PANEL = 256
 
@@ -113,6 +124,17 @@ def face_histogram_match(image, reference, mask, reference_mask) -> np.ndarray:
     return out
 
 
+def part_by_part(method, image, reference, mask, reference_mask, labels, reference_labels):
+    """``method`` (one of the two above) on the face onto the reference's
+    face, then on each group of :data:`RASTER_PARTS` onto the same group."""
+    out = method(image, reference, mask, reference_mask)
+    for ids in RASTER_PARTS.values():
+        part, reference_part = np.isin(labels, ids), np.isin(reference_labels, ids)
+        if part.sum() >= MIN_PART_PIXELS and reference_part.sum() >= MIN_PART_PIXELS:
+            out[part] = method(image, reference, part, reference_part)[part]
+    return out
+
+
 def pairs_of(data: Path):
     maps = sorted((data / "parsing").glob("*.png"))
     items = []
@@ -137,7 +159,7 @@ def to_u8(image) -> np.ndarray:
     return (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
-def run_methods(img, ref, mask, ref_mask, pvg, ref_pvg, ctx):
+def run_methods(img, ref, mask, ref_mask, labels, ref_labels, pvg, ref_pvg, ctx):
     """Every method's result for one pair, by reading of the face region;
     the median time of ``transfer_colors`` (of 5) and of the raster OMT."""
     times = []
@@ -159,6 +181,10 @@ def run_methods(img, ref, mask, ref_mask, pvg, ref_pvg, ctx):
         "face": {"raster OMT": raster_omt(img, ref, mask, ref_mask),
                  "hist match": face_histogram_match(img, ref, mask, ref_mask),
                  "transfer": transferred, "transfer face": face_transferred}}
+    by_part = (img, ref, mask, ref_mask, labels, ref_labels)
+    results["parts"] = {"raster OMT": part_by_part(raster_omt, *by_part),
+                        "hist match": part_by_part(face_histogram_match, *by_part),
+                        "transfer": transferred, "transfer face": face_transferred}
     return results, statistics.median(times), raster_seconds
 
 
@@ -208,25 +234,27 @@ def main(argv=None) -> int:
         return 1
     vec = pvgcl.Vectorizer()
     print(f"device: {vec.ctx.name}; parser: {args.parser}; machine shared and loaded")
-    photos, pvgs, masks = [], [], []
+    photos, pvgs, masks, label_maps = [], [], [], []
     for name, photo, labels in items:
         img = read_image(photo)
         pvg = vec.run(img, parsing=labels if args.parser == "given" else None)
         photos.append(img)
         pvgs.append(pvg)
-        masks.append(face_mask(read_label_map(labels, img.shape[:2])))
+        label_maps.append(read_label_map(labels, img.shape[:2]))
+        masks.append(face_mask(label_maps[-1]))
     methods = ("raster OMT", "hist match", "transfer", "transfer face")
-    regions = ("image", "face")
+    regions = ("image", "face", "parts")
     scores = {(r, m): {"isflip_ct": [], "flip_ct": [], "flip": []}
               for r in regions for m in methods}
     t_transfer, t_raster, rows = [], [], []
     print("IS-FLIP-ct and FLIP (%) on the face; 'image': M(I, R) and the raster methods on the "
-          "whole images, 'face': on the face regions")
+          "whole images, 'face': on the face regions, 'parts': face onto face and hair, ears, neck, "
+          "cloth each onto its own")
     for i, (name, _, _) in enumerate(items):
         j = (i + args.offset) % len(items)
         img, ref, mask, ref_mask = photos[i], photos[j], masks[i], masks[j]
-        results, seconds, raster_seconds = run_methods(img, ref, mask, ref_mask, pvgs[i],
-                                                       pvgs[j], vec.ctx)
+        results, seconds, raster_seconds = run_methods(img, ref, mask, ref_mask, label_maps[i],
+                                                       label_maps[j], pvgs[i], pvgs[j], vec.ctx)
         transferred = results["image"]["transfer"]
         t_transfer.append(seconds)
         t_raster.append(raster_seconds)
@@ -235,9 +263,11 @@ def main(argv=None) -> int:
         for region in regions:
             line = f"    {region:6s}"
             for m in methods:
+                # M(I, R) is the whole image's or the face's (the scores' region)
+                reading = "image" if region == "image" else "face"
                 ct, fct, fl = scores_of(img, results[region][m], ref, mask,
-                                        ref_mask if region == "face" else None,
-                                        results[region]["hist match"], vec.ctx)
+                                        ref_mask if reading == "face" else None,
+                                        results[reading]["hist match"], vec.ctx)
                 for key, v in (("isflip_ct", ct), ("flip_ct", fct), ("flip", fl)):
                     scores[region, m][key].append(v)
                 line += f"  {m}: ct {100 * ct:5.2f} Fct {100 * fct:5.2f} F {100 * fl:5.2f}"

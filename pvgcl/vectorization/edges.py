@@ -227,7 +227,9 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
         small = cv2.resize(img, (max(2, round(w / factor)), max(2, round(h / factor))),
                            interpolation=cv2.INTER_AREA)
         coarse = structure_tensor(small, ctx)
-        tensor = np.stack([cv2.resize(p, (w, h), interpolation=cv2.INTER_CUBIC) for p in coarse])
+        tensor = np.empty((len(coarse), h, w), np.float32)   # each plane resized in place
+        for plane, out in zip(coarse, tensor):
+            cv2.resize(plane, (w, h), dst=out, interpolation=cv2.INTER_CUBIC)
     else:
         tensor = structure_tensor(img, ctx)
     t_dev = ctx.to_device(np.ascontiguousarray(tensor, dtype=np.float32))
@@ -246,11 +248,14 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
     ridge = ctx.empty((h, w), np.float32)
     launch_per_pixel(ctx, "edge_nms", w, h, strength.data, normal.data, ridge.data,
                      np.int32(w), np.int32(h), np.float32(lo + low * span))
-    s = (s - lo) / span
-    nms = ridge.get()
-    nms = np.where(nms > 0, (nms - lo) / span, 0.0).astype(np.float32)
-    return EdgeMap(s.astype(np.float32), orientation.get(), hysteresis(nms, low, high),
-                   nms, window_radius(h, w))
+    # normalised in place (float32 arithmetic, as the expressions it replaces)
+    s -= lo
+    s /= span
+    ridge_host = ridge.get()
+    nms = ridge_host - lo
+    nms /= span
+    nms[~(ridge_host > 0)] = 0.0
+    return EdgeMap(s, orientation.get(), hysteresis(nms, low, high), nms, window_radius(h, w))
 
 
 def hysteresis(ridge: np.ndarray, low: float, high: float) -> np.ndarray:

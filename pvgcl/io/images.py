@@ -64,10 +64,11 @@ def _check_layout(arr: np.ndarray, what: str) -> None:
 def _to_unit_float(arr: np.ndarray, what: str) -> np.ndarray:
     """Scale uint8/uint16 to [0, 1]; check a float array is finite and in range."""
     kind = arr.dtype.kind
-    if arr.dtype == np.uint8:
-        return arr.astype(np.float32) / np.float32(255.0)
-    if arr.dtype == np.uint16:
-        return arr.astype(np.float32) / np.float32(65535.0)
+    if arr.dtype in (np.uint8, np.uint16):
+        # divided in place: one megapixel array fewer to allocate and fault in
+        out = arr.astype(np.float32)
+        out /= np.float32(255.0 if arr.dtype == np.uint8 else 65535.0)
+        return out
     if kind == "f":
         out = arr.astype(np.float32, copy=False)
         if not np.isfinite(out).all():

@@ -130,7 +130,9 @@ def _haar_face(image):
         return None
     h, w = image.shape[:2]
     scale = min(1.0, HAAR_SIDE / max(h, w))
-    gray = cv2.cvtColor((np.clip(image, 0, 1) * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    scaled = np.clip(image, 0, 1)
+    scaled *= 255    # in place: one full-size temporary fewer
+    gray = cv2.cvtColor(scaled.astype(np.uint8), cv2.COLOR_RGB2GRAY)
     if scale < 1:
         gray = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
     side = max(12, int(HAAR_MIN_FACE * max(gray.shape)))

@@ -177,6 +177,34 @@ def test_smooth_hair_beside_the_head_is_background():
     assert textured.any() and (labels[textured] == fp.HAIR).all()
 
 
+def test_wall_inside_the_hair_border_is_background():
+    # GrabCut carried the hair label 3 px into a smooth white wall: those
+    # pixels become background; hair-coloured pixels of the band, smooth or
+    # not, and textured wall-coloured ones stay hair.
+    import cv2
+    from pvgcl.vectorization import face_parts as fp
+    shape = (96, 96)
+    rng = np.random.default_rng(3)
+    rgb = np.empty(shape + (3,), np.float32)
+    rgb[:, :48] = (0.25, 0.13, 0.07) + rng.normal(0, 0.03, (96, 48, 1))   # hair
+    rgb[:, 48:] = (0.9, 0.89, 0.87)                                        # wall
+    bgr = (np.clip(rgb[:, :, ::-1], 0, 1) * 255).astype(np.uint8)
+    labels = np.zeros(shape, np.uint8)
+    labels[:, :51] = fp.HAIR
+    energy = np.ones(shape, np.float32)
+    energy[:, 48:] = 0.05
+    energy[:, 46:48] = 0.05                 # the hair's own smooth edge
+    energy[60:70, 48:51] = 1.0              # textured: not a wall
+    fp._refine_hair_border(labels, bgr, energy)
+    wall_band = np.zeros(shape, bool)
+    wall_band[:, 48:51] = True
+    wall_band[60:70] = False
+    assert (labels[wall_band] == fp.BG).all()
+    assert (labels[:, :48] == fp.HAIR).all()
+    assert (labels[60:70, 48:51] == fp.HAIR).all()
+    del cv2
+
+
 def _full_haar_scan(image):
     """The face box of a scan from HAAR_MIN_FACE, neighbours 5 then 3 (the
     reference the coarse-first scan must agree with)."""

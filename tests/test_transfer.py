@@ -269,6 +269,49 @@ def test_recolor_leaves_a_mislabelled_side_alone():
     assert not np.allclose(out.curves[-1].left, wall.left)
 
 
+def _hair_with_wall_sides():
+    # Dark strands, and outlines both of whose sides a parser called hair,
+    # one side on a white wall: so much wall that the hair's colour model
+    # takes white in (membership ≈ 1).
+    pvg = HierarchicalPVG(SIZE, SIZE)
+    for i, t in enumerate(np.linspace(0.1, 0.5, 6)):          # shadow to highlight
+        pvg.add_curve([(4, 4 + 4 * i), (60, 4 + 4 * i)], left=(t, 0.6 * t, 0.4 * t),
+                      right=(1.3 * t, 0.8 * t, 0.5 * t), label="hair")
+    for i in range(3):
+        pvg.add_curve([(4, 30 + 4 * i), (60, 30 + 4 * i)], left=(0.22, 0.12, 0.07),
+                      right=(0.92, 0.91, 0.9), label="hair")
+    strand = pvg.add_curve([(4, 50), (60, 50)], left=(0.2, 0.12, 0.08), right=(0.45, 0.3, 0.2),
+                           label="hair")
+    return pvg, strand
+
+
+def test_outside_vertices_are_the_far_side_of_a_two_material_edge():
+    from pvgcl.edit.transfer import SIDE_CONTRAST, outside_vertices, part_model, part_sides
+    pvg, strand = _hair_with_wall_sides()
+    sides = part_sides(pvg)["hair"][::-1]                 # any order of the sides
+    model = part_model(pvg, sides)
+    assert model.membership(rgb_to_lab(np.array([[0.92, 0.91, 0.9]])))[0] > 0.5
+    colours = [pvg.curves[i].left if s == 0 else pvg.curves[i].right for i, s in sides]
+    lab = rgb_to_lab(np.concatenate(colours))
+    outside = outside_vertices([(key, len(c)) for key, c in zip(sides, colours)], lab, model)
+    expected = np.concatenate([np.full(len(c), 6 <= i < 9 and s == 1)
+                               for (i, s), c in zip(sides, colours)])
+    np.testing.assert_array_equal(outside, expected)
+    assert np.linalg.norm(rgb_to_lab(strand.left) - rgb_to_lab(strand.right), axis=1).max() \
+        < SIDE_CONTRAST                                  # a strand's edge is within the part
+
+
+def test_a_wall_side_labelled_hair_keeps_its_colour():
+    pvg, _ = _hair_with_wall_sides()
+    out = recolor(pvg, "hair", color="#2a2a6b")
+    for i in range(6, 9):
+        np.testing.assert_array_equal(out.curves[i].right, pvg.curves[i].right)   # the wall
+        assert not np.allclose(out.curves[i].left, pvg.curves[i].left, atol=0.02)
+    for i in (0, 9):                                     # strands: both sides move
+        assert not np.allclose(out.curves[i].left, pvg.curves[i].left, atol=0.02)
+        assert not np.allclose(out.curves[i].right, pvg.curves[i].right, atol=0.02)
+
+
 def test_recolor_errors():
     pvg = _hair_pvg()
     with pytest.raises(InputError, match="exactly one of color= and transform="):

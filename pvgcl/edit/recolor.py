@@ -15,8 +15,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import HierarchicalPVG
-from .transfer import (PartColours, move_sides, part_distribution, part_of, part_sides,
-                       rgb_to_lab)
+from .transfer import (FACE_PARTS, PartColours, move_sides, part_distribution, part_of,
+                       part_sides, rgb_to_lab)
 
 _HEX = re.compile(r"#?([0-9a-fA-F]{6}|[0-9a-fA-F]{3})")
 _TRIPLE = re.compile(r"\s*([^,\s]+)\s*,\s*([^,\s]+)\s*,\s*([^,\s]+)\s*")
@@ -140,7 +140,8 @@ def recolor(pvg: HierarchicalPVG, part, color=None, transform=None, lightness=Tr
         mean = (lab * share[:, None]).sum(0) / max(share.sum(), 1e-12)
         transform = hue_shift(mean, rgb_to_lab(target), lightness)
     out = pvg.copy()
-    move_sides(out.curves, sides, _checked(transform), model)
+    move_sides(out.curves, sides, _checked(transform), model,
+               one_part_edges=name not in FACE_PARTS)
     return out
 
 

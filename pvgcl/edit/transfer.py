@@ -89,6 +89,15 @@ MIN_SIGMA = 1.0
 MAD_TO_SIGMA = 1.4826
 MIN_SPREAD = np.array([5.0, 4.0, 4.0])
 MEMBER_RADIUS, MEMBER_FALLOFF = 3.5, 1.5
+#: A curve both of whose sides carry a part's label but whose sides differ by
+#: more than this (CIE ΔE*ab) runs between two materials: the side farther
+#: from the part's colours is outside the part (a parser's border a few
+#: pixels off the edge the curve follows: a wall labelled hair beside a hair
+#: outline) and keeps its colour.  Edges between strands reach 30-45 on the
+#: shared portraits (blonde and dark hair alike), a hair outline against a
+#: white wall 45-70.  Only outside the face (:data:`FACE_PARTS`); within it
+#: both sides of a shading edge are skin.
+SIDE_CONTRAST = 50.0
 #: Parts left out unless named: a background's colours are unrelated to the
 #: portrait's, and mass transport of a plain wall onto a patterned one (a
 #: wall of roses) paints blotches.
@@ -190,10 +199,14 @@ class PartColours:
         spread = weighted_median(np.abs(lab - self.centre), weights) * MAD_TO_SIGMA
         self.sigma = np.maximum(spread, MIN_SPREAD)
 
+    def distance(self, lab) -> np.ndarray:
+        """Distance of each (N, 3) Lab colour from the part's, in robust σ."""
+        return np.sqrt((((lab - self.centre) / self.sigma) ** 2).sum(axis=-1))
+
     def membership(self, lab) -> np.ndarray:
         """Share in [0, 1] of each (N, 3) Lab colour that belongs to the part:
         1 within :data:`MEMBER_RADIUS` robust σ, a Gaussian fall-off beyond."""
-        z = np.sqrt((((lab - self.centre) / self.sigma) ** 2).sum(axis=-1))
+        z = self.distance(lab)
         return np.exp(-0.5 * (np.maximum(z - MEMBER_RADIUS, 0.0) / MEMBER_FALLOFF) ** 2)
 
 
@@ -411,8 +424,42 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
             warnings.warn(f"part {part!r} covers too few pixels to transfer; skipped",
                           stacklevel=2)
             continue
-        move_sides(out.curves, source_sides[part], maps[key], model, strength)
+        move_sides(out.curves, source_sides[part], maps[key], model, strength,
+                   one_part_edges=not face)
     return out
+
+
+def outside_vertices(sides, lab, model) -> np.ndarray:
+    """Which vertices of ``sides`` lie outside the part though labelled with
+    it: on a curve both of whose sides are in ``sides``, where the sides
+    differ by more than :data:`SIDE_CONTRAST`, the side farther from the
+    part's colours (``model``).
+
+    Parameters
+    ----------
+    sides : list of ((curve index, side), vertex count)
+    lab : (N, 3) array
+        The sides' Lab colours, concatenated in the order of ``sides``.
+    model : PartColours
+
+    Returns
+    -------
+    (N,) bool ndarray
+    """
+    start = np.cumsum([0] + [count for _, count in sides])
+    at = {key: k for k, (key, _) in enumerate(sides)}
+    outside = np.zeros(len(lab), bool)
+    pairs = [(k, at[(i, 1)]) for k, ((i, side), _) in enumerate(sides)
+             if side == 0 and (i, 1) in at]
+    if not pairs:
+        return outside
+    left, right = (np.concatenate([np.arange(start[k], start[k + 1]) for k in column])
+                   for column in zip(*pairs))
+    apart = np.linalg.norm(lab[left] - lab[right], axis=1) > SIDE_CONTRAST
+    farther = model.distance(lab[left]) > model.distance(lab[right])
+    outside[left[apart & farther]] = True
+    outside[right[apart & ~farther]] = True
+    return outside
 
 
 def _member_pixels(lab, model) -> tuple:
@@ -468,15 +515,19 @@ def part_model(pvg, sides) -> PartColours:
     return PartColours(*part_distribution(pvg, sides))
 
 
-def move_sides(curves, sides, colour_map, model, strength=1.0) -> None:
+def move_sides(curves, sides, colour_map, model, strength=1.0, one_part_edges=False) -> None:
     """Apply a Lab colour map to curve sides, each colour by its membership
     of the part (``model``, :class:`PartColours`) times ``strength``.  All
-    the sides' colours are mapped in one batch."""
+    the sides' colours are mapped in one batch.  With ``one_part_edges``,
+    the vertices of :func:`outside_vertices` keep their colours."""
     olds = [curves[i].left if side == 0 else curves[i].right for i, side in sides]
     old = np.concatenate(olds)
     lab = rgb_to_lab(old)
     mapped = lab_to_rgb(colour_map(lab))
-    share = strength * model.membership(lab)[:, None]
+    share = strength * model.membership(lab)
+    if one_part_edges:
+        share[outside_vertices(list(zip(sides, map(len, olds))), lab, model)] = 0.0
+    share = share[:, None]
     new = np.clip(old + share * (mapped - old), 0, 1)
     updates: dict = {}
     start = 0

@@ -78,6 +78,18 @@ TEXTURE_FLOOR = 0.05
 SMOOTH_HAIR_SHARE = 0.25
 SMOOTH_HAIR_FACE_MARGIN = 1.15
 SMOOTH_HAIR_MEDIAN = 7
+#: Hair's border with the background (:func:`_refine_hair_border`): the band
+#: of hair within BORDER_BAND px (working size) of the background, where a
+#: pixel smoother than BORDER_SMOOTH_SHARE of the hair core's median texture
+#: and BORDER_MARGIN times nearer (Mahalanobis) the nearby background's
+#: colours than the core's is background; models need BORDER_MIN_PIXELS.
+BORDER_BAND = 4
+BORDER_SMOOTH_SHARE = 0.6
+BORDER_MARGIN = 3.0
+BORDER_MIN_PIXELS = 50
+#: Added to a colour model's covariance (8-bit Lab units²): a floor on its
+#: spread, so that a flat patch of colour is not infinitely narrow.
+COLOUR_COV_FLOOR = (4.0, 1.0, 1.0)
 #: Ears lie within this distance of the face's centre line.
 EAR_OUTER_U = 1.4
 #: Part shapes in the face frame (units of d).
@@ -177,7 +189,9 @@ def parse_portrait(image, landmarks) -> np.ndarray:
     person = _person(bgr, frame)
     skin = _skin(bgr, frame, person)
     labels = _assign_parts(small, frame, person, skin)
-    _drop_smooth_hair(labels, texture_energy(image, small.shape[:2]), frame)
+    energy = texture_energy(image, small.shape[:2])
+    _drop_smooth_hair(labels, energy, frame)
+    _refine_hair_border(labels, bgr, energy)
     _draw_features(labels, small, frame)
     if (labels.shape[0], labels.shape[1]) != (h, w):
         labels = upsample_labels(labels, (h, w))
@@ -269,13 +283,25 @@ def _skin(bgr, frame: FaceFrame, person) -> np.ndarray:
 def _skin_distance(bgr, seeds) -> np.ndarray:
     """Mahalanobis distance in Lab to the colours of the skin seeds."""
     lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)
-    pix = lab[seeds]
-    if len(pix) < 10:
+    if seeds.sum() < 10:
         return np.zeros(lab.shape[:2])
-    mean = np.median(pix, axis=0)
-    cov = np.cov((pix - mean).T) + np.diag([4.0, 1.0, 1.0])
-    diff = lab - mean
-    return np.sqrt(np.einsum("...i,ij,...j->...", diff, np.linalg.inv(cov), diff))
+    return _colour_distance(lab, _colour_model(lab, seeds))
+
+
+def _colour_model(lab, where) -> tuple:
+    """Median and inverse covariance (plus :data:`COLOUR_COV_FLOOR`) of the
+    colours of ``where`` in a float64 8-bit Lab image."""
+    pix = lab[where]
+    centre = np.median(pix, axis=0)
+    cov = np.cov((pix - centre).T) + np.diag(COLOUR_COV_FLOOR)
+    return centre, np.linalg.inv(cov)
+
+
+def _colour_distance(lab, model) -> np.ndarray:
+    """Mahalanobis distance of every pixel of ``lab`` to a :func:`_colour_model`."""
+    centre, inverse = model
+    diff = lab - centre
+    return np.sqrt(np.einsum("...i,ij,...j->...", diff, inverse, diff))
 
 
 def _assign_parts(small, frame: FaceFrame, person, skin) -> np.ndarray:
@@ -343,6 +369,35 @@ def _drop_smooth_hair(labels, energy, frame: FaceFrame) -> None:
     _, comp = cv2.connectedComponents(smooth.astype(np.uint8), connectivity=8)
     joined = np.unique(comp[beside & smooth])
     labels[np.isin(comp, joined[joined > 0])] = BG
+
+
+def _refine_hair_border(labels, bgr, energy) -> None:
+    """Wall left inside the hair's border becomes background.
+
+    GrabCut's smoothness term at the working size can carry the hair label a
+    few pixels into a plain wall beside it; the curves that follow the
+    hair's real outline then take "hair" on their wall side, and a hair
+    colour edit spreads into the wall.  In the band of hair along the
+    background, a pixel that is smooth (a wall has no strands) and far
+    nearer the colours of the background beside the hair than those of the
+    hair's core is background (:data:`BORDER_BAND` and the others).
+    """
+    hair, background = labels == HAIR, labels == BG
+    kernel = np.ones((3, 3), np.uint8)
+
+    def within(mask, steps):
+        return cv2.dilate(mask.astype(np.uint8), kernel, iterations=steps) > 0
+
+    band = hair & within(background, BORDER_BAND)
+    core = hair & ~within(background, 2 * BORDER_BAND)
+    beside = background & within(hair, 2 * BORDER_BAND)
+    if min(core.sum(), beside.sum()) < BORDER_MIN_PIXELS or not band.any():
+        return
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)
+    smooth = energy < BORDER_SMOOTH_SHARE * float(np.median(energy[core]))
+    wall = band & smooth & (BORDER_MARGIN * _colour_distance(lab, _colour_model(lab, beside))
+                            < _colour_distance(lab, _colour_model(lab, core)))
+    labels[wall] = BG
 
 
 def _nearer_to(image, where, first, second) -> np.ndarray:

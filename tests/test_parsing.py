@@ -195,14 +195,14 @@ def test_wall_inside_the_hair_border_is_background():
     energy[:, 48:] = 0.05
     energy[:, 46:48] = 0.05                 # the hair's own smooth edge
     energy[60:70, 48:51] = 1.0              # textured: not a wall
-    fp._refine_hair_border(labels, bgr, energy)
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)
+    fp._refine_hair_border(labels, lab, energy)
     wall_band = np.zeros(shape, bool)
     wall_band[:, 48:51] = True
     wall_band[60:70] = False
     assert (labels[wall_band] == fp.BG).all()
     assert (labels[:, :48] == fp.HAIR).all()
     assert (labels[60:70, 48:51] == fp.HAIR).all()
-    del cv2
 
 
 def _full_haar_scan(image):

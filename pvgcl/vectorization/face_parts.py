@@ -187,11 +187,12 @@ def parse_portrait(image, landmarks) -> np.ndarray:
     frame = FaceFrame(np.asarray(landmarks, np.float64) * scale, small.shape[:2])
     bgr = (np.clip(small[:, :, ::-1], 0, 1) * 255).astype(np.uint8)
     person = _person(bgr, frame)
-    skin = _skin(bgr, frame, person)
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)   # 8-bit Lab, for colour models
+    skin = _skin(bgr, lab, frame, person)
     labels = _assign_parts(small, frame, person, skin)
     energy = texture_energy(image, small.shape[:2])
     _drop_smooth_hair(labels, energy, frame)
-    _refine_hair_border(labels, bgr, energy)
+    _refine_hair_border(labels, lab, energy)
     _draw_features(labels, small, frame)
     if (labels.shape[0], labels.shape[1]) != (h, w):
         labels = upsample_labels(labels, (h, w))
@@ -262,7 +263,7 @@ def _person(bgr, frame: FaceFrame) -> np.ndarray:
     return _component_with(person, frame.face_radius(0.5) < 1)
 
 
-def _skin(bgr, frame: FaceFrame, person) -> np.ndarray:
+def _skin(bgr, lab, frame: FaceFrame, person) -> np.ndarray:
     U, V = frame.U - frame.centre_u, frame.V
     r = frame.face_radius()
     mask = np.full(V.shape, cv2.GC_PR_BGD, np.uint8)
@@ -274,15 +275,14 @@ def _skin(bgr, frame: FaceFrame, person) -> np.ndarray:
     # Hair seeds: person around the face, above the mouth, unlike this
     # face's skin; they teach GrabCut the hair colour even when it is near a
     # generic skin colour (blonde, red).
-    unlike = _skin_distance(bgr, seeds) > HAIR_SEED_DISTANCE
+    unlike = _skin_distance(lab, seeds) > HAIR_SEED_DISTANCE
     around = (r > 1.12) & (V < 0.5 * frame.mouth_v) & (np.abs(U) < HEAD_HALF_WIDTH)
     mask[(V < CROWN_V) | ~person | (person & around & unlike)] = cv2.GC_BGD
     return _grabcut(bgr, mask, SKIN_COARSE_FACTOR) & person
 
 
-def _skin_distance(bgr, seeds) -> np.ndarray:
-    """Mahalanobis distance in Lab to the colours of the skin seeds."""
-    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)
+def _skin_distance(lab, seeds) -> np.ndarray:
+    """Mahalanobis distance (float64 8-bit Lab image) to the colours of the skin seeds."""
     if seeds.sum() < 10:
         return np.zeros(lab.shape[:2])
     return _colour_distance(lab, _colour_model(lab, seeds))
@@ -371,7 +371,7 @@ def _drop_smooth_hair(labels, energy, frame: FaceFrame) -> None:
     labels[np.isin(comp, joined[joined > 0])] = BG
 
 
-def _refine_hair_border(labels, bgr, energy) -> None:
+def _refine_hair_border(labels, lab, energy) -> None:
     """Wall left inside the hair's border becomes background.
 
     GrabCut's smoothness term at the working size can carry the hair label a
@@ -380,7 +380,8 @@ def _refine_hair_border(labels, bgr, energy) -> None:
     colour edit spreads into the wall.  In the band of hair along the
     background, a pixel that is smooth (a wall has no strands) and far
     nearer the colours of the background beside the hair than those of the
-    hair's core is background (:data:`BORDER_BAND` and the others).
+    hair's core is background (:data:`BORDER_BAND` and the others);
+    ``lab`` is the working-size image in float64 8-bit Lab.
     """
     hair, background = labels == HAIR, labels == BG
     kernel = np.ones((3, 3), np.uint8)
@@ -393,7 +394,6 @@ def _refine_hair_border(labels, bgr, energy) -> None:
     beside = background & within(hair, 2 * BORDER_BAND)
     if min(core.sum(), beside.sum()) < BORDER_MIN_PIXELS or not band.any():
         return
-    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float64)
     smooth = energy < BORDER_SMOOTH_SHARE * float(np.median(energy[core]))
     wall = band & smooth & (BORDER_MARGIN * _colour_distance(lab, _colour_model(lab, beside))
                             < _colour_distance(lab, _colour_model(lab, core)))

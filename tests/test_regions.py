@@ -220,6 +220,35 @@ def test_joint_refit_recovers_the_strengths_of_overlapping_lights():
     np.testing.assert_allclose(alone[0][0].amplitude, 0.2)
 
 
+def test_nonnegative_least_squares_agrees_with_scipy():
+    """The joint refit's solver against scipy's NNLS (the oracle), on
+    problems with and without active constraints, and on the profile-like
+    positive, correlated columns the refit has."""
+    from scipy.optimize import nnls
+    from pvgcl.vectorization.light_fit import nonnegative_least_squares
+    rng = np.random.default_rng(3)
+    active = 0
+    for trial in range(200):
+        n = int(rng.integers(1, 13))
+        design = rng.normal(size=(int(rng.integers(n + 2, 400)), n))
+        if trial % 2:
+            design = np.abs(design) + rng.uniform(0, 1)
+        target = rng.normal(size=design.shape[0]) * rng.uniform(0.1, 10)
+        expected = nnls(design, target)[0]
+        got = nonnegative_least_squares(design, target)
+        assert (got >= 0).all()
+        np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-10)
+        active += int((expected == 0).sum() > 0) * int((expected > 0).sum() > 0)
+    assert active > 20   # the comparison covered mixed active sets
+    # an exact non-negative solution is found; a target the columns only
+    # oppose gives zero
+    design = rng.random((50, 3))
+    np.testing.assert_allclose(nonnegative_least_squares(design, design @ [0.5, 0.0, 2.0]),
+                               [0.5, 0.0, 2.0], atol=1e-12)
+    np.testing.assert_array_equal(nonnegative_least_squares(design, -design.sum(axis=1)),
+                                  np.zeros(3))
+
+
 #: Removing every extracted highlight of a broad light with a small bright
 #: one on its flank leaves at most this share of the lights' total (L1, mean
 #: over three pairs); the greedy fit alone left 0.18.

@@ -1,7 +1,8 @@
 """The amplitude of one candidate soft light on a blob's fit area (step 4 of
 :mod:`.regions`): a weighted least-squares fit of ``amplitude·m̂`` plus a
 background, per channel, with the area's weights and data prepared once per
-blob for all its candidates."""
+blob for all its candidates; and the non-negative least squares of the
+joint refit (:func:`nonnegative_least_squares`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -10,6 +11,11 @@ import numpy as np
 MAX_CHROMA = 0.25
 #: A shadow darkens the skin by at most this share.
 MAX_SHADE = 0.9
+#: Non-negative least squares: a gradient component within this multiple of
+#: ``eps · n`` times the largest normal-equation entry counts as zero
+#: (round-off), and at most NNLS_ITERATIONS_PER_COLUMN · n columns enter.
+NNLS_TOLERANCE = 10.0
+NNLS_ITERATIONS_PER_COLUMN = 3
 
 
 class FitArea:
@@ -88,3 +94,70 @@ def bounds(weight):
     if rows.size == 0:
         return None
     return (rows[0], rows[-1] + 1), (cols[0], cols[-1] + 1)
+
+
+def nonnegative_least_squares(design, target) -> np.ndarray:
+    """``argmin ‖design · x − target‖₂`` over ``x ≥ 0``: Lawson and Hanson's
+    active-set method ("Solving Least Squares Problems", 1974, ch. 23) on
+    the normal equations.
+
+    The problems here are small (a few thousand rows, a dozen columns of
+    full rank), and ``scipy.optimize`` costs ~0.35 s of CPU to import, once
+    per worker process of a dataset run: that is why it is not used.  The
+    Gram matrix is formed once; every step after that is on ``n × n``
+    arrays.
+
+    Parameters
+    ----------
+    design : (m, n) array
+        Of full column rank.
+    target : (m,) array
+
+    Returns
+    -------
+    (n,) float64
+        The solution (where round-off cycles, the last feasible iterate).
+    """
+    a = np.asarray(design, np.float64)
+    b = np.asarray(target, np.float64)
+    gram, rhs = a.T @ a, a.T @ b
+    n = gram.shape[0]
+    # a gradient component this close to zero is round-off
+    tol = NNLS_TOLERANCE * np.finfo(np.float64).eps * n * max(
+        float(np.abs(gram).max(initial=0.0)), float(np.abs(rhs).max(initial=0.0)))
+    x = np.zeros(n)
+    passive = np.zeros(n, bool)
+    for _ in range(NNLS_ITERATIONS_PER_COLUMN * n):
+        gradient = rhs - gram @ x
+        entering = np.flatnonzero(~passive & (gradient > tol))
+        if entering.size == 0:
+            break
+        passive[entering[np.argmax(gradient[entering])]] = True
+        before = x
+        x = _passive_step(gram, rhs, x, passive)
+        if np.array_equal(x, before):   # the column left at once: no progress left
+            break
+    return x
+
+
+def _passive_step(gram, rhs, x, passive) -> np.ndarray:
+    """Lawson–Hanson's inner loop: the least squares on the ``passive``
+    columns, stepping back to the feasible set (and dropping the columns that
+    reach zero, from ``passive`` in place) until every passive value is
+    positive."""
+    while passive.any():
+        index = np.flatnonzero(passive)
+        s = np.zeros_like(x)
+        s[index] = np.linalg.solve(gram[np.ix_(index, index)], rhs[index])
+        blocking = np.flatnonzero(passive & (s <= 0))
+        if blocking.size == 0:
+            return s
+        # the longest step from x towards s that keeps every value ≥ 0
+        gap = x[blocking] - s[blocking]
+        steps = np.divide(x[blocking], gap, out=np.zeros_like(gap), where=gap > 0)
+        first = blocking[np.argmin(steps)]
+        x = x + float(steps.min()) * (s - x)
+        x[first] = 0.0
+        passive &= x > 0
+        x[~passive] = 0.0
+    return x

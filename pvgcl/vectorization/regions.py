@@ -45,14 +45,14 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.optimize import nnls
 
 from ..errors import InputError
 from .._validate import check_map
 from ..filters import disk, median_filter
 from ..labels import ACCESSORIES, FEATURES, L_EAR, NECK, NOSE, R_EAR, SKIN
 from ..light import soft_profile
-from .light_fit import MAX_CHROMA, MAX_SHADE, amplitude_fit, fit_area
+from .light_fit import (MAX_CHROMA, MAX_SHADE, amplitude_fit, fit_area,
+                        nonnegative_least_squares)
 from .skin_light import (BROAD_SCALE, CORE_LEVEL, LUMA, MIN_CONTRAST, added_white, blur,
                          bounded_amplitude, bounded_shade, face_hull, light_free,
                          normalized_blur, same_material, shadow_support)
@@ -357,11 +357,11 @@ def _refit_jointly(kept, layer, support, bright, pixel_area, min_peak):
     factors = np.ones(len(kept))
     if joint:
         reach = np.any([seen[i] for i in joint], axis=0)
-        one = np.ones(int(reach.sum()))
-        # the constant may take either sign: two non-negative columns
-        design = np.stack([profiles[i][reach] for i in joint] + [one, -one], axis=1)
-        solved, _ = nnls(design.astype(np.float64), layer[reach].astype(np.float64))
-        factors[joint] = solved[:len(joint)]
+        design = np.stack([profiles[i][reach] for i in joint], axis=1).astype(np.float64)
+        data = layer[reach].astype(np.float64)
+        # the constant may take either sign: centring design and data takes it out
+        factors[joint] = nonnegative_least_squares(design - design.mean(axis=0),
+                                                   data - data.mean())
     out = []
     for item, factor in zip(kept, factors):
         spec, m, window, _ = item

@@ -27,7 +27,11 @@ strength fitted (least squares of the luma against the Gaussian and a
 constant on the skin within :data:`ORACLE_REACH` σ, clipped pixels left
 out), and exactly that Gaussian removed or doubled.  The photo's own light
 and features under the synthetic one bias the strength, as they bias an
-extraction.
+extraction.  For highlights a second oracle uses the colour cue too:
+white light adds to a pixel's mean and leaves its chroma ``|I − mean(I)|``
+as it is, while shading scales both, so the mean is fitted as the Gaussian
+plus a multiple of the chroma plus a constant (robustly, iteratively
+reweighted); shadows darken as shading does and have no such cue.
 
 ``--sheets DIR`` also writes, per portrait (without synthetic light), a
 sheet at face scale: the photo, the unedited render, all hPR ×0 / ×0.5 /
@@ -76,6 +80,10 @@ EDITS = ("remove", "half", "double", "move")
 #: The oracle's fit window, in σ of the light (clipped pixels, as the
 #: extraction's CLIP_LEVEL says, left out).
 ORACLE_REACH = 3.0
+#: The oracle's fits: rounds of reweighting, and the weights' knee in robust
+#: standard deviations of the residual.
+ORACLE_ROUNDS = 5
+ORACLE_HUBER = 1.5
 FACTORS = {"remove": 0.0, "half": 0.5, "double": 2.0}
 
 
@@ -172,22 +180,43 @@ def edit_render(pvg, regions, edit, offset):
     return pvgcl.render(twin)
 
 
-def oracle_edits(image, skin, kind, g, centre, sigma):
+def oracle_edits(image, skin, kind, g, centre, sigma, colour_cue=False):
     """The oracle's removal and ×2 (see the module docstring) of the light of
-    profile ``g`` in ``image``, fitted on ``skin`` (bool)."""
+    profile ``g`` in ``image``, fitted on ``skin`` (bool); ``colour_cue``
+    (highlights): the fit of the mean against the Gaussian and the chroma."""
     yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
     near = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= (ORACLE_REACH * sigma) ** 2
     window = skin & near & (np.median(image, axis=2) < CLIP_LEVEL)
-    y = image[window] @ LUMA
     profile = g[..., 0][window]
-    if kind == "shadow":                   # the darkening of the skin there
-        profile = -profile * float(np.median(y))
-    design = np.stack([profile, np.ones_like(profile)], axis=1)
-    a = float(np.linalg.lstsq(design, y, rcond=None)[0][0]) if window.sum() > 2 else 0.0
+    if colour_cue:
+        pixels = image[window]
+        y = pixels.mean(axis=1)
+        chroma = np.linalg.norm(pixels - y[:, None], axis=1)
+        design = np.stack([profile, chroma, np.ones_like(profile)], axis=1)
+    else:
+        y = image[window] @ LUMA
+        if kind == "shadow":               # the darkening of the skin there
+            profile = -profile * float(np.median(y))
+        design = np.stack([profile, np.ones_like(profile)], axis=1)
+    a = _robust_fit(design, y)[0] if window.sum() > design.shape[1] else 0.0
     if kind == "highlight":
         return {"remove": image - a * g, "double": image + a * g}
     kept = np.maximum(1 - a * g, 0.05)
     return {"remove": image / kept, "double": image * (1 - 2 * a * g) / kept}
+
+
+def _robust_fit(design, y, rounds=ORACLE_ROUNDS):
+    """Least squares of ``y`` on the columns of ``design``, reweighted
+    ``rounds − 1`` times (Huber-like weights at :data:`ORACLE_HUBER` robust
+    standard deviations), so a feature under the light (a brow, a nostril)
+    pulls the fit less."""
+    weight = np.ones_like(y)
+    for _ in range(rounds):
+        coef = np.linalg.lstsq(design * weight[:, None], y * weight, rcond=None)[0]
+        resid = np.abs(y - design @ coef)
+        spread = ORACLE_HUBER * 1.4826 * float(np.median(resid)) + 1e-9
+        weight = 1.0 / np.sqrt(np.maximum(1.0, resid / spread))
+    return coef
 
 
 def run_case(vectorizer, photo, face, case, oracle=False):
@@ -211,6 +240,9 @@ def run_case(vectorizer, photo, face, case, oracle=False):
         skin = np.asarray(inter.skin) > SKIN_THRESHOLD
         for edit, est in oracle_edits(image, skin, kind, g, centre, sigma).items():
             row["oracle_" + edit] = _flip(face, truth[edit], np.clip(est, 0, 1))
+        if kind == "highlight":
+            for edit, est in oracle_edits(image, skin, kind, g, centre, sigma, True).items():
+                row["colour_oracle_" + edit] = _flip(face, truth[edit], np.clip(est, 0, 1))
     return row
 
 
@@ -265,6 +297,11 @@ def summary(rows):
         for kind in ("highlight", "shadow"):
             red = _reductions([r for r in rows if r["kind"] == kind], "oracle_")
             print(f"  oracle (place and size given), {kind}s: reduction removal "
+                  f"{100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
+        lit_rows = [r for r in rows if "colour_oracle_remove" in r]
+        if lit_rows:
+            red = _reductions(lit_rows, "colour_oracle_")
+            print(f"  oracle with the colour cue, highlights: reduction removal "
                   f"{100 * red[0]:.1f} %, ×2 {100 * red[1]:.1f} %")
     return found, both
 

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 import pvgcl
+from pvgcl.edit import landmarks, smile
 from pvgcl.io.images import read_image, write_image
 
 
@@ -59,31 +60,32 @@ def main():
     show("retouch_fine_half")
     pvg.fields["fine"].coefficient = 1.0
 
-    # Light editing: strengthen the extracted highlights (linear dodge), fade the
-    # shadows, and paint a new highlight with 40 % opacity (paper Fig. 5).
-    for region in pvg.regions:
-        if region.kind == "highlight":
-            region.scale_laplacian(2.5)
-        else:
-            region.opacity = 0.3
-    # the new highlight goes on the face: the centre of the skin curves
-    skin = np.vstack([c.points for c in pvg.curves if "skin" in c.side_labels] or
-                     [np.array([[pvg.width / 2, pvg.height / 2]])])
-    cx, cy = np.median(skin, axis=0)
-    rad = 0.03 * pvg.width
+    # Light editing (paper Fig. 5).  The extracted lights are soft: scaling one
+    # scales the light it adds (0 removes it), moving one moves it.  Named
+    # facial points place a new soft highlight, in colour units of peak change.
+    points = landmarks(pvg)
+    eyes = points["eye_right_centre"] - points["eye_left_centre"]
+    d = float(np.hypot(*eyes))
+    for region in pvg.regions_by(kind="highlight"):
+        region.scale_laplacian(2.0)
+    for region in pvg.regions_by(kind="shadow"):
+        region.scale_laplacian(0.5)
+    brows = (points["brow_left_centre"] + points["brow_right_centre"]) / 2
+    forehead = brows - 0.45 * d * np.array([-eyes[1], eyes[0]]) / d
     t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    pvg.add_region(np.c_[cx + rad * np.cos(t), cy + rad * np.sin(t)], laplacian=(20, 20, 20),
-                   kind="highlight", blend="dodge", opacity=0.4)
+    pvg.add_region(np.c_[forehead[0] + 0.35 * d * np.cos(t), forehead[1] + 0.18 * d * np.sin(t)],
+                   kind="highlight", amplitude=(0.06, 0.06, 0.06), label="skin")
     lit = show("light_edit")
 
-    # Semantic colour edit of the base level: tint the hair side of every curve
-    # (a hairline curve keeps its skin or background side as it is).
-    tint = np.array([1.15, 0.85, 0.7])
-    for curve in pvg.curves:
-        left_part, right_part = curve.side_labels
-        curve.set_colors(left=np.clip(curve.left * tint, 0, 1) if left_part == "hair" else None,
-                         right=np.clip(curve.right * tint, 0, 1) if right_part == "hair" else None)
-    show("hair_tint")
+    # Semantic colour edit of the base level: the hair's curve sides recoloured,
+    # its strand highlights kept; then an expression edit (geometry), whose
+    # residual field is regenerated for the moved curves.  Both return a new PVG.
+    pvg = pvgcl.recolor(pvg, "hair", color="#8a4b2d")
+    r = pvgcl.Renderer(pvg)
+    show("hair_auburn")
+    pvg = smile(pvg, 0.5, points=points)
+    r = pvgcl.Renderer(pvg)
+    show("smile")
 
     # Resolution independence: the same PVG at twice the size.
     show("all_levels_x2", scale=2.0)

@@ -40,12 +40,27 @@ def test_parse_face_without_a_face_warns_and_labels_background():
 
 
 def test_parse_face_rejects_bad_images():
-    with pytest.raises(InputError, match=r"image must be an H×W×3 RGB array, got shape \(4, 4\)"):
+    with pytest.raises(InputError, match=r"^image is 4×4 pixels; both sides must be at least 16 pixels$"):
         parsing.parse_face(np.zeros((4, 4)))
-    bad = np.zeros((8, 8, 3), np.float32)
+    with pytest.raises(InputError, match=r"^image has 5 channels \(shape \(20, 20, 5\)\); expected 1 \(gray\), 3 \(RGB\) or 4 \(RGBA\)$"):
+        parsing.parse_face(np.zeros((20, 20, 5), np.float32))
+    bad = np.zeros((20, 20, 3), np.float32)
     bad[0, 0, 0] = np.nan
-    with pytest.raises(InputError, match="NaN or infinite"):
+    with pytest.raises(InputError, match=r"^image contains 1 NaN or infinite values$"):
         parsing.parse_face(bad)
+
+
+def test_parse_face_takes_what_the_vectorizer_takes(tmp_path):
+    """8-bit arrays and image files are the same portrait as floats in [0, 1]
+    (an 8-bit array used to be read as values up to 255: no face at all)."""
+    from skimage import data
+    from pvgcl.io.images import write_image
+    photo = data.astronaut()[::2, ::2]
+    expected = parsing.parse_face(photo.astype(np.float32) / 255)
+    assert (expected == 13).any() and (expected == 1).any()      # hair and skin found
+    assert np.array_equal(parsing.parse_face(photo), expected)
+    write_image(tmp_path / "astronaut.png", photo)
+    assert np.array_equal(parsing.parse_face(tmp_path / "astronaut.png"), expected)
 
 
 def _iou(a, b):
@@ -247,3 +262,15 @@ def test_parts_mask_is_isin_for_any_label_map():
         lab = rng.integers(0, 19, (50, 60)).astype(dtype)
         for ids in (SKIN_PARTS, FACE, (), (300, 1, -2), np.array([1, 17])):
             np.testing.assert_array_equal(parts_mask(lab, ids), np.isin(lab, ids))
+
+
+def test_a_dark_collar_below_the_chin_is_clothing_not_hair():
+    """The astronaut's black turtleneck is nearer her hair's colour than the
+    orange suit's, but no hair of the head reaches it: clothing (it was hair,
+    and a hair recolour painted it).  Her hair stays hair."""
+    from skimage import data
+    lab = parsing.parse_face(data.astronaut())
+    collar = lab[170:210, 180:250]                 # below the chin, in front of the neck
+    assert (collar == 13).mean() == 0.0
+    assert (collar == 18).mean() > 0.5
+    assert (lab[20:100, 150:300] == 13).sum() > 5000  # the hair on her head

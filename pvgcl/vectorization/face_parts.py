@@ -328,6 +328,13 @@ def _assign_parts(small, frame: FaceFrame, person, skin) -> np.ndarray:
         hair_like = _nearer_to(small, rest, (labels == HAIR) & (V < 0),
                                rest & (np.abs(U) < 1.0) & (V > frame.chin_v + 0.6))
         labels[rest & ~(hair_like & (np.abs(U) < HEAD_HALF_WIDTH))] = CLOTH
+        # Hair below the chin falls from the head: a hair-coloured patch that
+        # the hair above the eyes does not join (a dark collar or top, a tie)
+        # is clothing.
+        hair = labels == HAIR
+        _, comp = cv2.connectedComponents(hair.astype(np.uint8), connectivity=8)
+        from_head = np.unique(comp[hair & (V < 0)])
+        labels[hair & below & ~np.isin(comp, from_head[from_head > 0])] = CLOTH
     return labels
 
 

@@ -17,8 +17,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..labels import NAMES
 from ..errors import InputError
+from ..io.images import read_image
+from ..labels import NAMES
 
 #: CelebAMask-HQ label id → name.
 LABELS = dict(enumerate(NAMES))
@@ -271,23 +272,14 @@ def locate_face(image, detector=None):
     return None if face is None else dict(face, source="skin")
 
 
-def _check_image(image) -> np.ndarray:
-    img = np.asarray(image)
-    if img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 2 or img.shape[1] < 2:
-        raise InputError(f"image must be an H×W×3 RGB array, got shape {img.shape}")
-    img = np.ascontiguousarray(img, dtype=np.float32)
-    if not np.isfinite(img).all():
-        raise InputError("image contains NaN or infinite values")
-    return img
-
-
 def parse_face(image, model=None, detector=None) -> np.ndarray:
     """CelebAMask-HQ label map of a portrait.
 
     Parameters
     ----------
-    image : (H, W, 3) float array
-        RGB in [0, 1].
+    image : (H, W, 3) array or path
+        RGB: float in [0, 1], uint8 or uint16, or an image file; anything
+        :func:`pvgcl.io.images.read_image` takes (the vectorizer's inputs).
     model : path or onnxruntime.InferenceSession, optional
         A face-parsing network (BiSeNet-style), see :func:`run_parsing_model`.
         Without it, the built-in parser of :mod:`.face_parts` (no weights).
@@ -310,7 +302,7 @@ def parse_face(image, model=None, detector=None) -> np.ndarray:
         For a bad image, a missing detector file, or a model of the wrong
         shape (one message naming the shapes).
     """
-    img = _check_image(image)
+    img = read_image(image)
     if model is not None:
         return run_parsing_model(model, img)
     face = locate_face(img, detector)
@@ -367,8 +359,8 @@ def run_parsing_model(model, image) -> np.ndarray:
     Parameters
     ----------
     model : path or onnxruntime.InferenceSession
-    image : (H, W, 3) float array
-        RGB in [0, 1].
+    image : (H, W, 3) array or path
+        As :func:`parse_face` takes it.
 
     Returns
     -------
@@ -380,7 +372,7 @@ def run_parsing_model(model, image) -> np.ndarray:
         If the model cannot be loaded or its input/output shapes differ
         from the contract.
     """
-    img = _check_image(image)
+    img = read_image(image)
     session = _session(model)
     mh, mw = _model_input_side(session)
     x = cv2.resize(img, (mw, mh), interpolation=cv2.INTER_AREA)

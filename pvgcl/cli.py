@@ -16,6 +16,8 @@
     pvgcl deform in.pvg --move x0,y0:x1,y1 -o out.pvg   move handles, deform around them
     pvgcl smile in.pvg 0.5 -o out.pvg       lift the mouth corners
     pvgcl landmarks in.pvg                  named facial points
+    pvgcl light in.pvg --list | -o out.pvg [--scale K] [--move DX,DY] [--add X,Y,RX,RY]   lights
+    pvgcl retouch in.pvg 0 -o out.pvg       fine details off (0.5: softened)
 
 Errors print one line (``pvgcl: error: …``) and exit with status 2.
 """
@@ -179,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_batch_parser(sub)
     from .edit.deform_cli import add_deform_parsers
     add_deform_parsers(sub)
+    from .edit.light_cli import add_light_parsers
+    add_light_parsers(sub)
     return parser
 
 

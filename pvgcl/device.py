@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import threading
+import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -38,6 +39,9 @@ GPU_PATHS_ENV = "PVGCL_GPU_PATHS"
 #: (reductions, 2-D kernels, FLIP), as GPUs and their per-kernel limits
 #: impose; tests run the kernels with small work-groups on PoCL through it.
 MAX_WORK_GROUP_ENV = "PVGCL_MAX_WORK_GROUP"
+#: pyopencl's switch that prints the compiler's log of every build; without
+#: it pvgcl does not warn about a successful build's notes.
+COMPILER_OUTPUT_ENV = "PYOPENCL_COMPILER_OUTPUT"
 
 NO_PLATFORM_MESSAGE = (
     "no OpenCL platform found: install a CPU OpenCL driver with "
@@ -243,7 +247,14 @@ class DeviceContext:
             if prog is None:
                 source = kernel_source(name)
                 try:
-                    prog = cl.Program(self.context, source).build(options=list(options))
+                    with warnings.catch_warnings():
+                        if not os.environ.get(COMPILER_OUTPUT_ENV):
+                            # A successful build's log holds only the compiler's
+                            # notes (PoCL's CPU targets: the vector ABI), which
+                            # pyopencl turns into a warning on every build; its
+                            # own switch shows them again.
+                            warnings.simplefilter("ignore", cl.CompilerWarning)
+                        prog = cl.Program(self.context, source).build(options=list(options))
                 except cl.RuntimeError as exc:
                     raise DeviceError(f"building kernels/{name}.cl for {self.name} failed:\n{exc}") from None
                 self._programs[key] = prog

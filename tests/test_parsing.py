@@ -136,6 +136,60 @@ def test_grabcut_coarse_to_fine_finds_a_disc(coarse_factor):
     assert cut[trimap == cv2.GC_FGD].all() and not cut[trimap == cv2.GC_BGD].any()
 
 
+def _disc_scene():
+    """A noisy orange disc on a noisy blue ground and a trimap seeded near its
+    centre and in a corner (BGR uint8, trimap, disc)."""
+    import cv2
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[0:160, 0:192]
+    r2 = (yy - 84) ** 2 + (xx - 90) ** 2
+    disc = r2 < 50 ** 2
+    bgr = np.where(disc[..., None], (40, 120, 230), (200, 90, 30)) + rng.normal(0, 18, (160, 192, 3))
+    trimap = np.full(disc.shape, cv2.GC_PR_BGD, np.uint8)
+    trimap[r2 < 70 ** 2] = cv2.GC_PR_FGD
+    trimap[r2 < 10 ** 2] = cv2.GC_FGD
+    trimap[:12, :12] = cv2.GC_BGD
+    return np.clip(bgr, 0, 255).astype(np.uint8), trimap, disc
+
+
+def test_grabcut_iterations_one_call_each_are_one_cut_and_stop_when_still():
+    """GrabCut's iterations run one call each are the cut of one call of all
+    of them (bit for bit); with a share, they stop after the first iteration
+    that moves at most that share of the pixels."""
+    import cv2
+    from pvgcl.vectorization import face_parts as fp
+    bgr, trimap, disc = _disc_scene()
+    cv2.setRNGSeed(0)
+    whole = trimap.copy()
+    cv2.grabCut(bgr, whole, None, np.zeros((1, 65)), np.zeros((1, 65)), fp.GRABCUT_ITERATIONS,
+                cv2.GC_INIT_WITH_MASK)
+    moved = []
+    real = cv2.grabCut
+
+    def counting(image, mask, *args):
+        before = np.isin(mask, fp.FOREGROUND)
+        out = real(image, mask, *args)
+        moved.append(int((np.isin(mask, fp.FOREGROUND) != before).sum()))
+        return out
+
+    cv2.grabCut = counting
+    try:
+        cv2.setRNGSeed(0)
+        stepwise = trimap.copy()
+        ran = fp._iterate_until_still(bgr, stepwise, (np.zeros((1, 65)), np.zeros((1, 65))),
+                                      fp.GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK, -1.0)
+        np.testing.assert_array_equal(stepwise, whole)
+        assert ran == fp.GRABCUT_ITERATIONS
+        moved.clear()
+        cut = fp._grabcut(bgr, trimap, still_share=0.01)
+    finally:
+        cv2.grabCut = real
+    # the disc is found at once; the next iteration moves (almost) nothing
+    assert len(moved) < fp.GRABCUT_ITERATIONS and moved[-1] <= 0.01 * disc.size
+    assert all(m > 0.01 * disc.size for m in moved[1:-1])
+    assert _iou(cut, disc) > 0.97
+
+
 def test_texture_energy_tells_strands_from_a_blur_at_any_brightness():
     import cv2
     from pvgcl.vectorization.face_parts import texture_energy

@@ -58,6 +58,14 @@ HAIR_SEED_DISTANCE = 3.25
 #: in any portrait: rows and half-width.
 SCALP_V, SCALP_HALF_WIDTH = (-1.75, -1.45), 0.5
 GRABCUT_ITERATIONS = 4
+#: The person cut stops after an iteration that moves at most this share of
+#: the working pixels across the cut.  Its iterations cost 15-50 ms each at
+#: the working size, and after a still one the rest move a few pixels more
+#: (bench/parsing.py: YuNet means unchanged, Haar hair 0.814 → 0.813 and
+#: background 0.852 → 0.850; 0.03 s less per parse).
+PERSON_STILL_SHARE = 0.005
+#: GrabCut trimap values on the foreground side of the cut.
+FOREGROUND = (cv2.GC_FGD, cv2.GC_PR_FGD)
 #: The skin cut runs coarse to fine: its iterations on a copy smaller by this
 #: factor, then FINE_ITERATIONS at the working size, from the coarse cut and
 #: its colour models.  The first iterations from the priors alone are the
@@ -199,11 +207,13 @@ def parse_portrait(image, landmarks) -> np.ndarray:
     return labels
 
 
-def _grabcut(bgr, mask, coarse_factor=1.0) -> np.ndarray:
+def _grabcut(bgr, mask, coarse_factor=1.0, still_share=None) -> np.ndarray:
     """Foreground of GrabCut from a trimap (cv2.GC_* values), deterministic.
 
     With ``coarse_factor > 1``, the cut runs first on a copy smaller by that
     factor and is refined at the full size (:data:`SKIN_COARSE_FACTOR`).
+    With ``still_share``, a cut at the full size stops early
+    (:func:`_iterate_until_still`).
     """
     fixed_bg, fixed_fg = mask == cv2.GC_BGD, mask == cv2.GC_FGD
     if not (fixed_bg | (mask == cv2.GC_PR_BGD)).any():
@@ -213,7 +223,7 @@ def _grabcut(bgr, mask, coarse_factor=1.0) -> np.ndarray:
     h, w = mask.shape
     size = (max(2, round(w / coarse_factor)), max(2, round(h / coarse_factor)))
     if coarse_factor <= 1 or min(size) < 8:
-        return _cut(bgr, mask, GRABCUT_ITERATIONS)
+        return _cut(bgr, mask, GRABCUT_ITERATIONS, still_share=still_share)
     coarse = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
     cut = _cut(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA), coarse, GRABCUT_ITERATIONS,
                models=True)
@@ -224,14 +234,15 @@ def _grabcut(bgr, mask, coarse_factor=1.0) -> np.ndarray:
     start = np.where(up, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
     start[fixed_bg], start[fixed_fg] = cv2.GC_BGD, cv2.GC_FGD
     if up.all() or not up.any():   # one class left: nothing to refine
-        return np.isin(start, (cv2.GC_FGD, cv2.GC_PR_FGD))
+        return np.isin(start, FOREGROUND)
     return _cut(bgr, start, FINE_ITERATIONS, start_models=models)
 
 
-def _cut(bgr, mask, iterations, models=False, start_models=None):
+def _cut(bgr, mask, iterations, models=False, start_models=None, still_share=None):
     """One ``cv2.grabCut`` from a trimap: the foreground (and, with ``models``,
     the colour models), or the trimap's own when OpenCV refuses it (None
-    with ``models``).  ``start_models`` continues from earlier models."""
+    with ``models``).  ``start_models`` continues from earlier models;
+    ``still_share`` stops early (:func:`_iterate_until_still`)."""
     cv2.setRNGSeed(0)
     work = mask.copy()
     if start_models is None:
@@ -241,11 +252,34 @@ def _cut(bgr, mask, iterations, models=False, start_models=None):
         bgd, fgd = (m.copy() for m in start_models)
         mode = cv2.GC_EVAL
     try:
-        cv2.grabCut(bgr, work, None, bgd, fgd, iterations, mode)
+        if still_share is None:
+            cv2.grabCut(bgr, work, None, bgd, fgd, iterations, mode)
+        else:
+            _iterate_until_still(bgr, work, (bgd, fgd), iterations, mode, still_share)
     except cv2.error:
-        return None if models else np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD))
-    fg = np.isin(work, (cv2.GC_FGD, cv2.GC_PR_FGD))
+        return None if models else np.isin(mask, FOREGROUND)
+    fg = np.isin(work, FOREGROUND)
     return (fg, (bgd, fgd)) if models else fg
+
+
+def _iterate_until_still(bgr, work, models, iterations, mode, still_share) -> int:
+    """Up to ``iterations`` GrabCut iterations on the trimap ``work`` (in
+    place), one call each, until one moves at most ``still_share`` of the
+    pixels across the cut; returns how many ran.
+
+    The first call runs in ``mode``, the others continue in ``GC_EVAL``
+    with the colour models (``models``, updated in place): all of them run
+    are the same cut as one call of that many iterations.
+    """
+    limit = still_share * work.size
+    before = None
+    for done in range(1, iterations + 1):
+        cv2.grabCut(bgr, work, None, *models, 1, mode if done == 1 else cv2.GC_EVAL)
+        after = np.isin(work, FOREGROUND)
+        if before is not None and np.count_nonzero(after != before) <= limit:
+            break
+        before = after
+    return done
 
 
 def _person(bgr, frame: FaceFrame) -> np.ndarray:
@@ -259,7 +293,7 @@ def _person(bgr, frame: FaceFrame) -> np.ndarray:
     mask[far & (V < frame.chin_v)] = cv2.GC_BGD
     mask[frame.face_radius(0.8) < 1] = cv2.GC_FGD
     mask[(V > SCALP_V[0]) & (V < SCALP_V[1]) & (np.abs(U) < SCALP_HALF_WIDTH)] = cv2.GC_FGD
-    person = _grabcut(bgr, mask)
+    person = _grabcut(bgr, mask, still_share=PERSON_STILL_SHARE)
     return _component_with(person, frame.face_radius(0.5) < 1)
 
 

@@ -266,3 +266,38 @@ def test_a_dask_like_trim_threshold_is_relaxed_so_arrays_reuse_memory(tmp_path):
     relaxed, faults = probe(dict(base, MALLOC_TRIM_THRESHOLD_="65536"))
     assert relaxed and faults < 2000
     assert probe(base)[0] is False
+
+
+_EXIT_PROBE = r"""
+import atexit, sys
+from pathlib import Path
+log = Path(sys.argv[1])
+if sys.argv[2] == "worker":
+    from pvgcl.dataset.worker import init_process
+    init_process({})
+
+class Teardown:
+    def __init__(self, handle):
+        self.handle = handle
+
+    def __del__(self):          # runs when the interpreter tears its modules down
+        self.handle.write("teardown\n")
+        self.handle.close()
+
+atexit.register(lambda: log.open("a").write("atexit\n"))
+probe = Teardown(open(log, "a", buffering=1))
+print("done", flush=False)
+"""
+
+
+@pytest.mark.parametrize("kind", ["worker", "plain"])
+def test_a_local_worker_exits_without_the_interpreter_teardown(tmp_path, kind):
+    """After the worker initializer, exit handlers registered later still run
+    and buffered output is flushed, but the interpreter is not torn down."""
+    log = tmp_path / "log.txt"
+    done = subprocess.run([sys.executable, "-c", _EXIT_PROBE, str(log), kind],
+                          capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1])))
+    assert done.returncode == 0 and done.stdout == "done\n"
+    lines = log.read_text().split()
+    assert lines == (["atexit"] if kind == "worker" else ["atexit", "teardown"])

@@ -8,6 +8,7 @@ raises for a bad image: it returns a report record with ``status`` ``"ok"``,
 """
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import signal
@@ -52,7 +53,8 @@ def init_process(settings: dict) -> None:
 
     The parent handles Ctrl-C (it lets running images finish), so workers
     ignore SIGINT; on Linux a worker is killed when its parent dies (``kill
-    -9`` of the run leaves no orphan still writing).
+    -9`` of the run leaves no orphan still writing).  A worker leaves without
+    the interpreter's teardown (:func:`_exit_at_once`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -61,6 +63,27 @@ def init_process(settings: dict) -> None:
     except (OSError, AttributeError):
         pass
     _limit_threads(settings.get("threads"))
+    # registered first, so it runs last: handlers registered later (pyopencl's) still run
+    atexit.register(_exit_at_once)
+
+
+def _exit_at_once() -> None:
+    """The last exit handler of a local worker: flush the standard streams and
+    end the process without tearing the interpreter down.
+
+    The teardown (every module and array freed, then the libraries' static
+    destructors) was 0.12 s of the 0.16 s that the end of a run waited for
+    its two workers to exit.  By then the worker has sent its last result
+    and multiprocessing has run its finalizers.  The exit status is 0: the
+    pool watches its workers' sentinels, not their status, and a worker
+    killed by a signal never gets here.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(0)
 
 
 def _limit_threads(threads):

@@ -17,6 +17,7 @@ inside readable memory.  Anything else is left alone.
 """
 from __future__ import annotations
 
+import bisect
 import ctypes
 import platform as _platform
 import threading
@@ -59,18 +60,28 @@ def _host_flags() -> set:
 
 
 def _readable_ranges():
+    """``(starts, ends)`` of this process's readable mappings, by start."""
     ranges = []
     with open("/proc/self/maps", encoding="ascii") as f:
         for line in f:
             span, perms = line.split()[:2]
             if perms.startswith("r"):
-                lo, hi = (int(x, 16) for x in span.split("-"))
-                ranges.append((lo, hi))
-    return ranges
+                ranges.append(tuple(int(x, 16) for x in span.split("-")))
+    ranges.sort()
+    return [lo for lo, _ in ranges], [hi for _, hi in ranges]
 
 
 def _is_readable(ranges, address: int, size: int) -> bool:
-    return any(lo <= address and address + size <= hi for lo, hi in ranges)
+    """Whether ``size`` bytes at ``address`` lie in one readable mapping.
+
+    Mappings do not overlap, so only the last one starting at or before
+    ``address`` can hold it: a bisection, not a scan (the record scan asks
+    ~1500 times, and a process with numpy, OpenCV and pyopencl loaded has
+    ~400 mappings: 9 ms of every worker's start-up by a scan).
+    """
+    starts, ends = ranges
+    i = bisect.bisect_right(starts, address) - 1
+    return i >= 0 and address + size <= ends[i]
 
 
 def _c_string(ranges, address: int, limit: int = 32):

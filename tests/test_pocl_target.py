@@ -45,3 +45,17 @@ def test_records_that_do_not_match_exactly_are_left_alone(strings):
     ranges = pocl_target._readable_ranges()
     assert pocl_target._cpu_name_slot(ranges, ctypes.addressof(record)) is None
     assert keep
+
+
+def test_readable_is_inside_one_mapping():
+    """The bisection agrees with its definition (some one mapping holds all
+    the bytes), adjacent mappings and the edges of each included."""
+    import random
+    spans = [(100, 200), (200, 260), (300, 301), (1000, 5000)]      # two adjacent
+    ranges = ([lo for lo, _ in spans], [hi for _, hi in spans])
+    rng = random.Random(0)
+    for _ in range(3000):
+        address, size = rng.randrange(0, 5200), rng.randrange(1, 80)
+        expected = any(lo <= address and address + size <= hi for lo, hi in spans)
+        assert pocl_target._is_readable(ranges, address, size) == expected
+    assert pocl_target._is_readable(ranges, 100, 100) and not pocl_target._is_readable(ranges, 150, 100)

@@ -1,9 +1,8 @@
 """Image filters that run as OpenCL kernels.
 
-:func:`median_filter` is the median of any radius up to
-:data:`MAX_MEDIAN_RADIUS` on the device.  (The vectorizer's one median, the
-3×3 of the light layers on the regions stage's 128-px grid, is OpenCV's:
-there the kernel's transfers and build cost more than the filter.)
+:func:`median_filter` softens the boundaries of the highlight and shadow
+images before their Poisson regions are traced (paper, Section 5.1) and
+serves the retouching stage's blemish detector.
 """
 from __future__ import annotations
 

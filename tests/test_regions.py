@@ -220,20 +220,6 @@ def test_joint_refit_recovers_the_strengths_of_overlapping_lights():
     np.testing.assert_allclose(alone[0][0].amplitude, 0.2)
 
 
-def test_working_grid_median_is_the_median_kernel():
-    """The regions stage's 3×3 median (OpenCV's) gives the OpenCL kernel's
-    values bit for bit, ties and image edges included."""
-    import cv2
-    from pvgcl.filters import median_filter
-    from pvgcl.vectorization.regions import MEDIAN_RADIUS
-    rng = np.random.default_rng(5)
-    for shape in ((128, 97, 3), (6, 5, 3), (2, 3, 3), (1, 4, 3)):
-        image = rng.random(shape).astype(np.float32)
-        image[rng.random(shape[:2]) < 0.2] = 0.5       # ties
-        np.testing.assert_array_equal(cv2.medianBlur(image, 2 * MEDIAN_RADIUS + 1),
-                                      median_filter(image, MEDIAN_RADIUS))
-
-
 def test_nonnegative_least_squares_agrees_with_scipy():
     """The joint refit's solver against scipy's NNLS (the oracle), on
     problems with and without active constraints, and on the profile-like

@@ -48,7 +48,7 @@ import numpy as np
 
 from ..errors import InputError
 from .._validate import check_map
-from ..filters import disk
+from ..filters import disk, median_filter
 from ..labels import ACCESSORIES, FEATURES, L_EAR, NECK, NOSE, R_EAR, SKIN
 from ..light import soft_profile
 from .light_fit import (MAX_CHROMA, MAX_SHADE, amplitude_fit, fit_area,
@@ -61,8 +61,7 @@ from .skin_light import (BROAD_SCALE, CORE_LEVEL, LUMA, MIN_CONTRAST, added_whit
 MAX_REGIONS = 10
 #: Longer side of the grid the lights are fitted on, in pixels.
 WORK_SIDE = 128
-#: Median filter radius of the light layers on the working grid (OpenCV's
-#: float median takes radii 1 and 2).
+#: Median filter radius of the light layers on the working grid.
 MEDIAN_RADIUS = 1
 #: Shadow blobs' threshold at least, in relative darkening (highlights':
 #: :data:`~.skin_light.MIN_CONTRAST` colour units).
@@ -519,8 +518,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     max_regions : int
         At most this many regions in all (default :data:`MAX_REGIONS`).
     ctx : device specification or DeviceContext, optional
-        Accepted for compatibility; nothing here runs on the device (the
-        working grid's median is OpenCV's, see below).
+        Device for the median filter.
 
     Returns
     -------
@@ -557,11 +555,8 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     clipped = cv2.dilate((np.median(image_w, axis=2) >= CLIP_LEVEL).astype(np.uint8), disk(1)) > 0
     if (support_w & ~clipped).sum() >= 16:
         support_w = support_w & ~clipped
-    # skin texture is not light.  On the 128-px working grid OpenCV's median
-    # takes 0.03 ms where the OpenCL kernel's transfers take 1.3 ms and its
-    # program's build 48 ms of every worker process; the same values (a median
-    # is an element of its window, edges replicated as the kernel clamps them)
-    smooth = cv2.medianBlur(image_w, 2 * MEDIAN_RADIUS + 1)
+    # skin texture is not light
+    smooth = median_filter(image_w, MEDIAN_RADIUS, ctx=ctx)
     broad = light_free(image_w, support_w, BROAD_SCALE)
     white = added_white(smooth, broad, support_w)
     diffuse = smooth - white[..., None]

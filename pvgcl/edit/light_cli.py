@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..region import DEFAULT_AMPLITUDE, shadow_amplitude
-from .deform_cli import _write
+from .deform_cli import _add_outputs, _write
 
 #: Vertices of the ellipse ``--add`` paints.
 ELLIPSE_VERTICES = 32
@@ -200,6 +200,5 @@ def add_light_parsers(subparsers):
     p.add_argument("input", help=".pvg file")
     p.add_argument("amount", type=float,
                    help="fine-detail coefficient: 0 removes them, 0.5 softens, 1 keeps (paper Table 1)")
-    p.add_argument("-o", "--output", required=True, help="output .pvg file")
-    p.add_argument("--render", default=None, metavar="PNG", help="also render the result here")
+    _add_outputs(p)
     p.set_defaults(func=retouch_command)

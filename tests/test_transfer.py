@@ -312,6 +312,23 @@ def test_a_wall_side_labelled_hair_keeps_its_colour():
         assert not np.allclose(out.curves[i].right, pvg.curves[i].right, atol=0.02)
 
 
+def test_a_lipstick_leaves_the_teeth_alone():
+    """Curves between the lips and the mouth (teeth): a lip recolour moves the
+    lip sides only.  The mouth was grouped with the lips, and warm teeth near
+    the lips' colour were tinted with them."""
+    pvg = HierarchicalPVG(SIZE, SIZE)
+    for i in range(4):
+        pvg.add_curve([(4, 10 + 4 * i), (60, 10 + 4 * i)], left=(0.72, 0.38, 0.36),
+                      right=(0.85, 0.72, 0.66), side_labels=("lip", "mouth"))
+    pvg.add_curve([(4, 50), (60, 50)], left=(0.8, 0.6, 0.5), right=(0.7, 0.36, 0.34),
+                  side_labels=("skin", "lip"))
+    out = recolor(pvg, "lip", color="#c02040")
+    for before, after in zip(pvg.curves[:4], out.curves[:4]):
+        assert not np.allclose(after.left, before.left, atol=0.02)     # the lip side moved
+        np.testing.assert_array_equal(after.right, before.right)       # the teeth did not
+    np.testing.assert_array_equal(out.curves[4].left, pvg.curves[4].left)   # nor the skin
+
+
 def test_recolor_errors():
     pvg = _hair_pvg()
     with pytest.raises(InputError, match="exactly one of color= and transform="):

@@ -23,7 +23,7 @@ Choices:
   its light.  (Curve colours weighted by curve length, the first design,
   over-count outlines: the map then misses the face's broad areas.)
 * **Face map**: the face's parts (skin with nose, ears and neck; eyes,
-  brows, lips and mouth) all move by one map, from the face region's pixels
+  brows, lips, mouth) all move by one map, from the face region's pixels
   (skin, nose, eyes, brows, lips, mouth: Table 2's face) to the reference's
   (:data:`FACE_LABELS`).  A feature's own few pixels make a poor
   distribution: an eye's white and iris in other proportions than the
@@ -107,11 +107,11 @@ FACE_PART = "skin"
 #: Curve labels whose pixels make the face's distribution (Table 2's face
 #: region), and the parts (:func:`part_of`) that move by the face's map.
 FACE_LABELS = ("skin", "nose", "eye", "brow", "lip", "mouth")
-FACE_PARTS = ("skin", "eye", "brow", "lip")
+FACE_PARTS = ("skin", "eye", "brow", "lip", "mouth")
 #: Curve labels of one material move by one map, so that where they meet
 #: (jaw and neck, nose and cheek) no seam appears; other labels are parts of
-#: their own.
-PART_GROUPS = {"skin": ("skin", "nose", "ear", "neck"), "lip": ("lip", "mouth")}
+#: their own (the mouth's teeth are no lip: a lipstick leaves them white).
+PART_GROUPS = {"skin": ("skin", "nose", "ear", "neck")}
 _GROUP_OF = {label: group for group, labels in PART_GROUPS.items() for label in labels}
 
 
@@ -361,8 +361,7 @@ def transfer_colors(pvg: HierarchicalPVG, reference, parts=None, strength=1.0,
         ``"lip"``, ``"eye"``, ``"brow"``, ``"background"``, …) to transfer;
         default every part of ``pvg`` but the background
         (:data:`UNMOVED_BY_DEFAULT`).  ``"skin"`` covers nose, ears and
-        neck and ``"lip"`` the mouth (:data:`PART_GROUPS`; naming a member
-        names its group).  A part absent from either PVG, or with fewer
+        neck (:data:`PART_GROUPS`; naming a member names its group).  A part absent from either PVG, or with fewer
         than :data:`MIN_PIXELS` pixels at the working size, is skipped with
         a warning.
     strength : float in [0, 1]

@@ -105,8 +105,11 @@ EYE_HALF = (0.21, 0.08)
 BROW_OFFSET, BROW_HALF = (0.02, -0.25), (0.38, 0.095)
 LIP_DROP, LIP_HALF_HEIGHT = 0.06, 0.17
 #: Inside the lips, teeth (bright, grey) and the dark mouth cavity: Lab
-#: chroma and lightness bounds.
+#: chroma and lightness bounds.  Teeth in a warm photo carry chroma too; they
+#: are greyer than the skin: up to TEETH_SKIN_CHROMA of the face's median
+#: chroma counts as grey (the shared maps' teeth: 0.36–0.57 of it).
 TEETH_MAX_CHROMA, TEETH_MIN_L, CAVITY_MAX_L = 14.0, 55.0, 22.0
+TEETH_SKIN_CHROMA = 0.7
 
 
 class FaceFrame:
@@ -478,7 +481,10 @@ def _draw_features(labels, small, frame: FaceFrame) -> None:
     lab = cv2.cvtColor(np.clip(small, 0, 1).astype(np.float32), cv2.COLOR_RGB2Lab)
     chroma = np.hypot(lab[:, :, 1], lab[:, :, 2])
     inner = frame.ellipse(mouth_c, (half_w * 0.8, LIP_HALF_HEIGHT * 1.2))
-    mouth = inner & (((chroma < TEETH_MAX_CHROMA) & (lab[:, :, 0] > TEETH_MIN_L))
+    grey = TEETH_MAX_CHROMA
+    if face.any():
+        grey = max(grey, TEETH_SKIN_CHROMA * float(np.median(chroma[face])))
+    mouth = inner & (((chroma < grey) & (lab[:, :, 0] > TEETH_MIN_L))
                      | (lab[:, :, 0] < CAVITY_MAX_L))
     mouth = cv2.morphologyEx(mouth.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     parts.append((MOUTH, mouth.astype(bool)))

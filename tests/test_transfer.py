@@ -257,48 +257,6 @@ def test_recolor_keeps_the_luminance_variation():
     assert np.ptp(L) > 0.5 * np.ptp(before[:, 0])                   # highlights survive
 
 
-def _strand_pvg():
-    """64²: dark hair above a hairline at y = 32, skin below, and a residual
-    field holding strands (vertical stripes) in the hair."""
-    from pvgcl.light import laplacian5
-    pvg = HierarchicalPVG(SIZE, SIZE)
-    pvg.add_curve([(0, 6), (63, 6)], left=(0.15, 0.1, 0.08), right=(0.17, 0.11, 0.09),
-                  side_labels=("hair", "hair"))
-    pvg.add_curve([(0, 32), (63, 32)], left=(0.16, 0.1, 0.08), right=(0.8, 0.6, 0.5),
-                  side_labels=("hair", "skin"))           # the left side is the upper one
-    pvg.add_curve([(0, 58), (63, 58)], left=(0.82, 0.62, 0.52), right=(0.8, 0.6, 0.5),
-                  side_labels=("skin", "skin"))
-    strands = np.zeros((SIZE, SIZE, 3), np.float32)
-    strands[10:28] = 0.03 * np.sign(np.sin(np.arange(SIZE) / 1.5))[None, :, None]
-    pvg.set_field("residual", laplacian5(strands), potential=strands)
-    return pvg
-
-
-def test_recolor_maps_the_part_pixels_and_keeps_strand_contrast():
-    """Each hair pixel of the render takes the edit's map of its own colour,
-    strands included (the curve colours alone would move the render by a
-    smooth field and leave the strands at their dark contrast: a flat wig);
-    the skin is left as it was."""
-    from pvgcl.edit.transfer import lab_to_rgb
-    from pvgcl.renderer import render
-
-    def lighter(lab):
-        out = np.array(lab, copy=True)
-        out[:, 0] = 100 * (out[:, 0] / 100) ** 0.3
-        out[:, 2] += 25
-        return out
-
-    pvg = _strand_pvg()
-    before = np.clip(render(pvg), 0, 1)
-    after = render(recolor(pvg, "hair", transform=lighter))
-    hair = (slice(12, 26), slice(8, 56))                     # away from the curves' soft band
-    expected = lab_to_rgb(lighter(rgb_to_lab(before[hair].reshape(-1, 3))))
-    np.testing.assert_allclose(after[hair].reshape(-1, 3), expected, atol=3e-3)
-    luma = np.array([0.299, 0.587, 0.114])
-    assert (after[hair] @ luma).std() > 1.5 * (before[hair] @ luma).std()   # strands in proportion
-    np.testing.assert_allclose(after[40:54], render(pvg)[40:54], atol=2e-3)   # the skin
-
-
 def test_recolor_leaves_a_mislabelled_side_alone():
     pvg = HierarchicalPVG(SIZE, SIZE)
     for i in range(6):

@@ -1,11 +1,11 @@
 """Semantic recolouring of one part (hair colour and the like).
 
-The boundary colours of the part's curve sides move by the edit, and so do
-the part's pixels between them (:mod:`.part_render`, through the residual
-field): the lightness variation along and across its curves and of its
-detail (strand highlights, shading) is kept in proportion, and the middle
-level's lights stay.  The other side of a border curve is not touched, so
-nothing bleeds over the part's outline.
+Only the boundary colours of the part's curve sides change, so the part's
+own light survives twice over: the lightness variation along and across its
+curves (strand highlights, shading) is kept by construction, and the middle
+and top levels (regions, fine and residual fields, and the photo's detail
+on the curve pixels) are kept as they are.  The other side of a border
+curve is not touched, so nothing bleeds over the part's outline.
 """
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import HierarchicalPVG
-from .part_render import recolour_pixels
 from .transfer import (FACE_PARTS, PartColours, move_sides, part_distribution, part_of,
                        part_sides, rgb_to_lab)
 
@@ -60,23 +59,22 @@ def hue_shift(mean_lab, target_lab, lightness=True):
 
     ``a, b`` shift by the target's minus the mean's, so the part takes the
     target's hue and chroma and keeps its own colour variation.  With
-    ``lightness``, ``L`` goes through the power curve ``100·(L/100)^γ`` that
-    sends 0, the mean and 100 to 0, the target and 100: smooth and monotone,
-    so the lightness order and the strands' relative contrast are kept (a
-    map with a kink at the mean posterizes the detail about it), and
-    lightened highlights cannot pass white.  Without it, ``L`` is kept.
+    ``lightness``, ``L`` goes through the monotone piecewise-linear map that
+    sends 0, the mean and 100 to 0, the target and 100: lightness order and
+    relative variation (strand highlights, shading) are kept, and lightened
+    highlights cannot pass white.  Without it, ``L`` is kept.
     """
     mean = np.asarray(mean_lab, np.float64)
     target = np.asarray(target_lab, np.float64)
     m = float(np.clip(mean[0], 1.0, 99.0))
-    t = float(np.clip(target[0], 1.0, 99.0))
-    gamma = np.log(t / 100.0) / np.log(m / 100.0)
+    t = float(np.clip(target[0], 0.0, 100.0))
 
     def transform(lab):
         out = np.array(lab, np.float64, copy=True)
         out[:, 1:] += target[1:] - mean[1:]
         if lightness:
-            out[:, 0] = 100.0 * (np.clip(out[:, 0], 0.0, 100.0) / 100.0) ** gamma
+            L = np.clip(out[:, 0], 0.0, 100.0)
+            out[:, 0] = np.where(L <= m, t * L / m, t + (100.0 - t) * (L - m) / (100.0 - m))
         return out
 
     return transform
@@ -112,9 +110,7 @@ def recolor(pvg: HierarchicalPVG, part, color=None, transform=None, lightness=Tr
     Returns
     -------
     HierarchicalPVG
-        A copy whose part sides have new boundary colours and whose
-        residual field renders the part's pixels recoloured (without
-        ``curves``, and when the PVG has an enabled residual field).
+        A copy whose part sides have new boundary colours.
 
     Raises
     ------
@@ -146,8 +142,6 @@ def recolor(pvg: HierarchicalPVG, part, color=None, transform=None, lightness=Tr
     out = pvg.copy()
     move_sides(out.curves, sides, _checked(transform), model,
                one_part_edges=name not in FACE_PARTS)
-    if curves is None:
-        recolour_pixels(pvg, out, name, _checked(transform), model)
     return out
 
 

@@ -84,6 +84,19 @@ def test_parse_face_on_the_shared_label_maps():
     assert min(hair) > 0.6 and min(face) > 0.75
 
 
+def test_warm_teeth_are_the_mouth():
+    """celebahq_test_1's teeth carry chroma 17-27 (a warm photo): they were
+    all lips (95 % of the shared map's mouth), which a lip recolour tinted."""
+    if not (DATA / "parsing").is_dir():
+        pytest.skip(f"shared data folder {DATA} is absent (only in the development workspace)")
+    from pvgcl.io.images import read_image, read_label_map
+    img = read_image(DATA / "portraits" / "celebahq_test_1.jpg")
+    truth = read_label_map(DATA / "parsing" / "celebahq_test_1_pred.png", img.shape[:2]) == 10
+    lab = parsing.parse_face(img)
+    assert _iou(truth, lab == 10) > 0.3
+    assert np.isin(lab[truth], (11, 12)).mean() < 0.7
+
+
 def _tiny_model(path, in_shape=(1, 3, 64, 64), classes=19, bias_class=13):
     """A 1×1 convolution net: class scores are a fixed function of RGB."""
     import onnx

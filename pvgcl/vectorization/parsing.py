@@ -291,8 +291,8 @@ def parse_face(image, model=None, detector=None) -> np.ndarray:
     -------
     (H, W) uint8
         CelebAMask-HQ ids (:data:`LABELS`).  The built-in parser writes 0
-        background, 1 skin, 2 nose, 4/5 eyes, 6/7 brows, 8/9 ears, 11/12
-        lips, 13 hair, 17 neck, 18 cloth.  Where only a skin-coloured blob
+        background, 1 skin, 2 nose, 4/5 eyes, 6/7 brows, 8/9 ears, 10
+        mouth, 11/12 lips, 13 hair, 17 neck, 18 cloth.  Where only a skin-coloured blob
         stands for the face, 1 on the blob; where not even that, all 0 (with
         a warning).
 
@@ -302,9 +302,15 @@ def parse_face(image, model=None, detector=None) -> np.ndarray:
         For a bad image, a missing detector file, or a model of the wrong
         shape (one message naming the shapes).
     """
-    img = read_image(image)
+    return parse_checked(read_image(image), model, detector)
+
+
+def parse_checked(img, model=None, detector=None) -> np.ndarray:
+    """:func:`parse_face` of an image :func:`~pvgcl.io.images.read_image`
+    already returned (H×W×3 float32 in [0, 1]), not checked or copied again:
+    the vectorizer reads its input once."""
     if model is not None:
-        return run_parsing_model(model, img)
+        return _model_labels(model, img)
     face = locate_face(img, detector)
     if face is None:
         warnings.warn("no face found in the image: every pixel is labelled background",
@@ -372,7 +378,11 @@ def run_parsing_model(model, image) -> np.ndarray:
         If the model cannot be loaded or its input/output shapes differ
         from the contract.
     """
-    img = read_image(image)
+    return _model_labels(model, read_image(image))
+
+
+def _model_labels(model, img) -> np.ndarray:
+    """:func:`run_parsing_model` of an image already read (float32 RGB)."""
     session = _session(model)
     mh, mw = _model_input_side(session)
     x = cv2.resize(img, (mw, mh), interpolation=cv2.INTER_AREA)

@@ -56,7 +56,7 @@ from ..rasterize import rasterize_base
 from . import curves, dcmask, edges
 from .compensate import _compensated
 from .fields import top_fields
-from .parsing import parse_face
+from .parsing import parse_checked
 from .regions import add_regions, extract_regions
 from .retouch import _auto_retouch, _mask_from_parsing
 
@@ -268,7 +268,8 @@ class Vectorizer:
     # they are (the public functions would check and copy each again, ~4 ms
     # per 1 Mpx image each), as read-only views: none may change them.
     def _parsing(self, inter):
-        inter.labels = parse_face(inter.image, model=self.face_model, detector=self.face_detector)
+        inter.labels = parse_checked(inter.image, model=self.face_model,
+                                     detector=self.face_detector)
 
     def _skin(self, inter):
         inter.skin = _mask_from_parsing(read_label_map(inter.labels, inter.image.shape))

@@ -197,8 +197,8 @@ def skin_mask(image, parsing=None) -> np.ndarray:
     """
     rgb = read_image(image)
     if parsing is None:
-        from .parsing import parse_face
-        return _mask_from_parsing(parse_face(rgb))
+        from .parsing import parse_checked
+        return _mask_from_parsing(parse_checked(rgb))
     return _mask_from_parsing(read_label_map(parsing, rgb.shape))
 
 

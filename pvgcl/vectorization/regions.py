@@ -306,7 +306,7 @@ def _candidates(kind, data, base, support, labels_w, scale_xy, min_area, colour=
         spec = RegionSpec(
             kind=kind, polygon=_to_image(polygon, sx, sy), holes=[], amplitude=amplitude,
             feather=float(sigma * np.sqrt(sx * sy)), area=area * sx * sy,
-            mass=float(np.abs(amplitude).mean() * m.sum()) * sx * sy,
+            mass=_light_mass(amplitude, m, sx * sy),
             label=_part_label(labels_w, inside > 0))
         kept.append((spec, m, window, sigma))
     if layer0 is not None and kept:
@@ -371,9 +371,16 @@ def _refit_jointly(kept, layer, support, bright, pixel_area, min_peak):
         if float(amplitude @ LUMA) < min_peak:
             continue
         spec.amplitude = amplitude
-        spec.mass = float(np.abs(amplitude).mean() * m.sum()) * pixel_area
+        spec.mass = _light_mass(amplitude, m, pixel_area)
         out.append(item)
     return out
+
+
+def _light_mass(amplitude, m, pixel_area) -> float:
+    """A light's ranking score ``Σ |g|`` (:attr:`RegionSpec.mass`): its mean
+    channel amplitude times the sum of its profile ``m`` (working grid), in
+    input pixels (``pixel_area`` of them per working-grid pixel)."""
+    return float(np.abs(amplitude).mean() * m.sum()) * pixel_area
 
 
 def _same_light(kept, centre, sigma):
@@ -395,7 +402,7 @@ def _merge(kept, amplitude, kind, base, bright, support, pixel_area):
     elif kind == "shadow":
         total = bounded_shade(total, m, base[window], support[window], MAX_SHADE)
     spec.amplitude = total
-    spec.mass = float(np.abs(total).mean() * m.sum()) * pixel_area
+    spec.mass = _light_mass(total, m, pixel_area)
 
 
 def _light_colour(amplitude, m, change, support):

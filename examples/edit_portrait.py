@@ -71,7 +71,7 @@ def main():
     for region in pvg.regions_by(kind="shadow"):
         region.scale_laplacian(0.5)
     brows = (points["brow_left_centre"] + points["brow_right_centre"]) / 2
-    forehead = brows - 0.45 * d * np.array([-eyes[1], eyes[0]]) / d
+    forehead = brows - 0.45 * np.array([-eyes[1], eyes[0]])   # up, across the eye line
     t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
     pvg.add_region(np.c_[forehead[0] + 0.35 * d * np.cos(t), forehead[1] + 0.18 * d * np.sin(t)],
                    kind="highlight", amplitude=(0.06, 0.06, 0.06), label="skin")

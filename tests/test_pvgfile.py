@@ -4,6 +4,7 @@ import os
 import time
 import zipfile
 
+import cv2
 import numpy as np
 import pytest
 
@@ -325,6 +326,27 @@ def test_version_1_files_still_load_and_agree(tmp_path):
     for levels in ("base+top", "dc,rpr"):
         err = np.abs(_solve(back, levels) - _solve(again, levels)).max()
         assert err <= FINE_STEP + split["step"] + 1e-5, levels
+
+
+def test_boundary_rules_are_found_where_they_hold_and_only_there():
+    from pvgcl.io.fieldcodec import RULE_TOLERANCE, apply_rule, boundary_rule
+    from pvgcl.vectorization.fields import nearest_fill
+    rng = np.random.default_rng(5)
+    shape = (90, 80, 3)
+    p = rng.random(shape).astype(np.float32)
+    values = rng.random(shape).astype(np.float32)
+    mask = rng.random(shape[:2]) < 0.04
+    c = np.array([0.01, -0.02, 0.03])
+    b = nearest_fill(p - values + c.astype(np.float32), mask)
+    rule = boundary_rule(b, p, mask, values)
+    assert rule["rule"] == "nearest" and np.allclose(rule["constant"], c, atol=1e-6)
+    rebuilt = apply_rule(rule, p, lambda: (mask, values), nearest_fill)
+    assert np.abs(rebuilt - b).max() <= RULE_TOLERANCE
+    off = np.argwhere(~mask)[len(np.argwhere(~mask)) // 2]
+    b[off[0], off[1], 1] += 10 * RULE_TOLERANCE     # one pixel the rule does not rebuild
+    assert boundary_rule(b, p, mask, values) is None
+    shifted = (p + c.astype(np.float32))
+    assert boundary_rule(shifted, p, mask, values)["rule"] == "potential"
 
 
 def test_lossy_split_of_a_photo_detail_keeps_base_plus_top_exact(tmp_path):

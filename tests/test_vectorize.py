@@ -68,6 +68,21 @@ def test_nearest_fill_follows_each_mask_when_masks_alternate():
     assert np.all(nearest_fill(values, a) == -1.0)
 
 
+@pytest.mark.parametrize("density", [0.0, 0.003, 0.05, 1.0])
+def test_nearest_fill_error_is_the_largest_difference_of_the_fill(density):
+    from pvgcl.vectorization.fields import mask_values, nearest_fill_error
+    rng = np.random.default_rng(3)
+    shape = (150, 70)                      # not a whole number of strips
+    mask = rng.random(shape) < density
+    values = rng.normal(size=shape + (3,)).astype(np.float32)
+    for target in (nearest_fill(values, mask), rng.normal(size=shape + (3,)).astype(np.float32)):
+        target = target.copy()
+        target[149, 3] += 0.25             # the last strip's row counts too
+        expected = cv2.norm(nearest_fill(values, mask), target, cv2.NORM_INF)
+        assert nearest_fill_error(mask_values(values, mask), mask, target) == expected
+    assert np.array_equal(mask_values(values, mask)[:, 0], values[mask])
+
+
 def test_base_top_reconstructs_exactly_and_dc_rpr_is_the_retouch():
     image, image_rh, pvg = _synthetic()
     mask, values = rasterize_base(pvg)

@@ -257,12 +257,11 @@ def potential_of(field, field_potential):
     return p.astype(np.float32), mean
 
 
-def boundary_rule(boundary, p, mask, values, nearest_fill):
+def boundary_rule(boundary, p, mask, values):
     """The rule that rebuilds ``boundary`` from the potential, or None.
 
-    Returns ``(spec, predicted)`` with ``spec = {"rule": "potential" |
-    "nearest", "constant": c}`` for the first rule within
-    :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
+    Returns ``{"rule": "potential" | "nearest", "constant": c}`` for the
+    first rule within :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
     """
     b = np.asarray(boundary, dtype=np.float32)
     if b is p:   # the potential is the boundary itself (the fPR offsets): c = 0 exactly
@@ -275,10 +274,14 @@ def boundary_rule(boundary, p, mask, values, nearest_fill):
         if cv2.norm(add_constant(difference, -c), cv2.NORM_INF) <= RULE_TOLERANCE:
             return {"rule": "potential", "constant": c.tolist()}
     if mask.any():
+        from ..vectorization.fields import mask_values, nearest_fill_error
         source = cv2.subtract(p, values)
-        on = np.asarray(cv2.mean(cv2.subtract(b, source), mask=mask.astype(np.uint8))[:3])
-        rebuilt = nearest_fill(add_constant(source, on), mask)
-        if cv2.norm(rebuilt, b, cv2.NORM_INF) <= RULE_TOLERANCE:
+        on = np.asarray(cv2.mean(cv2.subtract(b, source), mask=np.asarray(mask, dtype=bool).view(np.uint8))[:3])
+        # what apply_rule rebuilds: the fill of p − values + on from the curve
+        # pixels (the same float32 sums on those pixels alone), compared
+        # without writing it out
+        if nearest_fill_error(add_constant(mask_values(source, mask), on), mask, b) \
+                <= RULE_TOLERANCE:
             return {"rule": "nearest", "constant": on.tolist()}
     return None
 

@@ -232,8 +232,7 @@ def _top_level(pvg: HierarchicalPVG, members: dict, quality: int):
         if base is None:
             from ..rasterize import rasterize_base
             base = rasterize_base(pvg)
-        from ..vectorization.fields import nearest_fill
-        rule = fieldcodec.boundary_rule(boundary, potentials[name], *base, nearest_fill)
+        rule = fieldcodec.boundary_rule(boundary, potentials[name], *base)
         if rule is None:
             member = f"fields/{name}_boundary.npy"
             members[member] = quantize(boundary, BOUNDARY_STEP)

@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import InputError
 from ..laplacian import laplacian_host
 from ..primitive import freeze
+from ..strips import STRIP_ROWS
 
 
 @dataclass
@@ -76,6 +77,33 @@ def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     # time of one big gather); (H, W) indices give the (H, W, C) result
     # directly, an array that owns its memory (a Field keeps it without a copy)
     return np.take(values.reshape(-1, values.shape[2])[seeds], nearest, axis=0)
+
+
+def mask_values(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The ``mask`` pixels' values in raster order, ``(K, 1, C)`` float32
+    (``values[mask]``, from the indices :func:`nearest_fill` keeps)."""
+    values = np.asarray(values, dtype=np.float32)
+    seeds, _ = _nearest_table(np.asarray(mask, dtype=bool))
+    return values.reshape(-1, 1, values.shape[2])[seeds]
+
+
+def nearest_fill_error(values: np.ndarray, mask: np.ndarray, target: np.ndarray) -> float:
+    """``cv2.norm(nearest_fill(values, mask), target, cv2.NORM_INF)``, the same number.
+
+    ``values`` are the ``mask`` pixels' own, ``(K, 1, C)`` in raster order
+    (:func:`mask_values`).  The fill is gathered and compared a strip of rows
+    at a time, so the H×W×C fill is never written out (a maximum is exact in
+    any order).
+    """
+    target = np.asarray(target, dtype=np.float32)
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return cv2.norm(target, cv2.NORM_INF)
+    seeds, nearest = _nearest_table(mask)
+    table = np.asarray(values, dtype=np.float32).reshape(len(seeds), target.shape[2])
+    return max(cv2.norm(np.take(table, nearest[top:top + STRIP_ROWS], axis=0),
+                        target[top:top + STRIP_ROWS], cv2.NORM_INF)
+               for top in range(0, target.shape[0], STRIP_ROWS))
 
 
 #: ``"last"``: ``(mask, seeds, nearest)`` of the last :func:`nearest_fill`

@@ -349,6 +349,17 @@ def test_boundary_rules_are_found_where_they_hold_and_only_there():
     assert boundary_rule(shifted, p, mask, values)["rule"] == "potential"
 
 
+@pytest.mark.parametrize("quality", [50, 90, 98])
+def test_the_writer_decodes_its_lossy_split_as_the_loader_does(quality):
+    """save's RMS check decodes the split with OpenCV; load with Pillow: the same pixels."""
+    from pvgcl.io.fieldcodec import _decode_own_webp, _read_webp, _webp
+    rng = np.random.default_rng(quality)
+    smooth = cv2.GaussianBlur(rng.random((120, 90, 3)).astype(np.float32), (0, 0), 3)
+    image = np.clip(smooth * 255 + rng.normal(0, 8, smooth.shape), 0, 255).astype(np.uint8)
+    data = _webp(image, quality)
+    assert np.array_equal(_decode_own_webp(data), _read_webp(data, image.shape))
+
+
 def test_lossy_split_of_a_photo_detail_keeps_base_plus_top_exact(tmp_path):
     """A smooth retouch difference is coded lossy; its RMS error is as recorded
     and within SPLIT_RMS_LIMIT; base + top does not change at all."""

@@ -139,7 +139,7 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
     # limit; a field that is not a photo's detail (noise) is stored lossless
     for level in [quality] + [v for v in FALLBACK_QUALITIES if quality < v < 100]:
         data = _webp(q, level)
-        decoded = decode_plane(spec, data, p.shape)
+        decoded = by_strips(lambda rows: _from_steps(rows, offset, step), [_decode_own_webp(data)])
         rms = cv2.norm(decoded, p, cv2.NORM_L2) / np.sqrt(p.size)
         if rms <= SPLIT_RMS_LIMIT:
             return dict(spec, lossy_rms=rms, quality=level), data
@@ -212,6 +212,18 @@ def decode_plane(spec: dict, data: bytes, shape) -> np.ndarray:
 def _from_steps(stored: np.ndarray, offset: np.ndarray, step: float) -> np.ndarray:
     image = add_constant(stored.astype(np.float32), -offset.astype(np.float32))
     return cv2.multiply(image, float(np.float32(step)), dst=image)
+
+
+def _decode_own_webp(data: bytes) -> np.ndarray:
+    """The RGB pixels of a WebP image :func:`_webp` just coded, by OpenCV's
+    libwebp: the same pixels as :func:`_read_webp` (tests/test_pvgfile.py),
+    which a loader uses and which checks the header of a file it did not
+    write, in half the time (Pillow's WebP decoder goes through its animation
+    decoder, RGBA)."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    if image is None:
+        raise InputError("a field image could not be decoded after coding it")
+    return image
 
 
 def _read_webp(data: bytes, shape) -> np.ndarray:

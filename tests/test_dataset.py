@@ -268,6 +268,36 @@ def test_a_dask_like_trim_threshold_is_relaxed_so_arrays_reuse_memory(tmp_path):
     assert probe(base)[0] is False
 
 
+_COLLECTOR_PROBE = r"""
+import gc, weakref
+from pvgcl.dataset import worker
+worker.vectorizer({"threads": 1})
+frozen, tracked = gc.get_freeze_count(), len(gc.get_objects())
+
+class Node:
+    pass
+
+node = Node()
+node.loop = node                 # a reference cycle made after the freeze
+gone = weakref.ref(node)
+del node
+gc.collect()
+print(frozen, tracked, gone() is None, gc.get_threshold()[0])
+"""
+
+
+def test_a_workers_collector_ignores_what_exists_once_its_vectorizer_is_built():
+    """The modules and the OpenCL context are frozen out of the collector's
+    passes; cycles made later are still collected."""
+    from pvgcl.dataset.worker import GC_YOUNG_THRESHOLD
+    out = subprocess.run([sys.executable, "-c", _COLLECTOR_PROBE], capture_output=True,
+                         text=True, timeout=120, check=True,
+                         env=dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1])))
+    frozen, tracked, collected, young = out.stdout.split()
+    assert int(frozen) > 10 * int(tracked) and int(frozen) > 10_000
+    assert collected == "True" and int(young) == GC_YOUNG_THRESHOLD
+
+
 _EXIT_PROBE = r"""
 import atexit, sys
 from pathlib import Path

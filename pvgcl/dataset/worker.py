@@ -9,6 +9,7 @@ raises for a bad image: it returns a report record with ``status`` ``"ok"``,
 from __future__ import annotations
 
 import atexit
+import gc
 import json
 import os
 import signal
@@ -41,6 +42,28 @@ TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
 MMAP_THRESHOLD = 32 * 2 ** 20     # glibc's largest
 TRIM_THRESHOLD = 256 * 2 ** 20
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3   # mallopt parameters (malloc.h)
+
+
+#: A worker's youngest-generation threshold of the cyclic garbage collector
+#: (Python's default is 700 container allocations between passes).
+GC_YOUNG_THRESHOLD = 7000
+
+
+def quiet_collector() -> None:
+    """Make the cyclic garbage collector cheaper for the rest of a worker's life.
+
+    What exists once the Vectorizer is built (modules, the OpenCL context and
+    its programs: about 50 000 objects) is never garbage: :func:`gc.freeze`
+    moves it out of the collector's view, so its full passes no longer walk
+    it; and the youngest generation is collected when
+    :data:`GC_YOUNG_THRESHOLD` containers have been allocated, not 700 (the
+    pipeline makes few reference cycles: it frees nearly everything by
+    reference counts).  Measured on a worker's loop of 1 Mpx portraits: the
+    collector's time 4.5-4.7 -> 1.0 ms CPU per image (gc.callbacks).
+    """
+    gc.freeze()
+    _, middle, oldest = gc.get_threshold()
+    gc.set_threshold(GC_YOUNG_THRESHOLD, middle, oldest)
 
 
 def thread_environment(threads: int) -> dict:
@@ -118,6 +141,7 @@ def vectorizer(settings: dict):
         _STATE["vectorizer"] = Vectorizer(device=settings.get("device"),
                                           edge_model=settings.get("edge_model"))
         _STATE["key"] = key
+        quiet_collector()
     return _STATE["vectorizer"]
 
 

@@ -172,6 +172,9 @@ def test_end_to_end_astronaut(astronaut):
     assert np.array_equal(base["values"].get(), np.moveaxis(inter.values, 2, 0))
     assert np.array_equal(top["residual"].get(), np.moveaxis(inter.fields.residual, 2, 0))
     assert set(top) == {"fine", "residual"}
+    # the residual field keeps I_rh itself as its potential (no copy), read-only
+    assert pvg.fields["residual"].potential is inter.image_rh
+    assert not inter.image_rh.flags.writeable
 
 
 def test_end_to_end_astronaut_flip(astronaut):

@@ -52,6 +52,7 @@ from ..illumination import _highlights_and_shadows
 from .._validate import VECTORIZE_BYTES_PER_PIXEL, check_job_memory
 from ..io.images import image_shape, read_image, read_label_map
 from ..model import HierarchicalPVG
+from ..primitive import freeze
 from ..rasterize import rasterize_base
 from . import curves, dcmask, edges
 from .compensate import _compensated
@@ -109,7 +110,7 @@ class Intermediates:
     skin : (H, W)              soft skin mask
     highlight, shadow : (H, W) ``I_h`` and ``I_s``
     retouched : (H, W, 3)      ``I_r``
-    image_rh : (H, W, 3)       ``I_rh``
+    image_rh : (H, W, 3)       ``I_rh`` (read-only: the residual field's potential)
     eps : float                highlight strength ε of Eq. 6
     edges : EdgeMap            probability edges of ``I_rh``
     dc_mask : (H, W)           ``I_m``
@@ -319,6 +320,9 @@ class Vectorizer:
         inter.region_specs = specs
 
     def _fields(self, inter):
+        # I_rh becomes the residual field's potential: read-only from here on,
+        # so that the field keeps it without a copy (12 MB at 1 Mpx)
+        freeze(inter.image_rh)
         top = top_fields(inter.image, inter.image_rh, inter.dirichlet, inter.values)
         top.add_to(inter.pvg)
         self.buffers["top"] = _DeviceLevel(self.ctx, {

@@ -47,6 +47,17 @@ inline float clamp_f(const float v, const float lo, const float hi)
 }
 inline int min_i(const int a, const int b) { return a < b ? a : b; }
 
+// PoCL's sqrt() is an out-of-line call into its kernel library, and a call
+// keeps its vectoriser from running a kernel across work-items (tensor_eigen
+// 20 -> 5.5 ms at 1 Mpx).  __builtin_sqrtf is LLVM's sqrt intrinsic, the
+// same correctly rounded instruction inline.  -DINLINE_VECTOR_OPS is the
+// host's switch for PoCL (pvgcl.device); GPUs keep the built-in.
+#ifdef INLINE_VECTOR_OPS
+#define sqrt_f(v) __builtin_sqrtf(v)
+#else
+#define sqrt_f(v) sqrt(v)
+#endif
+
 // PoCL's CPU libm calls (pow, cbrt, atan2, sin, cos) are scalar and cost
 // 30-120 ns each, more than everything else in these kernels together.  The
 // three functions needed here are computed with plain arithmetic instead,
@@ -272,8 +283,8 @@ __kernel void tensor_eigen(__global const float *tensor, __global float *strengt
     const float d = max_f(tensor[2 * plane + i], 0.0f);
     const float half_trace = 0.5f * (a + d);
     const float det = a * d - b * b;
-    const float lambda = half_trace + sqrt(max_f(half_trace * half_trace - det, 0.0f));
-    strength[i] = sqrt(max_f(lambda, 0.0f));
+    const float lambda = half_trace + sqrt_f(max_f(half_trace * half_trace - det, 0.0f));
+    strength[i] = sqrt_f(max_f(lambda, 0.0f));
     const float pi = 3.14159265358979f;
     float theta = 0.5f * atan2_fast(2.0f * b, a - d) + 0.5f * pi;
     if (theta >= pi) theta -= pi;
@@ -282,10 +293,10 @@ __kernel void tensor_eigen(__global const float *tensor, __global float *strengt
     // theta = phi + pi/2 with phi = 0.5·atan2(2b, a - d) in [-pi/2, pi/2]:
     // (sin theta, -cos theta) = (cos phi, sin phi), cos phi >= 0; phi = ±pi/2
     // wraps to theta = 0, normal (0, -1).
-    const float r = sqrt(4.0f * b * b + (a - d) * (a - d));
+    const float r = sqrt_f(4.0f * b * b + (a - d) * (a - d));
     const float c2 = r > 0.0f ? (a - d) / r : 1.0f;
-    float nx = sqrt(max_f(0.5f * (1.0f + c2), 0.0f));
-    float ny = sqrt(max_f(0.5f * (1.0f - c2), 0.0f));
+    float nx = sqrt_f(max_f(0.5f * (1.0f + c2), 0.0f));
+    float ny = sqrt_f(max_f(0.5f * (1.0f - c2), 0.0f));
     if (b < 0.0f) ny = -ny;
     if (nx == 0.0f) ny = -1.0f;
     normal[i] = nx;

@@ -164,6 +164,13 @@ __kernel void lab_layers(__global const float *rgb, __global float *layers,
 typedef float floatv;
 #define VLOAD(p) (*(p))
 #define VSTORE(v, p) (*(p) = (v))
+#elif VX == 16 && defined(INLINE_VECTOR_OPS)
+// PoCL calls vload16/vstore16 out of line; a vector type of float alignment
+// makes them plain unaligned vector moves (cf. flip.cl).
+typedef float16 floatv;
+typedef float16 floatv_any __attribute__((aligned(4)));
+#define VLOAD(p) (*(__global const floatv_any *)(p))
+#define VSTORE(v, p) (*(__global floatv_any *)(p) = (v))
 #elif VX == 16
 typedef float16 floatv;
 #define VLOAD(p) vload16(0, (p))

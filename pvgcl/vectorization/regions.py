@@ -48,6 +48,7 @@ import numpy as np
 
 from ..errors import InputError
 from .._validate import check_map
+from ..channels import channel_range
 from ..filters import disk, median_filter
 from ..labels import ACCESSORIES, FEATURES, L_EAR, NECK, NOSE, R_EAR, SKIN
 from ..light import soft_profile
@@ -186,15 +187,17 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
     centre), so their residuals compare: level sets of the blob and discs,
     each with falloffs in :data:`FEATHERS` times the blob's scale."""
     wshape = smooth.shape
+    distance2 = _squared_distance(centre, wshape)
     # off the skin the data are zero at a lower weight: a light there would
     # show on hair, eyes or background, where the photo has none of it
-    near = _disc_area(centre, FIT_REACH * scale, np.ones_like(support))
-    weight = near * np.where(support, 1.0, SPILL_WEIGHT).astype(np.float32)
+    near = distance2 <= (FIT_REACH * scale) ** 2
+    weight = np.where(near, np.where(support, np.float32(1.0), np.float32(SPILL_WEIGHT)),
+                      np.float32(0.0))
     area = fit_area(data, weight)
     if area is None:
         return None
     best = None
-    for polygon in _blob_polygons(smooth, centre, scale, support):
+    for polygon in _blob_polygons(smooth, centre, scale, support, distance2):
         narrowest = BELL_SHARE * _minor_semi_axis(polygon) if kind == "highlight" else 0.0
         for factor in FEATHERS:
             sigma = max(0.8, factor * scale)
@@ -213,18 +216,22 @@ def _fit_blob(kind, smooth, centre, scale, data, base, support):
 def _minor_semi_axis(polygon):
     """The minor semi-axis of an outline sampled evenly on an ellipse (the
     vertices of an ellipse of semi-axis a have variance a²/2 along it)."""
-    return float(np.sqrt(2.0 * max(np.linalg.eigvalsh(np.cov(polygon.T))[0], 0.0)))
+    d = polygon - polygon.mean(axis=0)
+    n = len(polygon) - 1                    # np.cov's unbiased normalisation
+    a, b, c = (d[:, 0] @ d[:, 0]) / n, (d[:, 0] @ d[:, 1]) / n, (d[:, 1] @ d[:, 1]) / n
+    smallest = 0.5 * (a + c) - np.hypot(0.5 * (a - c), b)   # of the 2×2 covariance
+    return float(np.sqrt(2.0 * max(smallest, 0.0)))
 
 
-def _blob_polygons(smooth, centre, scale, support):
+def _blob_polygons(smooth, centre, scale, support, distance2):
     """Candidate outlines of a blob: the level sets of ``smooth`` at
     :data:`LEVELS` of the way from its surroundings to its peak (the part
     holding the centre, within :data:`MAX_EXTENT` scales of it), and discs
-    of :data:`DISC_RADII` scales."""
+    of :data:`DISC_RADII` scales.  ``distance2``: each pixel's squared
+    distance to the centre (:func:`_squared_distance`)."""
     cy, cx = centre
-    yy, xx = np.mgrid[0:smooth.shape[0], 0:smooth.shape[1]]
-    near = (yy - cy) ** 2 + (xx - cx) ** 2 <= (MAX_EXTENT * scale) ** 2
-    ring = near & ~((yy - cy) ** 2 + (xx - cx) ** 2 <= (0.8 * MAX_EXTENT * scale) ** 2) & support
+    near = distance2 <= (MAX_EXTENT * scale) ** 2
+    ring = near & ~(distance2 <= (0.8 * MAX_EXTENT * scale) ** 2) & support
     low = float(np.median(smooth[ring])) if ring.any() else 0.0
     peak = float(smooth[cy, cx])
     out = []
@@ -242,11 +249,15 @@ def _blob_polygons(smooth, centre, scale, support):
     return out
 
 
+def _squared_distance(centre, shape) -> np.ndarray:
+    """(h, w) int: each pixel's squared distance to ``centre`` (row, col)."""
+    cy, cx = centre
+    return (np.arange(shape[0])[:, None] - cy) ** 2 + (np.arange(shape[1])[None, :] - cx) ** 2
+
+
 def _disc_area(centre, radius, support):
     """The support within ``radius`` pixels of ``centre`` (row, col), as float32 weights."""
-    cy, cx = centre
-    yy, xx = np.mgrid[0:support.shape[0], 0:support.shape[1]]
-    return (((yy - cy) ** 2 + (xx - cx) ** 2 <= radius ** 2) & support).astype(np.float32)
+    return ((_squared_distance(centre, support.shape) <= radius ** 2) & support).astype(np.float32)
 
 
 def _layer(kind, data, luma_base):
@@ -493,8 +504,14 @@ def _check_inputs(image, support, labels, max_regions):
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"image must be H×W×3, got shape {img.shape}")
-    if img.dtype.kind not in "fui" or not np.isfinite(img).all():
+    if img.dtype.kind not in "fui" or img.size == 0:
         raise InputError("image must be a finite real array")
+    # NaN propagates through the minimum and maximum, and an infinity is one
+    lo, hi = channel_range(img)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise InputError("image must be a finite real array")
+    if img.dtype != np.float32 or lo.min() < 0 or hi.max() > 1:
+        img = np.clip(img.astype(np.float32), 0, 1)
     shape = img.shape[:2]
     if support is not None:
         support = check_map(support, "support mask", shape) > 0.5
@@ -537,8 +554,7 @@ def extract_regions(image, support=None, labels=None, max_regions=MAX_REGIONS, c
     shape = img.shape[:2]
     wshape = work_shape(shape)
     sx, sy = shape[1] / wshape[1], shape[0] / wshape[0]
-    image_w = cv2.resize(np.clip(img.astype(np.float32), 0, 1), (wshape[1], wshape[0]),
-                         interpolation=cv2.INTER_AREA)
+    image_w = cv2.resize(img, (wshape[1], wshape[0]), interpolation=cv2.INTER_AREA)
     if support is None:
         support_w = np.ones(wshape, dtype=bool)
     else:

@@ -329,18 +329,15 @@ inline float bilinear(__global const float *img, float fx, float fy,
 // NMS_RADIUS pixels (bilinear samples at 1, 2, ... px); ties are broken
 // towards the positive normal so a two-pixel plateau keeps exactly one pixel.
 // Pixels weaker than `floor` are zeroed (hysteresis would drop them anyway).
-// The radius is a build option, so the loop unrolls and the kernel has no
-// branch left: PoCL vectorises it across work-items.
+// The radius is a build option, so the loop unrolls and the function has no
+// branch left: PoCL vectorises the one-pixel kernel across work-items.
 #ifndef NMS_RADIUS
 #error "build with -DNMS_RADIUS=<pixels>"
 #endif
-__kernel void edge_nms(__global const float *strength, __global const float *normal,
-                       __global float *out, const int width, const int height,
+inline float nms_pixel(__global const float *strength, __global const float *normal,
+                       const int x, const int y, const int width, const int height,
                        const float floor)
 {
-    const int x = get_global_id(0);
-    const int y = get_global_id(1);
-    if (x >= width || y >= height) return;
     const size_t i = (size_t)y * width + x;
     const float s = strength[i];
     const float nx = normal[i], ny = normal[(size_t)width * height + i];
@@ -350,8 +347,109 @@ __kernel void edge_nms(__global const float *strength, __global const float *nor
         const float bwd = bilinear(strength, x - r * nx, y - r * ny, width, height);
         keep = keep & (s > fwd) & (s >= bwd);
     }
-    out[i] = keep ? s : 0.0f;
+    return keep ? s : 0.0f;
 }
+
+#if VX == 1
+__kernel void edge_nms(__global const float *strength, __global const float *normal,
+                       __global float *out, const int width, const int height,
+                       const float floor)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    out[(size_t)y * width + x] = nms_pixel(strength, normal, x, y, width, height, floor);
+}
+#else
+// CPUs: VX consecutive pixels of a row per work-item.  The one-pixel kernel
+// vectorises with its 4·NMS_RADIUS bilinear samples as gathers of single
+// floats (20 ms at 1 Mpx).  With |nx| <= 1, |ny| <= 1 (tensor_eigen's unit
+// normals, nx >= 0) a sample r pixels along the normal falls in a cell
+// whose corner (x0, y0) is at x0 - x in [0, r] forwards, [-r, 0] backwards,
+// y0 - y in [-r, r]: each corner is picked from those few candidates, rows
+// of VX consecutive strengths, by comparing offsets, and every lane computes
+// the bilinear weights and sums of the one-pixel kernel with the same
+// operands, so the results are equal.  Work-items near the border (where
+// the samples clamp) or with another normal take the one-pixel code.
+typedef int16 intv;
+#define LANE_INDEX ((intv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+#ifdef INLINE_VECTOR_OPS
+#define TO_INTV(v) __builtin_convertvector((v), intv)
+#define TO_FLOATV(v) __builtin_convertvector((v), floatv)
+#else
+#define TO_INTV(v) convert_int16(v)     /* rounds towards zero, as (int) */
+#define TO_FLOATV(v) convert_float16(v)
+#endif
+
+// Whether every lane of a comparison result (-1 or 0 per lane) is set.
+inline int all_lanes(const intv m)
+{
+    const int8 a = m.lo & m.hi;
+    const int4 b = a.lo & a.hi;
+    const int2 c = b.lo & b.hi;
+    return (c.x & c.y) != 0;
+}
+
+// bilinear() at (fx, fy) for the VX lanes of the pixels (xi, y), row0 at
+// the first of them, when every cell corner x0 - xi is in [ox_lo, ox_lo + r]
+// and y0 - y in [-r, r], and no coordinate clamps.
+inline floatv bilinear_near(__global const float *row0, const int width,
+                            const floatv fx, const floatv fy, const intv xi,
+                            const int y, const int ox_lo, const int r)
+{
+    const intv x0 = TO_INTV(fx), y0 = TO_INTV(fy);
+    const floatv tx = fx - TO_FLOATV(x0), ty = fy - TO_FLOATV(y0);
+    const intv ox = x0 - xi, oy = y0 - (intv)(y);
+    floatv top = (floatv)(0.0f), bot = (floatv)(0.0f);
+    for (int dy = -r; dy <= r + 1; ++dy) {          // rows y0 and y0 + 1
+        __global const float *p = row0 + dy * width + ox_lo;
+        floatv a = VLOAD(p), b = VLOAD(p + 1);      // columns x0 and x0 + 1
+        for (int k = 1; k <= r; ++k) {
+            const intv at = ox == (intv)(ox_lo + k);
+            a = at ? VLOAD(p + k) : a;
+            b = at ? VLOAD(p + k + 1) : b;
+        }
+        const floatv v = a * (1.0f - tx) + b * tx;
+        if (dy <= r) top = oy == (intv)(dy) ? v : top;
+        if (dy > -r) bot = oy == (intv)(dy - 1) ? v : bot;
+    }
+    return top * (1.0f - ty) + bot * ty;
+}
+
+__kernel void edge_nms(__global const float *strength, __global const float *normal,
+                       __global float *out, const int width, const int height,
+                       const float floor)
+{
+    const int x0 = get_global_id(0) * VX;
+    const int y = get_global_id(1);
+    if (x0 >= width || y >= height) return;
+    const size_t i = (size_t)y * width + x0;
+    // Samples at x0 - R .. x0 + VX - 1 + R and their cells' right and lower
+    // corners inside the image: no clamping, no read outside.
+    if (x0 >= NMS_RADIUS && x0 + VX + NMS_RADIUS < width
+        && y >= NMS_RADIUS && y + NMS_RADIUS + 1 < height) {
+        const floatv nx = VLOAD(normal + i);
+        const floatv ny = VLOAD(normal + (size_t)width * height + i);
+        if (all_lanes((nx >= 0.0f) & (nx <= 1.0f) & (ny >= -1.0f) & (ny <= 1.0f))) {
+            const floatv s = VLOAD(strength + i);
+            const intv xi = (intv)(x0) + LANE_INDEX;
+            const floatv xs = TO_FLOATV(xi), ys = (floatv)((float)y);
+            intv keep = (s > 0.0f) & (s >= floor);
+            for (int r = 1; r <= NMS_RADIUS; ++r) {
+                const floatv fwd = bilinear_near(strength + i, width, xs + r * nx,
+                                                 ys + r * ny, xi, y, 0, r);
+                const floatv bwd = bilinear_near(strength + i, width, xs - r * nx,
+                                                 ys - r * ny, xi, y, -r, r);
+                keep = keep & (s > fwd) & (s >= bwd);
+            }
+            VSTORE(keep ? s : (floatv)(0.0f), out + i);
+            return;
+        }
+    }
+    for (int x = x0; x < min_i(x0 + VX, width); ++x)
+        out[(size_t)y * width + x] = nms_pixel(strength, normal, x, y, width, height, floor);
+}
+#endif
 
 // DC mask window step: a pixel is zeroed when it is among the bottom
 // `drop` values of the (2·radius+1)² window centred on it, i.e. when at most

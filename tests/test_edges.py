@@ -92,6 +92,72 @@ def test_large_image_uses_the_work_resolution_and_stays_accurate(ctx):
     assert np.all(np.abs(xs - 360.5) <= 0.5)
 
 
+def _nms_inputs(h, w, seed):
+    """Strengths with plateaus (eighths) and random unit normals (nx >= 0, as
+    tensor_eigen writes them, axis-aligned ones included), a few invalid."""
+    rng = np.random.default_rng(seed)
+    strength = np.round(ndi.gaussian_filter(rng.random((h, w)), 1.5) * 40) / 8
+    strength[rng.random((h, w)) < 0.05] = 0.0
+    phi = rng.uniform(-np.pi / 2, np.pi / 2, (h, w))
+    axis = rng.random((h, w)) < 0.2
+    phi[axis] = rng.choice([-np.pi / 2, 0.0, np.pi / 4, np.pi / 2], axis.sum())
+    normal = np.stack([np.cos(phi), np.sin(phi)]).astype(np.float32)
+    normal[0][phi == 0.0] = 1.0
+    normal[0][np.abs(phi) == np.pi / 2] = 0.0
+    normal[:, h // 2, w // 3] = (1.5, 0.0)     # not unit: outside the candidates
+    normal[:, h // 3, w // 2] = (np.nan, 0.0)
+    return strength.astype(np.float32), normal
+
+
+def _nms(ctx, strength, normal, floor, vx):
+    h, w = strength.shape
+    opts = tuple(o if not o.startswith("-DVX=") else f"-DVX={vx}"
+                 for o in edges.kernel_options(ctx))
+    out = ctx.empty((h, w), np.float32)
+    ctx.kernel("edges", "edge_nms", opts)(
+        ctx.queue, (-(-w // vx), h), None, ctx.to_device(strength).data,
+        ctx.to_device(normal).data, out.data, np.int32(w), np.int32(h), np.float32(floor))
+    return out.get()
+
+
+def _nms_reference(strength, normal, floor):
+    """edge_nms in float64 numpy: bilinear samples at 1..NMS_RADIUS px along
+    ±normal (coordinates clamped to the image), strict maximum forwards."""
+    h, w = strength.shape
+    s = strength.astype(np.float64)
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
+    keep = (s > 0) & (s >= floor)
+    margin = np.full((h, w), np.inf)
+    for r in range(1, edges.NMS_RADIUS + 1):
+        for sign in (1, -1):
+            fx = np.clip(np.nan_to_num(xx + sign * r * normal[0], nan=0.0), 0, w - 1)
+            fy = np.clip(np.nan_to_num(yy + sign * r * normal[1], nan=0.0), 0, h - 1)
+            x0, y0 = fx.astype(int), fy.astype(int)
+            x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+            tx, ty = fx - x0, fy - y0
+            v = ((s[y0, x0] * (1 - tx) + s[y0, x1] * tx) * (1 - ty)
+                 + (s[y1, x0] * (1 - tx) + s[y1, x1] * tx) * ty)
+            keep &= (s > v) if sign > 0 else (s >= v)
+            margin = np.minimum(margin, np.abs(s - v))
+    return np.where(keep, strength, 0.0), margin
+
+
+@pytest.mark.parametrize("shape", [(45, 83), (21, 40), (4, 37)])
+def test_edge_nms_cpu_path_equals_the_one_pixel_kernel(ctx, shape):
+    # The CPU path (VX pixels per work-item, corners picked from candidate
+    # offsets) must give the one-pixel kernel's values bit for bit, ties and
+    # borders included; both follow a float64 reference away from near-ties.
+    strength, normal = _nms_inputs(*shape, seed=shape[1])
+    floor = 0.5
+    got = _nms(ctx, strength, normal, floor, edges.vector_width(ctx))
+    plain = _nms(ctx, strength, normal, floor, 1)
+    np.testing.assert_array_equal(got.view(np.uint32), plain.view(np.uint32))
+    ref, margin = _nms_reference(strength, normal, floor)
+    clear = margin > 1e-4
+    assert clear.mean() > 0.5 and (got > 0).mean() > 0.05
+    np.testing.assert_array_equal(got[clear], ref[clear])
+
+
 def test_flat_image_has_no_edges(ctx):
     em = edges.probability_edges(np.full((20, 30, 3), 0.4, np.float32), ctx)
     assert not em.thin.any() and em.strength.max() == 0

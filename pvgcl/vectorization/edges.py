@@ -56,8 +56,8 @@ NMS_RADIUS = 2
 #: pixels are ≥ LOW and which reach HIGH somewhere.
 HYSTERESIS_LOW = 0.02
 HYSTERESIS_HIGH = 0.06
-#: Outputs per work-item along x of the row and column passes on CPU devices
-#: (``VX`` of ``kernels/edges.cl``); the GPU code paths take one.
+#: Outputs per work-item along x of the row and column passes and of the NMS
+#: on CPU devices (``VX`` of ``kernels/edges.cl``); the GPU code paths take one.
 CPU_VECTOR_WIDTH = 16
 #: Work-group shape of the per-pixel kernels on CPU devices (PoCL's own choice
 #: for a 1024² launch ran ``tensor_eigen`` 2–3× slower); GPUs choose their own.
@@ -133,11 +133,15 @@ def _factors(radius: int):
             np.ascontiguousarray(col, dtype=np.float32))
 
 
+def vector_width(ctx) -> int:
+    """Outputs per work-item along x of the row kernels (``VX``) on a context."""
+    return 1 if ctx.gpu_code_paths else CPU_VECTOR_WIDTH
+
+
 def kernel_options(ctx) -> tuple:
     """Build options of ``kernels/edges.cl`` on a context (shared by every
     kernel of the file, so that it is built once)."""
-    vx = 1 if ctx.gpu_code_paths else CPU_VECTOR_WIDTH
-    return (f"-DRANK={FILTER_RANK}", f"-DVX={vx}", f"-DNMS_RADIUS={NMS_RADIUS}")
+    return (f"-DRANK={FILTER_RANK}", f"-DVX={vector_width(ctx)}", f"-DNMS_RADIUS={NMS_RADIUS}")
 
 
 def launch_per_pixel(ctx, name: str, width: int, height: int, *args) -> None:
@@ -175,7 +179,7 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
     # A constant channel carries no edge; scale 0 maps it to a constant layer.
     scale = np.where(hi - lo > 1e-6, 1.0 / np.maximum(hi - lo, 1e-6), 0.0)
     opts = kernel_options(ctx)
-    vx = 1 if ctx.gpu_code_paths else CPU_VECTOR_WIDTH
+    vx = vector_width(ctx)
     row_f, col_f = (ctx.to_device(f) for f in _factors(radius))
     src = ctx.to_device(img)
     pw, ph = w + 2 * radius, h + 2 * radius
@@ -246,8 +250,9 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
         return EdgeMap(zeros, orientation.get(), np.zeros((h, w), bool), zeros.copy(),
                        window_radius(h, w))
     ridge = ctx.empty((h, w), np.float32)
-    launch_per_pixel(ctx, "edge_nms", w, h, strength.data, normal.data, ridge.data,
-                     np.int32(w), np.int32(h), np.float32(lo + low * span))
+    ctx.kernel("edges", "edge_nms", kernel_options(ctx))(
+        ctx.queue, (-(-w // vector_width(ctx)), h), None, strength.data, normal.data,
+        ridge.data, np.int32(w), np.int32(h), np.float32(lo + low * span))
     # normalised in place (float32 arithmetic, as the expressions it replaces)
     s -= lo
     s /= span

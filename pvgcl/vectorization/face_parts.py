@@ -70,11 +70,20 @@ FOREGROUND = (cv2.GC_FGD, cv2.GC_PR_FGD)
 #: factor, then FINE_ITERATIONS at the working size, from the coarse cut and
 #: its colour models.  The first iterations from the priors alone are the
 #: slow ones (weak colour models, long max-flows); at the working size they
-#: start from nearly the answer.  The person cut stays at the working size:
-#: coarse to fine, its hair-or-background decision flipped on 3 of the 18
-#: bench/parsing.py runs (background IoU 0.755 → 0.692 with YuNet).
+#: start from nearly the answer.  Coarse to fine, the person cut's
+#: hair-or-background decision flipped on 3 of the 18 bench/parsing.py runs
+#: (background IoU 0.755 → 0.692 with YuNet): it runs coarse only
+#: (:data:`PERSON_COARSE_FACTOR`).
 SKIN_COARSE_FACTOR = 2.0
 FINE_ITERATIONS = 1
+#: The person cut runs on a copy smaller by this factor, without a fine
+#: step (2.6× fewer pixels: 0.035 s less per parse).  Its smoothness term
+#: then spans more of the head, so stray strands and background texture
+#: flip less of the hair-or-background decision (bench/parsing.py, 9
+#: portraits: YuNet hair 0.788 → 0.814, background 0.805 → 0.838; Haar
+#: hair 0.814 → 0.834, background 0.851 → 0.883; face unchanged; two
+#: portraits gain 0.1-0.3 hair IoU, one loses 0.05).
+PERSON_COARSE_FACTOR = 1.6
 #: Texture cue (:func:`texture_energy`): computed on a copy of this long
 #: side, detail below a blur of this σ (px of that copy), a floor on the
 #: local mean luminance; hair smoother than this share of the crown hair's
@@ -296,8 +305,25 @@ def _person(bgr, frame: FaceFrame) -> np.ndarray:
     mask[far & (V < frame.chin_v)] = cv2.GC_BGD
     mask[frame.face_radius(0.8) < 1] = cv2.GC_FGD
     mask[(V > SCALP_V[0]) & (V < SCALP_V[1]) & (np.abs(U) < SCALP_HALF_WIDTH)] = cv2.GC_FGD
-    person = _grabcut(bgr, mask, still_share=PERSON_STILL_SHARE)
+    person = _coarse_grabcut(bgr, mask, PERSON_COARSE_FACTOR, still_share=PERSON_STILL_SHARE)
     return _component_with(person, frame.face_radius(0.5) < 1)
+
+
+def _coarse_grabcut(bgr, mask, factor, still_share=None) -> np.ndarray:
+    """:func:`_grabcut` on a copy smaller by ``factor``, its foreground
+    enlarged back to the trimap's size; the trimap's fixed pixels keep
+    their side."""
+    h, w = mask.shape
+    size = (max(2, round(w / factor)), max(2, round(h / factor)))
+    if factor <= 1 or min(size) < 8:
+        return _grabcut(bgr, mask, still_share=still_share)
+    small = _grabcut(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA),
+                     cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST),
+                     still_share=still_share)
+    fg = cv2.resize(small.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    fg[mask == cv2.GC_BGD] = False
+    fg[mask == cv2.GC_FGD] = True
+    return fg
 
 
 def _skin(bgr, lab, frame: FaceFrame, person) -> np.ndarray:

@@ -165,17 +165,32 @@ def as_float_array(values, name: str, what: str, limit: float | None = None,
 
     ``what`` describes the expected form for the message ("an N×2 array of
     (x, y) pixel coordinates")."""
+    array = _float64(values, name, what)
+    if limit is None:
+        _check_finite(array, name, unit)
+        return array
+    # one reduction: the largest magnitude is NaN or inf where a value is, and
+    # fails the bound then too (checked first below, for its own message)
+    largest = float(np.abs(array).max(initial=0.0))
+    if not largest <= limit:
+        _check_finite(array, name, unit)
+        raise InputError(f"{name} must lie within ±{limit:g}, got {largest:g}")
+    return array
+
+
+def _float64(values, name: str, what: str) -> np.ndarray:
+    """``values`` as a float64 array, or the InputError saying they are not numbers."""
     try:
-        array = np.asarray(values, dtype=np.float64)
+        return np.asarray(values, dtype=np.float64)
     except OverflowError:
         raise InputError(f"{name} hold a number too large for a float") from None
     except (TypeError, ValueError):
         raise InputError(f"{name} must be {what}") from None
-    if not np.all(np.isfinite(array)):
+
+
+def _check_finite(array: np.ndarray, name: str, unit: str = "values") -> None:
+    if not np.isfinite(array).all():
         raise InputError(f"{name} contain NaN or infinite {unit}")
-    if limit is not None and array.size and float(np.abs(array).max()) > limit:
-        raise InputError(f"{name} must lie within ±{limit:g}, got {float(np.abs(array).max()):g}")
-    return array
 
 
 def as_points(points, name: str = "points") -> np.ndarray:
@@ -190,12 +205,17 @@ def as_points(points, name: str = "points") -> np.ndarray:
 def as_colors(colors, n: int, name: str) -> np.ndarray:
     """One RGB in [0, 1], or ``n`` of them, as an (n, 3) float64 array."""
     what = "one RGB colour or one RGB colour per vertex"
-    c = as_float_array(colors, name, what)
+    c = _float64(colors, name, what)
     if c.shape == (3,):
         c = np.broadcast_to(c, (n, 3))
     if c.shape != (n, 3):
+        _check_finite(c, name)                 # a NaN is reported before the shape
         raise InputError(f"{name} must be one RGB colour or one per vertex ({n}×3), got shape {c.shape}")
-    if c.min(initial=0.0) < 0.0 or c.max(initial=0.0) > 1.0:
+    # NaN propagates through min and max and fails both comparisons: the
+    # range test is the finiteness test too (checked first, for its message)
+    low, high = c.min(initial=0.0), c.max(initial=0.0)
+    if not (low >= 0.0 and high <= 1.0):
+        _check_finite(c, name)
         raise InputError(f"{name} must be float RGB in [0, 1], got values in "
                          f"[{c.min():.4g}, {c.max():.4g}]")
     return c

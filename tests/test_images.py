@@ -105,6 +105,26 @@ def test_png_16bit_round_trip(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deep.png"]   # no temp files left
 
 
+@pytest.mark.parametrize("mode, dtype", [("RGB", np.uint8), ("RGBA", np.uint8), ("RGB", np.uint16)])
+def test_colour_pngs_read_in_rgb_order_as_pillow_decodes_them(tmp_path, mode, dtype):
+    import cv2
+    rng = np.random.default_rng(7)
+    top = np.iinfo(dtype).max
+    pixels = rng.integers(0, top + 1, (21, 34, len(mode)), dtype=dtype)
+    pixels[..., 3:] = top                # opaque: no compositing
+    path = tmp_path / "c.png"
+    # written by OpenCV (BGR order in its calls), read back against Pillow's decode
+    order = cv2.COLOR_RGB2BGR if mode == "RGB" else cv2.COLOR_RGBA2BGRA
+    cv2.imwrite(str(path), cv2.cvtColor(pixels, order))
+    with Image.open(path) as im:
+        expected = np.asarray(im) if dtype == np.uint8 else None
+    if expected is None:                 # Pillow reads 16-bit colour PNGs as 8 bits
+        expected = pixels
+    out = read_image(path)
+    assert out.flags.c_contiguous and out.shape == (21, 34, 3)
+    assert np.array_equal(out, expected[..., :3].astype(np.float32) / np.float32(top))
+
+
 def test_16bit_gray_png_and_float_tiff(tmp_path):
     import cv2
     gray = (np.arange(32 * 20).reshape(20, 32) * 100).astype(np.uint16)

@@ -71,6 +71,23 @@ def test_field_potential_is_exact_and_quantization_bounded():
     assert np.abs(decode_field(d, mean) - f).max() <= 8 * FIELD_STEP / 2 + 1e-6
 
 
+def test_metadata_with_a_reference_cycle_or_too_deep_is_refused_by_name(tmp_path):
+    pvg = sample_pvg()
+    loop: dict = {"a": 1}
+    loop["self"] = loop
+    pvg.metadata = {"loop": loop}
+    with pytest.raises(pvgcl.InputError,
+                       match="metadata cannot be stored as JSON: Circular reference detected"):
+        save(pvg, tmp_path / "a.pvg")
+    deep: list = []
+    for _ in range(100_000):
+        deep = [deep]
+    pvg.metadata = {"deep": deep}
+    with pytest.raises(pvgcl.InputError, match="metadata nests too deeply"):
+        save(pvg, tmp_path / "a.pvg")
+    assert os.listdir(tmp_path) == []
+
+
 def test_save_is_atomic_and_keeps_the_old_file_on_failure(tmp_path):
     path = tmp_path / "a.pvg"
     save(sample_pvg(), path)

@@ -261,13 +261,28 @@ def save(pvg: HierarchicalPVG, path, *, quality: int = fieldcodec.DEFAULT_QUALIT
         raise InputError(f"quality must be an integer from 1 to 100, got {quality!r}")
     arrays: dict = {}
     try:
+        # without the encoder's check for reference cycles (1.4 of its 9 ms at
+        # 1 Mpx): the manifest is a tree built here but for the metadata, and
+        # a cycle there recurses until the error below, which looks at it again
         text = json.dumps(manifest_of(pvg, arrays, int(quality)), allow_nan=False,
-                          separators=(",", ":"))
+                          separators=(",", ":"), check_circular=False)
     except (TypeError, ValueError) as exc:
         raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
     except RecursionError:
-        raise InputError("the PVG's metadata nests too deeply to be stored as JSON") from None
+        _metadata_error(pvg.metadata)
     atomic_write(path, lambda handle: write_zip(handle, text, arrays))
+
+
+def _metadata_error(metadata):
+    """Raise the InputError of metadata that made the JSON encoder recurse too
+    deeply: a reference cycle (the checking encoder names it) or deep nesting."""
+    try:
+        json.dumps(metadata, allow_nan=False)
+    except ValueError as exc:
+        raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
+    except RecursionError:
+        pass
+    raise InputError("the PVG's metadata nests too deeply to be stored as JSON") from None
 
 
 def write_zip(handle, manifest_text: str, arrays: dict):

@@ -171,7 +171,9 @@ def _curve_arrays_json(curves):
     whole = (np.logical_and.reduceat(np.all(np.mod(points, 1) == 0, axis=1), starts)
              & (np.maximum.reduceat(np.abs(points).max(axis=1), starts) < 2 ** 53))
     as_int = np.where(whole[np.repeat(np.arange(len(curves)), sizes)][:, None], points, 0)
-    rows_int, rows_float = as_int.astype(np.int64).tolist(), points.tolist()
+    # each list only where some curve takes it (a portrait's points are all whole)
+    rows_int = as_int.astype(np.int64).tolist() if whole.any() else []
+    rows_float = points.tolist() if not whole.all() else []
     out_points = [(rows_int if w else rows_float)[a:a + n] for a, n, w in zip(starts, sizes, whole)]
     firsts = np.repeat(starts, sizes)            # each vertex's curve's first vertex
     colours = []

@@ -58,6 +58,58 @@ inline int min_i(const int a, const int b) { return a < b ? a : b; }
 #define sqrt_f(v) sqrt(v)
 #endif
 
+// Vectors of VX consecutive pixels of a row (-DVX from the host: 16 on CPUs,
+// 1 on the GPU code paths, where every kernel is the plain one-pixel one).
+// PoCL vectorises across work-items only kernels without loops and without
+// gathers; the row and column passes (loops over the taps: 26 + 15 ms at
+// 342² one pixel at a time), the Lab conversion (its Newton loop) and the NMS
+// (bilinear gathers) compute VX outputs per work-item instead, 3-8x faster.
+// Every lane does the same operations in the same order as one pixel alone,
+// so the results are equal.
+#ifndef VX
+#define VX 1
+#endif
+#if VX == 1
+typedef float floatv;
+typedef int intv;
+#define AS_FLOATV(v) as_float(v)
+#define AS_INTV(v) as_int(v)
+#define VLOAD(p) (*(p))
+#define VSTORE(v, p) (*(p) = (v))
+#define PVLOAD(p) (*(p))
+#define PVSTORE(v, p) (*(p) = (v))
+#elif VX == 16 && defined(INLINE_VECTOR_OPS)
+// PoCL calls vload16/vstore16 out of line; a vector type of float alignment
+// makes them plain unaligned vector moves (cf. flip.cl).
+typedef float16 floatv;
+typedef int16 intv;
+typedef float16 floatv_any __attribute__((aligned(4)));
+#define AS_FLOATV(v) as_float16(v)
+#define AS_INTV(v) as_int16(v)
+#define VLOAD(p) (*(__global const floatv_any *)(p))
+#define VSTORE(v, p) (*(__global floatv_any *)(p) = (v))
+#define PVLOAD(p) (*(const floatv_any *)(p))
+#define PVSTORE(v, p) (*(floatv_any *)(p) = (v))
+#elif VX == 16
+typedef float16 floatv;
+typedef int16 intv;
+#define AS_FLOATV(v) as_float16(v)
+#define AS_INTV(v) as_int16(v)
+#define VLOAD(p) vload16(0, (p))
+#define VSTORE(v, p) vstore16((v), 0, (p))
+#define PVLOAD(p) vload16(0, (p))
+#define PVSTORE(v, p) vstore16((v), 0, (p))
+#else
+#error "VX must be 1 or 16"
+#endif
+
+// clamp_f for a vector (same comparisons).
+inline floatv clamp_v(floatv v, const float lo, const float hi)
+{
+    v = v > lo ? v : (floatv)(lo);
+    return v < hi ? v : (floatv)(hi);
+}
+
 // PoCL's CPU libm calls (pow, cbrt, atan2, sin, cos) are scalar and cost
 // 30-120 ns each, more than everything else in these kernels together.  The
 // three functions needed here are computed with plain arithmetic instead,
@@ -66,9 +118,9 @@ inline int min_i(const int a, const int b) { return a < b ? a : b; }
 // the roots, absolute in radians for atan2).
 
 // t^(1/3) for t > 0: exponent/3 guess (~5 %), three Newton steps.
-inline float cbrt_pos(const float t)
+inline floatv cbrt_pos(const floatv t)
 {
-    float c = as_float(as_int(t) / 3 + 709921077);
+    floatv c = AS_FLOATV(AS_INTV(t) / 3 + 709921077);
     c = c - (c * c * c - t) / (3.0f * c * c);
     c = c - (c * c * c - t) / (3.0f * c * c);
     c = c - (c * c * c - t) / (3.0f * c * c);
@@ -76,12 +128,12 @@ inline float cbrt_pos(const float t)
 }
 
 // x^2.4 = x^2 · (x^2)^(1/5) for x in (0, 1]: fifth root by Newton.
-inline float pow_2_4(const float x)
+inline floatv pow_2_4(const floatv x)
 {
-    const float z = x * x;
-    float y = as_float(as_int(z) / 5 + 852282573);
+    const floatv z = x * x;
+    floatv y = AS_FLOATV(AS_INTV(z) / 5 + 852282573);
     for (int k = 0; k < 4; ++k) {
-        const float y2 = y * y;
+        const floatv y2 = y * y;
         y = 0.8f * y + 0.2f * z / (y2 * y2);
     }
     return z * y;
@@ -110,13 +162,13 @@ inline float atan2_fast(const float y, const float x)
     return y < 0.0f ? -a : a;
 }
 
-inline float lab_f(const float t)
+inline floatv lab_f(const floatv t)
 {
     // CIE f(t): cube root above (6/29)^3, linear below.
     return t > 0.008856452f ? cbrt_pos(t) : t * 7.787037f + 0.137931034f;
 }
 
-inline float srgb_to_linear(const float c)
+inline floatv srgb_to_linear(const floatv c)
 {
     return c <= 0.04045f ? c / 12.92f : pow_2_4((c + 0.055f) / 1.055f);
 }
@@ -132,52 +184,41 @@ __kernel void lab_layers(__global const float *rgb, __global float *layers,
                          const float scale_r, const float scale_g, const float scale_b,
                          const float chroma_gain)
 {
-    const int px = get_global_id(0);
+    const int px0 = get_global_id(0) * VX;
     const int py = get_global_id(1);
     const int pw = width + 2 * pad, ph = height + 2 * pad;
-    if (px >= pw || py >= ph) return;
-    const size_t s = (size_t)mirror(py - pad, height) * width + mirror(px - pad, width);
-    const size_t i = (size_t)py * pw + px;
+    if (px0 >= pw || py >= ph) return;
+    // The VX source pixels, channel by channel (lanes past the padded row's
+    // end repeat its last pixel); no reflection inside the image.
+    const size_t row = (size_t)mirror(py - pad, height) * width;
+    const int sx0 = px0 - pad;
+    const int inside = sx0 >= 0 && sx0 + VX <= width;
+    float src[3][VX];
+    for (int k = 0; k < VX; ++k) {
+        const size_t s = row + (inside ? sx0 + k : mirror(min_i(px0 + k, pw - 1) - pad, width));
+        for (int c = 0; c < 3; ++c) src[c][k] = rgb[3 * s + c];
+    }
+    const floatv r = srgb_to_linear(clamp_v((PVLOAD(src[0]) - off_r) * scale_r, 0.0f, 1.0f));
+    const floatv g = srgb_to_linear(clamp_v((PVLOAD(src[1]) - off_g) * scale_g, 0.0f, 1.0f));
+    const floatv b = srgb_to_linear(clamp_v((PVLOAD(src[2]) - off_b) * scale_b, 0.0f, 1.0f));
+    const floatv X = (0.412453f * r + 0.357580f * g + 0.180423f * b) / 0.95047f;
+    const floatv Y = 0.212671f * r + 0.715160f * g + 0.072169f * b;
+    const floatv Z = (0.019334f * r + 0.119193f * g + 0.950227f * b) / 1.08883f;
+    const floatv fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
+    const floatv lab[3] = {116.0f * fy - 16.0f, chroma_gain * 500.0f * (fx - fy),
+                           chroma_gain * 200.0f * (fy - fz)};
+    const size_t i = (size_t)py * pw + px0;
     const size_t plane = (size_t)pw * ph;
-    const float r = srgb_to_linear(clamp_f((rgb[3 * s + 0] - off_r) * scale_r, 0.0f, 1.0f));
-    const float g = srgb_to_linear(clamp_f((rgb[3 * s + 1] - off_g) * scale_g, 0.0f, 1.0f));
-    const float b = srgb_to_linear(clamp_f((rgb[3 * s + 2] - off_b) * scale_b, 0.0f, 1.0f));
-    const float X = (0.412453f * r + 0.357580f * g + 0.180423f * b) / 0.95047f;
-    const float Y = 0.212671f * r + 0.715160f * g + 0.072169f * b;
-    const float Z = (0.019334f * r + 0.119193f * g + 0.950227f * b) / 1.08883f;
-    const float fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
-    layers[i] = 116.0f * fy - 16.0f;
-    layers[plane + i] = chroma_gain * 500.0f * (fx - fy);
-    layers[2 * plane + i] = chroma_gain * 200.0f * (fy - fz);
+    if (px0 + VX <= pw) {
+        for (int c = 0; c < 3; ++c) VSTORE(lab[c], layers + c * plane + i);
+        return;
+    }
+    float out[VX];                              // the row's last, partial group
+    for (int c = 0; c < 3; ++c) {
+        PVSTORE(lab[c], out);
+        for (int k = 0; px0 + k < pw; ++k) layers[c * plane + i + k] = out[k];
+    }
 }
-
-// The row and column passes loop over the taps, and PoCL vectorises across
-// work-items only kernels without loops: one pixel at a time, they took
-// 26 + 15 ms at 342².  So each work-item computes VX consecutive outputs of a
-// row with VX-wide vectors (-DVX from the host: 16 on CPUs, 5-10x faster;
-// 1 on the GPU code paths, the plain one-pixel kernels); every lane does the
-// same sums in the same order as one pixel alone, so the results are equal.
-#ifndef VX
-#define VX 1
-#endif
-#if VX == 1
-typedef float floatv;
-#define VLOAD(p) (*(p))
-#define VSTORE(v, p) (*(p) = (v))
-#elif VX == 16 && defined(INLINE_VECTOR_OPS)
-// PoCL calls vload16/vstore16 out of line; a vector type of float alignment
-// makes them plain unaligned vector moves (cf. flip.cl).
-typedef float16 floatv;
-typedef float16 floatv_any __attribute__((aligned(4)));
-#define VLOAD(p) (*(__global const floatv_any *)(p))
-#define VSTORE(v, p) (*(__global floatv_any *)(p) = (v))
-#elif VX == 16
-typedef float16 floatv;
-#define VLOAD(p) vload16(0, (p))
-#define VSTORE(v, p) vstore16((v), 0, (p))
-#else
-#error "VX must be 1 or 16"
-#endif
 
 // One row output (VX lanes, or one pixel: the _1 forms) of every factor.
 #define STEP_ROW(T, LOAD, STORE)                                               \
@@ -371,7 +412,6 @@ __kernel void edge_nms(__global const float *strength, __global const float *nor
 // the bilinear weights and sums of the one-pixel kernel with the same
 // operands, so the results are equal.  Work-items near the border (where
 // the samples clamp) or with another normal take the one-pixel code.
-typedef int16 intv;
 #define LANE_INDEX ((intv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #ifdef INLINE_VECTOR_OPS
 #define TO_INTV(v) __builtin_convertvector((v), intv)

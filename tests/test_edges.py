@@ -158,6 +158,37 @@ def test_edge_nms_cpu_path_equals_the_one_pixel_kernel(ctx, shape):
     np.testing.assert_array_equal(got[clear], ref[clear])
 
 
+@pytest.mark.parametrize("shape, pad", [((37, 53), 4), ((3, 40), 5), ((20, 16), 8)])
+def test_lab_layers_cpu_path_equals_the_one_pixel_kernel(ctx, shape, pad):
+    # VX pixels per work-item (lanes past the row's end, reflections deeper
+    # than the image) against the one-pixel kernel, bit for bit.
+    rng = np.random.default_rng(shape[0])
+    img = rng.random((*shape, 3)).astype(np.float32)
+    img[0, :5] = (0.0, 0.02, 1.0)                  # both branches of sRGB and of f(t)
+    h, w = shape
+    pw, ph = w + 2 * pad, h + 2 * pad
+
+    def layers(vx):
+        opts = tuple(o if not o.startswith("-DVX=") else f"-DVX={vx}"
+                     for o in edges.kernel_options(ctx))
+        out = ctx.empty((3, ph, pw), np.float32)
+        ctx.kernel("edges", "lab_layers", opts)(
+            ctx.queue, (-(-pw // vx), ph), None, ctx.to_device(img).data, out.data,
+            np.int32(w), np.int32(h), np.int32(pad), *(np.float32(v) for v in (0.05, 0.0, 0.1)),
+            *(np.float32(v) for v in (1.1, 1.0, 1.2)), np.float32(edges.CHROMA_GAIN))
+        return out.get()
+
+    got, plain = layers(edges.vector_width(ctx)), layers(1)
+    np.testing.assert_array_equal(got.view(np.uint32), plain.view(np.uint32))
+    rows = np.abs(np.arange(-pad, h + pad) + 0.5)   # symmetric reflection, any depth
+    cols = np.abs(np.arange(-pad, w + pad) + 0.5)
+    iy = (np.floor(rows) % (2 * h)).astype(int)
+    ix = (np.floor(cols) % (2 * w)).astype(int)
+    iy = np.where(iy < h, iy, 2 * h - 1 - iy)
+    ix = np.where(ix < w, ix, 2 * w - 1 - ix)
+    np.testing.assert_array_equal(got, got[:, pad + iy][:, :, pad + ix])
+
+
 def test_flat_image_has_no_edges(ctx):
     em = edges.probability_edges(np.full((20, 30, 3), 0.4, np.float32), ctx)
     assert not em.thin.any() and em.strength.max() == 0

@@ -185,7 +185,7 @@ def structure_tensor(image, ctx=None) -> np.ndarray:
     pw, ph = w + 2 * radius, h + 2 * radius
     layers = ctx.empty((3, ph, pw), np.float32)
     ctx.kernel("edges", "lab_layers", opts)(
-        ctx.queue, (pw, ph), None, src.data, layers.data, np.int32(w), np.int32(h),
+        ctx.queue, (-(-pw // vx), ph), None, src.data, layers.data, np.int32(w), np.int32(h),
         np.int32(radius), *(np.float32(v) for v in lo), *(np.float32(v) for v in scale),
         np.float32(CHROMA_GAIN))
     rows = ctx.empty((3, 2 * FILTER_RANK, ph, w), np.float32)

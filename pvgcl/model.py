@@ -269,14 +269,32 @@ class Field(_Primitive):
             raise InputError(f"a field {part} must be an H×W×3 array of {what}") from None
         if arr.ndim != 3 or arr.shape[2] != 3:
             raise InputError(f"a field {part} must be an H×W×3 array of {what}, got shape {arr.shape}")
-        # min and max propagate NaN and ±inf: two passes, no temporaries
-        largest = max(-float(arr.min()), float(arr.max())) if arr.size else 0.0
-        if not np.isfinite(largest):
-            raise InputError(f"a field {part} contains NaN or infinite values")
-        if largest > MAX_FIELD_VALUE:
+        if not Field._within_limit(arr):
+            # min and max propagate NaN and ±inf
+            largest = max(-float(arr.min()), float(arr.max())) if arr.size else 0.0
+            if not np.isfinite(largest):
+                raise InputError(f"a field {part} contains NaN or infinite values")
             raise InputError(f"a field {part} must lie within ±{MAX_FIELD_VALUE:g}, got "
                              f"{largest:g}")
         return _readonly(arr)
+
+    @staticmethod
+    def _within_limit(arr: np.ndarray) -> bool:
+        """Whether every value is finite and within ±MAX_FIELD_VALUE.
+
+        The sum of the magnitudes (OpenCV's L1 norm, accumulated in float64:
+        NaN or inf where a value is, and no overflow for float32 values) bounds
+        the largest one, so a field whose sum is within the limit takes one
+        pass (a Laplacian or an offset field: sums of 10⁴–10⁵ at 1 Mpx); else
+        the largest magnitude decides (a second pass)."""
+        if arr.size == 0:
+            return True
+        import cv2
+        flat = np.ascontiguousarray(arr).reshape(arr.shape[0], -1)
+        total = cv2.norm(flat, cv2.NORM_L1)
+        if total <= MAX_FIELD_VALUE:
+            return True
+        return bool(np.isfinite(total)) and cv2.norm(flat, cv2.NORM_INF) <= MAX_FIELD_VALUE
 
     @staticmethod
     def _check_coefficient(value):

@@ -152,3 +152,28 @@ def test_side_labels_fall_back_to_the_label():
     assert curve.side_labels == ("hair", "skin") and pvg.version("base") == before + 1
     with pytest.raises(InputError, match="side_labels must be a pair"):
         curve.side_labels = "hair"
+
+
+@pytest.mark.parametrize("value, fill, message", [
+    (1e6, 0.0, None),                      # at the limit
+    (1e6 + 1, 0.0, "a field laplacian must lie within ±1e+06, got 1e+06"),
+    (-2e6, 0.0, "a field laplacian must lie within ±1e+06, got 2e+06"),
+    (np.nan, 0.0, "a field laplacian contains NaN or infinite values"),
+    (-np.inf, 0.9, "a field laplacian contains NaN or infinite values"),
+    (np.nan, 1e30, "a field laplacian contains NaN or infinite values"),
+    (0.5, 0.9, None),                      # magnitudes summing to far more than the limit
+    (0.5, 3e5, None),
+    (0.5, 2e6, "a field laplacian must lie within ±1e+06, got 2e+06"),
+])
+def test_field_values_are_checked_against_the_limit_and_finiteness(value, fill, message):
+    laplacian = np.full((480, 640, 3), fill, np.float32)
+    laplacian[300, 17, 1] = value
+    pvg = HierarchicalPVG(640, 480)
+    if message is None:
+        assert np.array_equal(pvg.set_field("fine", laplacian).laplacian, laplacian)
+    else:
+        with pytest.raises(InputError) as info:
+            pvg.set_field("fine", laplacian)
+        assert str(info.value) == message
+    with pytest.raises(InputError, match="boundary contains NaN"):
+        pvg.set_field("fine", np.zeros((480, 640, 3)), boundary=np.full((480, 640, 3), np.nan))

@@ -157,6 +157,7 @@ def test_end_to_end_astronaut(astronaut):
     counts = pvg.counts()
     assert counts["dc"] > 0
     assert inter.dirichlet.mean() <= MAX_DC_RATIO
+    assert pvg.metadata["vectorizer"]["dc_pixel_ratio"] == float(inter.dirichlet.mean())
     assert counts["hpr"] + counts["spr"] <= MAX_REGIONS
     assert counts["fpr"] == counts["rpr"] == 1
     image = inter.image

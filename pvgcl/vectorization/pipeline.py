@@ -252,7 +252,8 @@ class Vectorizer:
         pvg = inter.pvg
         pvg.metadata["vectorizer"] = {
             "eps": float(inter.eps),
-            "dc_pixel_ratio": float(inter.dirichlet.mean()),
+            # the mean of the bool mask, as numpy's mean gives it (count / pixels, float64)
+            "dc_pixel_ratio": np.count_nonzero(inter.dirichlet) / inter.dirichlet.size,
             "retouched": "given" if retouched is not None else "auto",
             "parsing": "given" if parsing is not None else ("model" if self.face_model else "built-in"),
             "edge_model": self.edge_model is not None,

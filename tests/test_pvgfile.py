@@ -364,6 +364,14 @@ def test_boundary_rules_are_found_where_they_hold_and_only_there():
     assert boundary_rule(b, p, mask, values) is None
     shifted = (p + c.astype(np.float32))
     assert boundary_rule(shifted, p, mask, values)["rule"] == "potential"
+    # the vectorizer's case: b is p − values on the curve pixels, exactly
+    exact = nearest_fill(cv2.subtract(p, values), mask)
+    exact[~mask] += 1e-6                        # off the curve pixels: within the tolerance
+    expected = cv2.mean(cv2.subtract(exact, cv2.subtract(p, values)), mask=mask.view(np.uint8))
+    assert boundary_rule(exact, p, mask, values) == {"rule": "nearest",
+                                                     "constant": list(expected[:3])}
+    exact[~mask] += 1e-3
+    assert boundary_rule(exact, p, mask, values) is None
 
 
 @pytest.mark.parametrize("quality", [50, 90, 98])

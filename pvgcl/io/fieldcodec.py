@@ -287,13 +287,18 @@ def boundary_rule(boundary, p, mask, values):
             return {"rule": "potential", "constant": c.tolist()}
     if mask.any():
         from ..vectorization.fields import mask_values, nearest_fill_error
-        source = cv2.subtract(p, values)
-        on = np.asarray(cv2.mean(cv2.subtract(b, source), mask=np.asarray(mask, dtype=bool).view(np.uint8))[:3])
+        # p − values on the curve pixels alone (the same float32 differences)
+        source = cv2.subtract(mask_values(p, mask), mask_values(values, mask))
+        if np.array_equal(mask_values(b, mask).view(np.uint32), source.view(np.uint32)):
+            # b is p − values on every curve pixel, bit for bit (the vectorizer's
+            # rPR offsets): their differences are +0, and so is their mean
+            on = np.zeros(3)
+        else:
+            on = np.asarray(cv2.mean(cv2.subtract(b, cv2.subtract(p, values)),
+                                     mask=np.asarray(mask, dtype=bool).view(np.uint8))[:3])
         # what apply_rule rebuilds: the fill of p − values + on from the curve
-        # pixels (the same float32 sums on those pixels alone), compared
-        # without writing it out
-        if nearest_fill_error(add_constant(mask_values(source, mask), on), mask, b) \
-                <= RULE_TOLERANCE:
+        # pixels, compared without writing it out
+        if nearest_fill_error(add_constant(source, on), mask, b) <= RULE_TOLERANCE:
             return {"rule": "nearest", "constant": on.tolist()}
     return None
 

@@ -76,7 +76,7 @@ def nearest_fill(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     # gather the K seeds' values first, then index that small table (half the
     # time of one big gather); (H, W) indices give the (H, W, C) result
     # directly, an array that owns its memory (a Field keeps it without a copy)
-    return np.take(values.reshape(-1, values.shape[2])[seeds], nearest, axis=0)
+    return np.take(_gather(values, seeds), nearest, axis=0)
 
 
 def mask_values(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -84,7 +84,13 @@ def mask_values(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     (``values[mask]``, from the indices :func:`nearest_fill` keeps)."""
     values = np.asarray(values, dtype=np.float32)
     seeds, _ = _nearest_table(np.asarray(mask, dtype=bool))
-    return values.reshape(-1, 1, values.shape[2])[seeds]
+    return _gather(values, seeds)[:, None, :]
+
+
+def _gather(values: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """``(K, C)``: the pixels ``seeds`` (flat indices) of an H×W×C image, by
+    ``np.take`` (a quarter of the time of the same fancy indexing)."""
+    return np.take(values.reshape(-1, values.shape[2]), seeds, axis=0)
 
 
 def nearest_fill_error(values: np.ndarray, mask: np.ndarray, target: np.ndarray) -> float:

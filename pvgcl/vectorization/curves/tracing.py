@@ -22,18 +22,33 @@ OFFSETS = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
 THICK_FRACTION = 0.05
 
 
-def _shifted(mask: np.ndarray, dy: int, dx: int) -> np.ndarray:
-    """``out[y, x] = mask[y + dy, x + dx]`` with False outside."""
-    h, w = mask.shape
-    out = np.zeros_like(mask)
-    ys, yd = (slice(dy, h), slice(0, h - dy)) if dy >= 0 else (slice(0, h + dy), slice(-dy, h))
-    xs, xd = (slice(dx, w), slice(0, w - dx)) if dx >= 0 else (slice(0, w + dx), slice(-dx, w))
-    out[yd, xd] = mask[ys, xs]
-    return out
+#: Staircase corners (first 4-neighbour, second 4-neighbour, opposite
+#: diagonal) as OFFSETS indices (:func:`_prune_staircases`).
+_CORNERS = ((0, 2, 5), (2, 4, 7), (4, 6, 1), (6, 0, 3))
 
 
-def _neighbours(mask: np.ndarray) -> list:
-    return [_shifted(mask, dy, dx) for dy, dx in OFFSETS]
+def _ring_codes(pad: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """The 8-bit ring code of each pixel ``(ys, xs)`` of a padded mask (no
+    pixel on its border): bit k is the neighbour ``OFFSETS[k]``.  The masks
+    traced are sparse, so codes of their set pixels cost a fraction of
+    whole-image neighbour planes."""
+    code = np.zeros(len(ys), np.uint8)
+    for k, (dy, dx) in enumerate(OFFSETS):
+        code |= pad[ys + dy, xs + dx].view(np.uint8) << np.uint8(k)
+    return code
+
+
+def _ring_table(rule) -> np.ndarray:
+    """``rule(bits)`` of each of the 256 ring codes (``bits[k]``: neighbour k set)."""
+    return np.array([rule([bool(code >> k & 1) for k in range(8)]) for code in range(256)])
+
+
+#: Per ring code: set neighbours; background→foreground transitions around
+#: the ring (the crossing number); whether it is a staircase corner (both
+#: 4-neighbours of a corner set, its opposite diagonal clear).
+_RING_COUNT = _ring_table(sum)
+_RING_CROSSINGS = _ring_table(lambda b: sum(not b[k] and b[(k + 1) % 8] for k in range(8)))
+_RING_STAIRCASE = _ring_table(lambda b: any(b[a] and b[c] and not b[o] for a, c, o in _CORNERS))
 
 
 def _prune_staircases(skel: np.ndarray) -> np.ndarray:
@@ -45,26 +60,18 @@ def _prune_staircases(skel: np.ndarray) -> np.ndarray:
     pixel-parity class (row % 2, col % 2): pixels of one class are never
     8-neighbours, so removing them together cannot disconnect a chain.
     """
-    skel = skel.copy()
-    nb = _neighbours(skel)
-    # (first 4-neighbour, second 4-neighbour, opposite diagonal) as OFFSETS indices
-    corners = ((0, 2, 5), (2, 4, 7), (4, 6, 1), (6, 0, 3))
-    cand = np.zeros_like(skel)
-    for a, b, opp in corners:
-        cand |= skel & nb[a] & nb[b] & ~nb[opp]
-    ys, xs = np.nonzero(cand)
-    if len(ys) == 0:
-        return skel
     pad = np.pad(skel, 1)
+    ys, xs = np.nonzero(pad)
+    corner = _RING_STAIRCASE[_ring_codes(pad, ys, xs)]
+    ys, xs = ys[corner] - 1, xs[corner] - 1
+    if len(ys) == 0:
+        return skel.copy()
     py, px = ys + 1, xs + 1
     parity = (ys % 2) * 2 + (xs % 2)
     for cls in range(4):
         sel = parity == cls
         y, x = py[sel], px[sel]
-        ring = [pad[y + dy, x + dx] for dy, dx in OFFSETS]
-        remove = np.zeros(len(y), bool)
-        for a, b, opp in corners:
-            remove |= ring[a] & ring[b] & ~ring[opp]
+        remove = _RING_STAIRCASE[_ring_codes(pad, y, x)]
         pad[y[remove], x[remove]] = False
     return pad[1:-1, 1:-1]
 
@@ -106,7 +113,8 @@ def _ring_components() -> np.ndarray:
 
 
 _RING_COMPONENTS = _ring_components()
-_RING_WEIGHTS = (1 << np.arange(8)).astype(np.int64)
+#: The ring-code bits of the four 4-neighbours.
+_FOUR_NEIGHBOURS = np.uint8(0b01010101)
 
 
 def _thin_sparse(mask: np.ndarray, max_passes: int = 64) -> np.ndarray:
@@ -137,12 +145,9 @@ def _thin_sparse(mask: np.ndarray, max_passes: int = 64) -> np.ndarray:
             sel = parity == cls
             y, x = ys[sel], xs[sel]
             y, x = y[pad[y, x]], x[pad[y, x]]
-            ring = np.stack([pad[np.clip(y + dy, 0, pad.shape[0] - 1),
-                                 np.clip(x + dx, 0, pad.shape[1] - 1)] for dy, dx in OFFSETS], 1)
-            code = ring.astype(np.int64) @ _RING_WEIGHTS
-            count = ring.sum(axis=1)
-            border = ~(ring[:, 0] & ring[:, 2] & ring[:, 4] & ring[:, 6])
-            remove = (_RING_COMPONENTS[code] == 1) & (count >= 2) & border
+            code = _ring_codes(pad, y, x)    # candidates are inside the padding
+            border = (code & _FOUR_NEIGHBOURS) != _FOUR_NEIGHBOURS
+            remove = (_RING_COMPONENTS[code] == 1) & (_RING_COUNT[code] >= 2) & border
             if remove.any():
                 pad[y[remove], x[remove]] = False
                 changed = True
@@ -197,11 +202,14 @@ def trace_chains(mask) -> list:
     skel = skeleton(mask)
     if not skel.any():
         return []
-    nb = _neighbours(skel)
-    degree = np.sum(nb, axis=0)
-    junction = skel & ((_crossings(skel, nb) >= 3) | (degree >= 4))
-    pad = np.pad(skel & ~junction, 1)
-    ys, xs = np.nonzero(pad)
+    pad = np.pad(skel, 1)
+    rows, cols = np.nonzero(pad)
+    code = _ring_codes(pad, rows, cols)
+    at_junction = (_RING_CROSSINGS[code] >= 3) | (_RING_COUNT[code] >= 4)
+    jpad = np.zeros_like(pad)
+    jpad[rows[at_junction], cols[at_junction]] = True
+    pad[jpad] = False                     # the skeleton less its junctions, padded
+    ys, xs = rows[~at_junction], cols[~at_junction]
     if len(ys) == 0:
         return []
     pieces = _walk(pad, ys, xs)
@@ -215,7 +223,6 @@ def trace_chains(mask) -> list:
     starts = ends - lengths
     head, tail = rc_all[starts], rc_all[ends - 1]
     closed = (lengths > 2) & (np.abs(head - tail).max(axis=1) <= 1)
-    jpad = np.pad(junction, 1)
     h_found, h_hit = _adjacent_junction(jpad, head, closed)
     t_found, t_hit = _adjacent_junction(jpad, tail, closed)
     chains = []

@@ -275,3 +275,15 @@ def test_chain_lengths_agree_with_chain_length():
     square = curves.Chain(np.array([[0, 0], [0, 1], [1, 1], [1, 0]]), True)
     dot = curves.Chain(np.array([[5, 5]]), True)
     np.testing.assert_allclose(chain_lengths([square, dot]), [4.0, 0.0])
+
+
+def test_median_of_nine_network_is_the_median():
+    """By the 0-1 principle a comparator network selects the median of every
+    input iff it does of every binary one: all 512 of them, then random
+    reals against numpy's median."""
+    from pvgcl.vectorization.curves.sides import _window_median
+    binary = ((np.arange(512)[:, None] >> np.arange(9)) & 1).T.astype(np.float64)[:, :, None]
+    np.testing.assert_array_equal(_window_median(binary), np.median(binary, axis=0))
+    values = np.random.default_rng(3).random((9, 500, 6))
+    np.testing.assert_array_equal(_window_median(values), np.median(values, axis=0))
+    np.testing.assert_array_equal(_window_median(values[:5]), np.median(values[:5], axis=0))

@@ -115,11 +115,33 @@ def _filter_along(values: np.ndarray, lengths, closed_flags) -> np.ndarray:
         v = values[sel]
         lg, cg = lengths[group], closed_flags[group]
         if med_w >= 3:
-            v = np.sort(v[_window_index(lg, cg, med_w)], axis=1)[:, med_w // 2]
+            v = _window_median(v[_window_index(lg, cg, med_w).T])
         if mean_w >= 3:
-            v = v[_window_index(lg, cg, mean_w)].mean(axis=1)
+            v = v[_window_index(lg, cg, mean_w).T].mean(axis=0)
         out[sel] = v
     return out
+
+
+#: Devillard's median-of-9 selection network ("Fast median search", 1998):
+#: 19 compare-exchanges after which position 4 holds the median.
+MEDIAN9_NETWORK = ((1, 2), (4, 5), (7, 8), (0, 1), (3, 4), (6, 7), (1, 2), (4, 5), (7, 8),
+                   (0, 3), (5, 8), (4, 7), (3, 6), (1, 4), (2, 5), (4, 7), (4, 2), (6, 4),
+                   (4, 2))
+
+
+def _window_median(windows: np.ndarray) -> np.ndarray:
+    """The median of ``windows`` (k, M, C), k odd, over its first axis.
+
+    Windows of 9 (all but the shortest curves') go through
+    :data:`MEDIAN9_NETWORK`, elementwise on whole (M, C) planes, a third of
+    the time of a sort along the window; the median is one of the window's
+    values either way."""
+    if len(windows) != 9:
+        return np.sort(windows, axis=0)[len(windows) // 2]
+    planes = list(windows)
+    for a, b in MEDIAN9_NETWORK:
+        planes[a], planes[b] = np.minimum(planes[a], planes[b]), np.maximum(planes[a], planes[b])
+    return planes[4]
 
 
 def _sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:

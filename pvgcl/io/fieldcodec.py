@@ -139,7 +139,7 @@ def encode_plane(p: np.ndarray, *, lossless: bool, quality: int = 100, center=No
     # limit; a field that is not a photo's detail (noise) is stored lossless
     for level in [quality] + [v for v in FALLBACK_QUALITIES if quality < v < 100]:
         data = _webp(q, level)
-        decoded = decode_plane(spec, data, p.shape)
+        decoded = by_strips(lambda rows: _from_steps(rows, offset, step), [_decode_own_webp(data)])
         rms = cv2.norm(decoded, p, cv2.NORM_L2) / np.sqrt(p.size)
         if rms <= SPLIT_RMS_LIMIT:
             return dict(spec, lossy_rms=rms, quality=level), data
@@ -214,6 +214,18 @@ def _from_steps(stored: np.ndarray, offset: np.ndarray, step: float) -> np.ndarr
     return cv2.multiply(image, float(np.float32(step)), dst=image)
 
 
+def _decode_own_webp(data: bytes) -> np.ndarray:
+    """The RGB pixels of a WebP image :func:`_webp` just coded, by OpenCV's
+    libwebp: the same pixels as :func:`_read_webp` (tests/test_pvgfile.py),
+    which a loader uses and which checks the header of a file it did not
+    write, in half the time (Pillow's WebP decoder goes through its animation
+    decoder, RGBA)."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    if image is None:
+        raise InputError("a field image could not be decoded after coding it")
+    return image
+
+
 def _read_webp(data: bytes, shape) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError, WebPImagePlugin  # noqa: F401
     try:
@@ -257,12 +269,11 @@ def potential_of(field, field_potential):
     return p.astype(np.float32), mean
 
 
-def boundary_rule(boundary, p, mask, values, nearest_fill):
+def boundary_rule(boundary, p, mask, values):
     """The rule that rebuilds ``boundary`` from the potential, or None.
 
-    Returns ``(spec, predicted)`` with ``spec = {"rule": "potential" |
-    "nearest", "constant": c}`` for the first rule within
-    :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
+    Returns ``{"rule": "potential" | "nearest", "constant": c}`` for the
+    first rule within :data:`RULE_TOLERANCE` of ``boundary`` everywhere.
     """
     b = np.asarray(boundary, dtype=np.float32)
     if b is p:   # the potential is the boundary itself (the fPR offsets): c = 0 exactly
@@ -275,10 +286,14 @@ def boundary_rule(boundary, p, mask, values, nearest_fill):
         if cv2.norm(add_constant(difference, -c), cv2.NORM_INF) <= RULE_TOLERANCE:
             return {"rule": "potential", "constant": c.tolist()}
     if mask.any():
+        from ..vectorization.fields import mask_values, nearest_fill_error
         source = cv2.subtract(p, values)
-        on = np.asarray(cv2.mean(cv2.subtract(b, source), mask=mask.astype(np.uint8))[:3])
-        rebuilt = nearest_fill(add_constant(source, on), mask)
-        if cv2.norm(rebuilt, b, cv2.NORM_INF) <= RULE_TOLERANCE:
+        on = np.asarray(cv2.mean(cv2.subtract(b, source), mask=np.asarray(mask, dtype=bool).view(np.uint8))[:3])
+        # what apply_rule rebuilds: the fill of p − values + on from the curve
+        # pixels (the same float32 sums on those pixels alone), compared
+        # without writing it out
+        if nearest_fill_error(add_constant(mask_values(source, mask), on), mask, b) \
+                <= RULE_TOLERANCE:
             return {"rule": "nearest", "constant": on.tolist()}
     return None
 

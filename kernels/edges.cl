@@ -508,10 +508,19 @@ __kernel void rank_drop(__global const float *src, __global float *dst,
         return;
     }
     int below = 0;
-    for (int dy = -radius; dy <= radius; ++dy) {
-        const int yy = mirror(y + dy, height);
-        for (int dx = -radius; dx <= radius; ++dx)
-            below += src[(size_t)yy * width + mirror(x + dx, width)] <= v;
+    if (x >= radius && x + radius < width && y >= radius && y + radius < height) {
+        // inside: the window without reflections (mirror's divisions per tap
+        // were most of the kernel's time)
+        for (int dy = -radius; dy <= radius; ++dy) {
+            __global const float *row = src + (size_t)(y + dy) * width + x;
+            for (int dx = -radius; dx <= radius; ++dx) below += row[dx] <= v;
+        }
+    } else {
+        for (int dy = -radius; dy <= radius; ++dy) {
+            const int yy = mirror(y + dy, height);
+            for (int dx = -radius; dx <= radius; ++dx)
+                below += src[(size_t)yy * width + mirror(x + dx, width)] <= v;
+        }
     }
     dst[(size_t)y * width + x] = below > drop ? v : 0.0f;
 }

@@ -261,6 +261,19 @@ def test_rank_drop_keeps_plateaus_and_drops_the_bottom(ctx):
     assert np.all(out[:, 2:] == ramp[:, 2:]) and np.all(out[:, 0] == 0)
 
 
+@pytest.mark.parametrize("shape, window", [((40, 70), 5), ((33, 17), 3), ((3, 4), 7)])
+def test_rank_drop_matches_a_sliding_window_reference(ctx, shape, window):
+    rng = np.random.default_rng(window)
+    prob = np.round(rng.random(shape) * 12).astype(np.float32) / 12  # ties
+    prob[rng.random(shape) < 0.05] = 0.0
+    r, drop = window // 2, int(math.floor(dcmask.RANK_DROP * window * window + 1e-9))
+    windows = np.lib.stride_tricks.sliding_window_view(
+        np.pad(prob, r, mode="symmetric"), (window, window))
+    below = (windows <= prob[:, :, None, None]).sum(axis=(2, 3))
+    expected = np.where(below > drop, prob, 0.0)
+    np.testing.assert_array_equal(dcmask.rank_drop(prob, window, ctx=ctx), expected)
+
+
 # ------------------------------------------------------- material edges
 def _maps(img):
     from pvgcl.illumination import highlights, shadows

@@ -62,6 +62,10 @@ CPU_VECTOR_WIDTH = 16
 #: Work-group shape of the per-pixel kernels on CPU devices (PoCL's own choice
 #: for a 1024² launch ran ``tensor_eigen`` 2–3× slower); GPUs choose their own.
 CPU_LOCAL_SIZE = (8, 4)
+#: Kernels that run better with another shape there: ``rank_drop`` stays
+#: scalar (its zero shortcut, most of a map) and pays per group launched
+#: (7.4 → 2.9 ms on a 1024² DC map, 8 % non-zero).
+CPU_LOCAL_SIZES = {"rank_drop": (256, 1)}
 
 
 @dataclass
@@ -150,7 +154,7 @@ def launch_per_pixel(ctx, name: str, width: int, height: int, *args) -> None:
     local = None
     size = (width, height)
     if not ctx.gpu_code_paths:
-        local = CPU_LOCAL_SIZE
+        local = CPU_LOCAL_SIZES.get(name, CPU_LOCAL_SIZE)
         size = tuple(-(-n // m) * m for n, m in zip(size, local))
     ctx.kernel("edges", name, kernel_options(ctx))(ctx.queue, size, local, *args)
 

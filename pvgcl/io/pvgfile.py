@@ -171,7 +171,9 @@ def _curve_arrays_json(curves):
     whole = (np.logical_and.reduceat(np.all(np.mod(points, 1) == 0, axis=1), starts)
              & (np.maximum.reduceat(np.abs(points).max(axis=1), starts) < 2 ** 53))
     as_int = np.where(whole[np.repeat(np.arange(len(curves)), sizes)][:, None], points, 0)
-    rows_int, rows_float = as_int.astype(np.int64).tolist(), points.tolist()
+    # each list only where some curve takes it (a portrait's points are all whole)
+    rows_int = as_int.astype(np.int64).tolist() if whole.any() else []
+    rows_float = points.tolist() if not whole.all() else []
     out_points = [(rows_int if w else rows_float)[a:a + n] for a, n, w in zip(starts, sizes, whole)]
     firsts = np.repeat(starts, sizes)            # each vertex's curve's first vertex
     colours = []
@@ -261,13 +263,28 @@ def save(pvg: HierarchicalPVG, path, *, quality: int = fieldcodec.DEFAULT_QUALIT
         raise InputError(f"quality must be an integer from 1 to 100, got {quality!r}")
     arrays: dict = {}
     try:
+        # without the encoder's check for reference cycles (1.4 of its 9 ms at
+        # 1 Mpx): the manifest is a tree built here but for the metadata, and
+        # a cycle there recurses until the error below, which looks at it again
         text = json.dumps(manifest_of(pvg, arrays, int(quality)), allow_nan=False,
-                          separators=(",", ":"))
+                          separators=(",", ":"), check_circular=False)
     except (TypeError, ValueError) as exc:
         raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
     except RecursionError:
-        raise InputError("the PVG's metadata nests too deeply to be stored as JSON") from None
+        _metadata_error(pvg.metadata)
     atomic_write(path, lambda handle: write_zip(handle, text, arrays))
+
+
+def _metadata_error(metadata):
+    """Raise the InputError of metadata that made the JSON encoder recurse too
+    deeply: a reference cycle (the checking encoder names it) or deep nesting."""
+    try:
+        json.dumps(metadata, allow_nan=False)
+    except ValueError as exc:
+        raise InputError(f"the PVG's metadata cannot be stored as JSON: {exc}") from None
+    except RecursionError:
+        pass
+    raise InputError("the PVG's metadata nests too deeply to be stored as JSON") from None
 
 
 def write_zip(handle, manifest_text: str, arrays: dict):

@@ -189,6 +189,22 @@ def test_lab_layers_cpu_path_equals_the_one_pixel_kernel(ctx, shape, pad):
     np.testing.assert_array_equal(got, got[:, pad + iy][:, :, pad + ix])
 
 
+def test_hysteresis_keeps_the_8_connected_components_reaching_high():
+    low, high = 0.3, 0.8
+    rng = np.random.default_rng(4)
+    ridge = ndi.gaussian_filter(rng.random((60, 80)), 1.0)
+    ridge = ((ridge - ridge.min()) / np.ptp(ridge)).astype(np.float32)
+    labels, n = ndi.label(ridge >= low, structure=np.ones((3, 3)))
+    reach = np.zeros(n + 1, bool)
+    reach[labels[ridge >= high]] = True
+    reach[0] = False
+    expected = reach[labels]
+    got = edges.hysteresis(ridge, low, high)
+    assert 1 < n and 0 < expected.sum() < (ridge >= low).sum()
+    assert got.dtype == bool and np.array_equal(got, expected)
+    assert np.array_equal(edges.hysteresis(ridge, low, low), ridge >= low)
+
+
 def test_flat_image_has_no_edges(ctx):
     em = edges.probability_edges(np.full((20, 30, 3), 0.4, np.float32), ctx)
     assert not em.thin.any() and em.strength.max() == 0

@@ -279,11 +279,16 @@ def hysteresis(ridge: np.ndarray, low: float, high: float) -> np.ndarray:
     -------
     (H, W) bool
     """
-    weak = (ridge >= low).astype(np.uint8)
+    weak = ridge >= low
     if low >= high:
-        return weak.astype(bool)
-    n, labels = cv2.connectedComponents(weak, connectivity=8)
+        return weak
+    n, labels = cv2.connectedComponents(weak.view(np.uint8), connectivity=8)
+    # Look-ups only at the weak pixels (a few % of a portrait's; the others
+    # are label 0, not strong): the strong ones are among them (high > low).
+    at = np.flatnonzero(weak)
+    label = labels.ravel()[at]
     strong = np.zeros(n, dtype=bool)
-    strong[labels[ridge >= high]] = True
-    strong[0] = False
-    return strong[labels]
+    strong[label[ridge.ravel()[at] >= high]] = True
+    out = np.zeros(weak.shape, dtype=bool)
+    out.ravel()[at] = strong[label]
+    return out

@@ -298,6 +298,38 @@ def test_a_workers_collector_ignores_what_exists_once_its_vectorizer_is_built():
     assert collected == "True" and int(young) == GC_YOUNG_THRESHOLD
 
 
+_FREED_PROBE = r"""
+import sys, weakref
+import cv2
+from skimage import data
+from pvgcl.dataset import worker
+from pvgcl.dataset.inputs import Task
+from pvgcl.vectorization import Vectorizer
+cv2.imwrite(sys.argv[1] + "/in.png", cv2.resize(data.astronaut(), (96, 96))[:, :, ::-1])
+made = []
+run = Vectorizer.run
+def spy(self, *args, **kwargs):
+    pvg = run(self, *args, **kwargs)
+    made.append(weakref.ref(pvg))
+    return pvg
+Vectorizer.run = spy
+record = worker.process(Task(input=sys.argv[1] + "/in.png", rel="in.png",
+                             output=sys.argv[1] + "/in.pvg"), {"threads": 1})
+print(record["status"], len(made), made[0]() is None)
+"""
+
+
+def test_a_worker_frees_each_images_pvg_before_the_next():
+    """The PVG is a reference cycle (primitives name their owner): the worker
+    collects it at the end of the task, so its memory serves the next image."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        out = subprocess.run([sys.executable, "-c", _FREED_PROBE, tmp], capture_output=True,
+                             text=True, timeout=300, check=True,
+                             env=dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1])))
+    assert out.stdout.split() == ["ok", "1", "True"]
+
+
 _EXIT_PROBE = r"""
 import atexit, sys
 from pathlib import Path

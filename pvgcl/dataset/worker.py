@@ -183,6 +183,12 @@ def process(task, settings: dict) -> dict:
         record["status"] = "ok"
     except Exception as exc:  # noqa: BLE001 - a bad image is one report line, never an abort
         record["error"] = _message(exc)
+    # The image's PVG is a reference cycle (its primitives name their owner),
+    # which only the cyclic collector frees: collected now, its ~60 MB of
+    # fields are reused by the next image instead of fresh memory faulted in
+    # (the next fields stage 61-63 -> 32-40 ms CPU; the collection costs
+    # 1.5 ms with the frozen objects out of its view, see quiet_collector)
+    gc.collect()
     record["seconds"] = round(time.perf_counter() - start, 4)
     record["cpu_s"] = round(time.process_time() - cpu, 4)  # all threads of the worker
     record["max_rss_mib"] = round(_max_rss() / 2 ** 20, 1)

@@ -369,15 +369,17 @@ inline float bilinear(__global const float *img, float fx, float fy,
 // Keep a pixel whose strength is a maximum along the edge normal within
 // NMS_RADIUS pixels (bilinear samples at 1, 2, ... px); ties are broken
 // towards the positive normal so a two-pixel plateau keeps exactly one pixel.
-// Pixels weaker than `floor` are zeroed (hysteresis would drop them anyway).
+// Pixels weaker than `floor` are dropped (hysteresis would drop them anyway).
+// Outputs, normalised as (strength - lo) / span: `unit` everywhere, `nms` on
+// the kept pixels, zero elsewhere.
 // The radius is a build option, so the loop unrolls and the function has no
 // branch left: PoCL vectorises the one-pixel kernel across work-items.
 #ifndef NMS_RADIUS
 #error "build with -DNMS_RADIUS=<pixels>"
 #endif
-inline float nms_pixel(__global const float *strength, __global const float *normal,
-                       const int x, const int y, const int width, const int height,
-                       const float floor)
+inline int nms_keep(__global const float *strength, __global const float *normal,
+                    const int x, const int y, const int width, const int height,
+                    const float floor)
 {
     const size_t i = (size_t)y * width + x;
     const float s = strength[i];
@@ -388,18 +390,29 @@ inline float nms_pixel(__global const float *strength, __global const float *nor
         const float bwd = bilinear(strength, x - r * nx, y - r * ny, width, height);
         keep = keep & (s > fwd) & (s >= bwd);
     }
-    return keep ? s : 0.0f;
+    return keep;
+}
+
+inline void nms_pixel(__global const float *strength, __global const float *normal,
+                      __global float *nms, __global float *unit, const int x, const int y,
+                      const int width, const int height, const float floor,
+                      const float lo, const float span)
+{
+    const size_t i = (size_t)y * width + x;
+    const float u = (strength[i] - lo) / span;
+    nms[i] = nms_keep(strength, normal, x, y, width, height, floor) ? u : 0.0f;
+    unit[i] = u;
 }
 
 #if VX == 1
 __kernel void edge_nms(__global const float *strength, __global const float *normal,
-                       __global float *out, const int width, const int height,
-                       const float floor)
+                       __global float *nms, __global float *unit, const int width,
+                       const int height, const float floor, const float lo, const float span)
 {
     const int x = get_global_id(0);
     const int y = get_global_id(1);
     if (x >= width || y >= height) return;
-    out[(size_t)y * width + x] = nms_pixel(strength, normal, x, y, width, height, floor);
+    nms_pixel(strength, normal, nms, unit, x, y, width, height, floor, lo, span);
 }
 #else
 // CPUs: VX consecutive pixels of a row per work-item.  The one-pixel kernel
@@ -457,8 +470,8 @@ inline floatv bilinear_near(__global const float *row0, const int width,
 }
 
 __kernel void edge_nms(__global const float *strength, __global const float *normal,
-                       __global float *out, const int width, const int height,
-                       const float floor)
+                       __global float *nms, __global float *unit, const int width,
+                       const int height, const float floor, const float lo, const float span)
 {
     const int x0 = get_global_id(0) * VX;
     const int y = get_global_id(1);
@@ -482,12 +495,14 @@ __kernel void edge_nms(__global const float *strength, __global const float *nor
                                                  ys - r * ny, xi, y, -r, r);
                 keep = keep & (s > fwd) & (s >= bwd);
             }
-            VSTORE(keep ? s : (floatv)(0.0f), out + i);
+            const floatv u = (s - lo) / span;
+            VSTORE(keep ? u : (floatv)(0.0f), nms + i);
+            VSTORE(u, unit + i);
             return;
         }
     }
     for (int x = x0; x < min_i(x0 + VX, width); ++x)
-        out[(size_t)y * width + x] = nms_pixel(strength, normal, x, y, width, height, floor);
+        nms_pixel(strength, normal, nms, unit, x, y, width, height, floor, lo, span);
 }
 #endif
 

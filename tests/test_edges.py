@@ -109,15 +109,20 @@ def _nms_inputs(h, w, seed):
     return strength.astype(np.float32), normal
 
 
+NMS_LO, NMS_SPAN = np.float32(0.125), np.float32(2.5)
+
+
 def _nms(ctx, strength, normal, floor, vx):
+    """edge_nms built with VX = vx: its (nms, unit) outputs."""
     h, w = strength.shape
     opts = tuple(o if not o.startswith("-DVX=") else f"-DVX={vx}"
                  for o in edges.kernel_options(ctx))
-    out = ctx.empty((h, w), np.float32)
+    nms, unit = ctx.empty((h, w), np.float32), ctx.empty((h, w), np.float32)
     ctx.kernel("edges", "edge_nms", opts)(
         ctx.queue, (-(-w // vx), h), None, ctx.to_device(strength).data,
-        ctx.to_device(normal).data, out.data, np.int32(w), np.int32(h), np.float32(floor))
-    return out.get()
+        ctx.to_device(normal).data, nms.data, unit.data, np.int32(w), np.int32(h),
+        np.float32(floor), NMS_LO, NMS_SPAN)
+    return nms.get(), unit.get()
 
 
 def _nms_reference(strength, normal, floor):
@@ -149,13 +154,16 @@ def test_edge_nms_cpu_path_equals_the_one_pixel_kernel(ctx, shape):
     # borders included; both follow a float64 reference away from near-ties.
     strength, normal = _nms_inputs(*shape, seed=shape[1])
     floor = 0.5
-    got = _nms(ctx, strength, normal, floor, edges.vector_width(ctx))
-    plain = _nms(ctx, strength, normal, floor, 1)
+    got, unit = _nms(ctx, strength, normal, floor, edges.vector_width(ctx))
+    plain, plain_unit = _nms(ctx, strength, normal, floor, 1)
     np.testing.assert_array_equal(got.view(np.uint32), plain.view(np.uint32))
+    np.testing.assert_array_equal(unit.view(np.uint32), plain_unit.view(np.uint32))
+    # normalised as numpy does it in float32
+    np.testing.assert_array_equal(unit, (strength - NMS_LO) / NMS_SPAN)
     ref, margin = _nms_reference(strength, normal, floor)
     clear = margin > 1e-4
     assert clear.mean() > 0.5 and (got > 0).mean() > 0.05
-    np.testing.assert_array_equal(got[clear], ref[clear])
+    np.testing.assert_array_equal(got[clear], np.where(ref > 0, unit, 0.0)[clear])
 
 
 @pytest.mark.parametrize("shape, pad", [((37, 53), 4), ((3, 40), 5), ((20, 16), 8)])

@@ -253,18 +253,16 @@ def probability_edges(image, ctx=None, *, low: float = HYSTERESIS_LOW,
         zeros = np.zeros((h, w), np.float32)
         return EdgeMap(zeros, orientation.get(), np.zeros((h, w), bool), zeros.copy(),
                        window_radius(h, w))
+    # The kernel normalises too, in float32 as numpy's (s - lo) / span would.
     ridge = ctx.empty((h, w), np.float32)
+    unit = ctx.empty((h, w), np.float32)
     ctx.kernel("edges", "edge_nms", kernel_options(ctx))(
         ctx.queue, (-(-w // vector_width(ctx)), h), None, strength.data, normal.data,
-        ridge.data, np.int32(w), np.int32(h), np.float32(lo + low * span))
-    # normalised in place (float32 arithmetic, as the expressions it replaces)
-    s -= lo
-    s /= span
-    ridge_host = ridge.get()
-    nms = ridge_host - lo
-    nms /= span
-    nms[~(ridge_host > 0)] = 0.0
-    return EdgeMap(s, orientation.get(), hysteresis(nms, low, high), nms, window_radius(h, w))
+        ridge.data, unit.data, np.int32(w), np.int32(h), np.float32(lo + low * span),
+        np.float32(lo), np.float32(span))
+    nms = ridge.get()
+    return EdgeMap(unit.get(), orientation.get(), hysteresis(nms, low, high), nms,
+                   window_radius(h, w))
 
 
 def hysteresis(ridge: np.ndarray, low: float, high: float) -> np.ndarray:

@@ -211,7 +211,9 @@ def test_a_worker_that_dies_costs_only_its_image(tmp_path):
 
 
 def test_ctrl_c_stops_after_the_images_in_progress(tmp_path):
-    folder, names = _folder(tmp_path, n=4, bad=False)
+    # a worker runs one image and holds one more: after the first is done at
+    # most those two (a third, if the signal comes late) finish, fewer than 6
+    folder, names = _folder(tmp_path, n=6, bad=False)
     out = tmp_path / "out"
     run = _start_batch(folder, out, wait_for=1)
     run.send_signal(signal.SIGINT)
@@ -222,8 +224,8 @@ def test_ctrl_c_stops_after_the_images_in_progress(tmp_path):
     assert summary["interrupted"] is True and summary["counts"]["failed"] == 0
     assert _temporary_files(out) == []
     done = summary["counts"]["ok"]
-    assert len(list(out.rglob("*.pvg"))) == done < 4
-    assert vectorize_dataset([folder], out, workers=1, progress=False)["counts"]["ok"] == 4 - done
+    assert len(list(out.rglob("*.pvg"))) == done < 6
+    assert vectorize_dataset([folder], out, workers=1, progress=False)["counts"]["ok"] == 6 - done
 
 
 @pytest.mark.parametrize("flags, message", [

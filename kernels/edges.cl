@@ -422,9 +422,10 @@ __kernel void edge_nms(__global const float *strength, __global const float *nor
 // whose corner (x0, y0) is at x0 - x in [0, r] forwards, [-r, 0] backwards,
 // y0 - y in [-r, r]: each corner is picked from those few candidates, rows
 // of VX consecutive strengths, by comparing offsets, and every lane computes
-// the bilinear weights and sums of the one-pixel kernel with the same
-// operands, so the results are equal.  Work-items near the border (where
-// the samples clamp) or with another normal take the one-pixel code.
+// the bilinear sums of the one-pixel kernel, so that for finite strengths
+// >= 0 (tensor_eigen's square roots) the results are equal.  Work-items near
+// the border (where the samples clamp) or with another normal take the
+// one-pixel code.
 #define LANE_INDEX ((intv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #ifdef INLINE_VECTOR_OPS
 #define TO_INTV(v) __builtin_convertvector((v), intv)
@@ -444,26 +445,33 @@ inline int all_lanes(const intv m)
 }
 
 // bilinear() at (fx, fy) for the VX lanes of the pixels (xi, y), row0 at
-// the first of them, when every cell corner x0 - xi is in [ox_lo, ox_lo + r]
-// and y0 - y in [-r, r], and no coordinate clamps.
+// the first of them, when every sample lies in [xi + ox_lo, xi + ox_lo + r]
+// × [y - r, y + r] and no coordinate clamps.  A sample on the last column
+// (row) of that range is interpolated from the cell before it with weight 1
+// instead of from its own with weight 0: for finite strengths >= 0 both give
+// the same value exactly (v·1 + w·0 = v = u·0 + v·1), and the corners come
+// from r columns and 2r rows of candidates.
 inline floatv bilinear_near(__global const float *row0, const int width,
                             const floatv fx, const floatv fy, const intv xi,
                             const int y, const int ox_lo, const int r)
 {
-    const intv x0 = TO_INTV(fx), y0 = TO_INTV(fy);
+    intv x0 = TO_INTV(fx), y0 = TO_INTV(fy);
+    const intv x_last = xi + (ox_lo + r - 1), y_last = (intv)(y + r - 1);
+    x0 = x0 < x_last ? x0 : x_last;
+    y0 = y0 < y_last ? y0 : y_last;
     const floatv tx = fx - TO_FLOATV(x0), ty = fy - TO_FLOATV(y0);
     const intv ox = x0 - xi, oy = y0 - (intv)(y);
     floatv top = (floatv)(0.0f), bot = (floatv)(0.0f);
-    for (int dy = -r; dy <= r + 1; ++dy) {          // rows y0 and y0 + 1
+    for (int dy = -r; dy <= r; ++dy) {              // rows y0 and y0 + 1
         __global const float *p = row0 + dy * width + ox_lo;
         floatv a = VLOAD(p), b = VLOAD(p + 1);      // columns x0 and x0 + 1
-        for (int k = 1; k <= r; ++k) {
+        for (int k = 1; k < r; ++k) {
             const intv at = ox == (intv)(ox_lo + k);
             a = at ? VLOAD(p + k) : a;
             b = at ? VLOAD(p + k + 1) : b;
         }
         const floatv v = a * (1.0f - tx) + b * tx;
-        if (dy <= r) top = oy == (intv)(dy) ? v : top;
+        if (dy < r) top = oy == (intv)(dy) ? v : top;
         if (dy > -r) bot = oy == (intv)(dy - 1) ? v : bot;
     }
     return top * (1.0f - ty) + bot * ty;

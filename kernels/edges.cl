@@ -1,14 +1,16 @@
 // Probability edges, colour part (GbC of Leordeanu, Sukthankar & Sminchisescu,
 // ECCV 2012), and the DC-mask window filter.  See pvgcl/vectorization/edges.py.
 //
-// Pipeline (one work-item per pixel, sizes as arguments):
+// Pipeline (one work-item per pixel, or per VX pixels of a row on CPUs, see
+// VX below; sizes as arguments):
 //   lab_layers   interleaved RGB -> three planar layers L, 1.9·a, 1.9·b
 //   step_rows    each layer convolved along x with the 2·RANK row factors
 //   step_tensor  column factors, summed into Jx, Jy per layer, and the colour
 //                structure tensor M = sum_i J_i^T J_i = [[a, b], [b, d]]
 //   tensor_eigen largest eigenvalue -> strength sqrt(lambda), edge orientation
 //                and the unit normal
-//   edge_nms     non-maximum suppression across the edge
+//   edge_nms     non-maximum suppression across the edge, and the strength
+//                and NMS normalised to [0, 1]
 //   rank_drop    the DC-mask 5x5 "drop the bottom 20 %" window step
 //
 // The large step filters G_x, G_y are not separable; the host factors G_x by

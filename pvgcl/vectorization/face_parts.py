@@ -219,13 +219,15 @@ def parse_portrait(image, landmarks) -> np.ndarray:
     return labels
 
 
-def _grabcut(bgr, mask, coarse_factor=1.0, still_share=None) -> np.ndarray:
+def _grabcut(bgr, mask, coarse_factor=1.0, still_share=None, refine=True) -> np.ndarray:
     """Foreground of GrabCut from a trimap (cv2.GC_* values), deterministic.
 
     With ``coarse_factor > 1``, the cut runs first on a copy smaller by that
-    factor and is refined at the full size (:data:`SKIN_COARSE_FACTOR`).
-    With ``still_share``, a cut at the full size stops early
-    (:func:`_iterate_until_still`).
+    factor; with ``refine`` it is then refined at the full size from the
+    coarse cut and its colour models (:data:`SKIN_COARSE_FACTOR`), else its
+    foreground is enlarged back, the trimap's fixed pixels keeping their side
+    (:data:`PERSON_COARSE_FACTOR`).  With ``still_share``, the cut that
+    starts from the trimap stops early (:func:`_iterate_until_still`).
     """
     fixed_bg, fixed_fg = mask == cv2.GC_BGD, mask == cv2.GC_FGD
     if not (fixed_bg | (mask == cv2.GC_PR_BGD)).any():
@@ -237,17 +239,26 @@ def _grabcut(bgr, mask, coarse_factor=1.0, still_share=None) -> np.ndarray:
     if coarse_factor <= 1 or min(size) < 8:
         return _cut(bgr, mask, GRABCUT_ITERATIONS, still_share=still_share)
     coarse = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
-    cut = _cut(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA), coarse, GRABCUT_ITERATIONS,
-               models=True)
+    small = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+    if not refine:
+        fg = _enlarged(_cut(small, coarse, GRABCUT_ITERATIONS, still_share=still_share), (w, h))
+        fg[fixed_bg], fg[fixed_fg] = False, True
+        return fg
+    cut = _cut(small, coarse, GRABCUT_ITERATIONS, models=True)
     if cut is None:
         return _cut(bgr, mask, GRABCUT_ITERATIONS)
     coarse_fg, models = cut
-    up = cv2.resize(coarse_fg.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    up = _enlarged(coarse_fg, (w, h))
     start = np.where(up, cv2.GC_PR_FGD, cv2.GC_PR_BGD).astype(np.uint8)
     start[fixed_bg], start[fixed_fg] = cv2.GC_BGD, cv2.GC_FGD
     if up.all() or not up.any():   # one class left: nothing to refine
         return np.isin(start, FOREGROUND)
     return _cut(bgr, start, FINE_ITERATIONS, start_models=models)
+
+
+def _enlarged(foreground, size) -> np.ndarray:
+    """A coarse foreground (bool) at ``size`` (w, h), bilinearly."""
+    return cv2.resize(foreground.astype(np.float32), size, interpolation=cv2.INTER_LINEAR) > 0.5
 
 
 def _cut(bgr, mask, iterations, models=False, start_models=None, still_share=None):
@@ -305,25 +316,9 @@ def _person(bgr, frame: FaceFrame) -> np.ndarray:
     mask[far & (V < frame.chin_v)] = cv2.GC_BGD
     mask[frame.face_radius(0.8) < 1] = cv2.GC_FGD
     mask[(V > SCALP_V[0]) & (V < SCALP_V[1]) & (np.abs(U) < SCALP_HALF_WIDTH)] = cv2.GC_FGD
-    person = _coarse_grabcut(bgr, mask, PERSON_COARSE_FACTOR, still_share=PERSON_STILL_SHARE)
+    person = _grabcut(bgr, mask, PERSON_COARSE_FACTOR, still_share=PERSON_STILL_SHARE,
+                      refine=False)
     return _component_with(person, frame.face_radius(0.5) < 1)
-
-
-def _coarse_grabcut(bgr, mask, factor, still_share=None) -> np.ndarray:
-    """:func:`_grabcut` on a copy smaller by ``factor``, its foreground
-    enlarged back to the trimap's size; the trimap's fixed pixels keep
-    their side."""
-    h, w = mask.shape
-    size = (max(2, round(w / factor)), max(2, round(h / factor)))
-    if factor <= 1 or min(size) < 8:
-        return _grabcut(bgr, mask, still_share=still_share)
-    small = _grabcut(cv2.resize(bgr, size, interpolation=cv2.INTER_AREA),
-                     cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST),
-                     still_share=still_share)
-    fg = cv2.resize(small.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
-    fg[mask == cv2.GC_BGD] = False
-    fg[mask == cv2.GC_FGD] = True
-    return fg
 
 
 def _skin(bgr, lab, frame: FaceFrame, person) -> np.ndarray:

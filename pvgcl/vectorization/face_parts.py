@@ -58,12 +58,13 @@ HAIR_SEED_DISTANCE = 3.25
 #: in any portrait: rows and half-width.
 SCALP_V, SCALP_HALF_WIDTH = (-1.75, -1.45), 0.5
 GRABCUT_ITERATIONS = 4
-#: The person cut stops after an iteration that moves at most this share of
-#: the working pixels across the cut.  Its iterations cost 15-50 ms each at
-#: the working size, and after a still one the rest move a few pixels more
-#: (bench/parsing.py: YuNet means unchanged, Haar hair 0.814 → 0.813 and
-#: background 0.852 → 0.850; 0.03 s less per parse).
-PERSON_STILL_SHARE = 0.005
+#: The person cut and the skin's coarse cut stop after an iteration that
+#: moves at most this share of their pixels across the cut.  An iteration
+#: costs 15-50 ms at the working size, and after a still one the rest move a
+#: few pixels more (bench/parsing.py, the person cut: YuNet means unchanged,
+#: Haar hair 0.814 → 0.813 and background 0.852 → 0.850, 0.03 s less per
+#: parse; the skin cut: face IoU ±0.001, 0.01 s less).
+STILL_SHARE = 0.005
 #: GrabCut trimap values on the foreground side of the cut.
 FOREGROUND = (cv2.GC_FGD, cv2.GC_PR_FGD)
 #: The skin cut runs coarse to fine: its iterations on a copy smaller by this
@@ -244,7 +245,7 @@ def _grabcut(bgr, mask, coarse_factor=1.0, still_share=None, refine=True) -> np.
         fg = _enlarged(_cut(small, coarse, GRABCUT_ITERATIONS, still_share=still_share), (w, h))
         fg[fixed_bg], fg[fixed_fg] = False, True
         return fg
-    cut = _cut(small, coarse, GRABCUT_ITERATIONS, models=True)
+    cut = _cut(small, coarse, GRABCUT_ITERATIONS, models=True, still_share=still_share)
     if cut is None:
         return _cut(bgr, mask, GRABCUT_ITERATIONS)
     coarse_fg, models = cut
@@ -316,7 +317,7 @@ def _person(bgr, frame: FaceFrame) -> np.ndarray:
     mask[far & (V < frame.chin_v)] = cv2.GC_BGD
     mask[frame.face_radius(0.8) < 1] = cv2.GC_FGD
     mask[(V > SCALP_V[0]) & (V < SCALP_V[1]) & (np.abs(U) < SCALP_HALF_WIDTH)] = cv2.GC_FGD
-    person = _grabcut(bgr, mask, PERSON_COARSE_FACTOR, still_share=PERSON_STILL_SHARE,
+    person = _grabcut(bgr, mask, PERSON_COARSE_FACTOR, still_share=STILL_SHARE,
                       refine=False)
     return _component_with(person, frame.face_radius(0.5) < 1)
 
@@ -336,7 +337,7 @@ def _skin(bgr, lab, frame: FaceFrame, person) -> np.ndarray:
     unlike = _skin_distance(lab, seeds) > HAIR_SEED_DISTANCE
     around = (r > 1.12) & (V < 0.5 * frame.mouth_v) & (np.abs(U) < HEAD_HALF_WIDTH)
     mask[(V < CROWN_V) | ~person | (person & around & unlike)] = cv2.GC_BGD
-    return _grabcut(bgr, mask, SKIN_COARSE_FACTOR) & person
+    return _grabcut(bgr, mask, SKIN_COARSE_FACTOR, still_share=STILL_SHARE) & person
 
 
 def _skin_distance(lab, seeds) -> np.ndarray:

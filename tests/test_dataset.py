@@ -256,18 +256,21 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's allocator")
-def test_a_dask_like_trim_threshold_is_relaxed_so_arrays_reuse_memory(tmp_path):
-    """Under Dask's MALLOC_TRIM_THRESHOLD_ every 12 MB array is faulted in anew
-    (thousands of page faults); relaxed, the second image's arrays reuse the
-    first's memory.  Without the variable nothing is changed."""
-    def probe(env):
-        out = subprocess.run([sys.executable, "-c", FAULTS_PROBE], capture_output=True, text=True,
+def test_a_workers_allocator_is_relaxed_so_arrays_reuse_memory(tmp_path):
+    """Unrelaxed, under Dask's MALLOC_TRIM_THRESHOLD_ or glibc's adaptive
+    thresholds, the probe's 12 MB arrays are faulted in anew (5 000-10 000 page
+    faults); relaxed, with the variable or without, they reuse freed memory."""
+    def probe(env, relax=True):
+        code = FAULTS_PROBE if relax else FAULTS_PROBE.replace("relax_allocator()", "True")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              env=env, check=True).stdout.split()
         return out[0] == "True", int(out[1])
     base = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
-    relaxed, faults = probe(dict(base, MALLOC_TRIM_THRESHOLD_="65536"))
-    assert relaxed and faults < 2000
-    assert probe(base)[0] is False
+    dask = dict(base, MALLOC_TRIM_THRESHOLD_="65536")
+    for env in (dask, base):
+        assert probe(env, relax=False)[1] > 4000
+        relaxed, faults = probe(env)
+        assert relaxed and faults < 2000
 
 
 _COLLECTOR_PROBE = r"""

@@ -29,16 +29,18 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 _STATE: dict = {}
 _LOCK = threading.Lock()
 
-#: Dask's nannies start their workers with MALLOC_TRIM_THRESHOLD_=65536, which
-#: also turns off glibc's adaptive mmap threshold: every array of more than
-#: 128 KiB was then a fresh mapping, faulted in anew, and a Dask worker spent
-#: about twice a local worker's CPU per image (a third of it in the kernel).
-#: In such a process the worker sets glibc's thresholds back to large ones:
-#: arrays up to MMAP_THRESHOLD bytes from the heap (a 1 Mpx float64 RGB image
-#: is 24 MiB), up to TRIM_THRESHOLD bytes of freed heap kept.  Without the
-#: variable glibc's own adaptive thresholds are left alone (on local workers
-#: setting them gained nothing measurable).
-TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+#: glibc's allocator in a worker: arrays up to MMAP_THRESHOLD bytes come from
+#: the heap (a 1 Mpx float64 RGB image is 24 MiB) and up to TRIM_THRESHOLD
+#: bytes of freed heap are kept, so that each image's arrays reuse the last
+#: image's memory instead of fresh pages faulted in.  Dask's nannies start
+#: their workers with MALLOC_TRIM_THRESHOLD_=65536, which also turns off
+#: glibc's adaptive mmap threshold: every array of more than 128 KiB was then
+#: a fresh mapping, and a Dask worker spent about twice a local worker's CPU
+#: per image (a third of it in the kernel).  A local worker under glibc's
+#: adaptive thresholds did better but still faulted in 7 000-8 400 pages per
+#: 1 Mpx image, depending on the order of earlier frees; relaxed too, 320
+#: (a worker's loop: system CPU 25-28 -> 5-9 ms, all CPU 827-852 -> 793-810 ms
+#: per image).
 MMAP_THRESHOLD = 32 * 2 ** 20     # glibc's largest
 TRIM_THRESHOLD = 256 * 2 ** 20
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3   # mallopt parameters (malloc.h)
@@ -117,11 +119,8 @@ def _limit_threads(threads):
 
 
 def relax_allocator() -> bool:
-    """Where the environment sets :data:`TRIM_VARIABLE` (a Dask worker), set
-    glibc's mmap and trim thresholds to :data:`MMAP_THRESHOLD` and
-    :data:`TRIM_THRESHOLD`; whether it did (never off glibc)."""
-    if TRIM_VARIABLE not in os.environ:
-        return False
+    """Set glibc's mmap and trim thresholds to :data:`MMAP_THRESHOLD` and
+    :data:`TRIM_THRESHOLD` (see there); whether it did (never off glibc)."""
     try:
         import ctypes
         libc = ctypes.CDLL("libc.so.6")

@@ -91,16 +91,19 @@ def _greedy_clusters(smin: np.ndarray, smax: np.ndarray) -> np.ndarray:
     """Greedy seeding of step 4: labels 0…K−1 of 1-D features (raster order)."""
     n = smin.size
     labels = np.empty(n, dtype=np.int32)
-    remaining = np.arange(n)
     threshold = np.float32(CHROMA_THRESHOLD)
-    k = 0
+    # the first cluster is seeded by feature 0 among all of them: no gathers
+    joins = (np.abs(smin - smin[0]) + np.abs(smax - smax[0])) < threshold
+    if joins.all():                  # one cluster (most portraits)
+        labels.fill(0)
+        return labels
+    labels[joins] = 0
+    remaining = np.flatnonzero(~joins)
+    k = 1
     while remaining.size:
         seed = remaining[0]
         dist = np.abs(smin[remaining] - smin[seed]) + np.abs(smax[remaining] - smax[seed])
         joins = dist < threshold
-        if k == 0 and joins.all():   # one cluster (most portraits): no gathers
-            labels.fill(0)
-            return labels
         labels[remaining[joins]] = k
         remaining = remaining[~joins]
         k += 1
@@ -183,9 +186,10 @@ def _planes(rgb: np.ndarray) -> tuple:
     return tuple(plane.ravel() for plane in cv2.split(np.ascontiguousarray(rgb)))
 
 
-def _decompose_planes(planes, height: int, width: int):
+def _decompose_planes(planes, height: int, width: int, with_labels: bool = True):
     """Steps 1-6 of :func:`decompose` on the flat R, G, B planes: ``(specular,
-    labels, ratios, mean_min)``, the first two flat."""
+    labels, ratios, mean_min)``, the first two flat (``labels`` None without
+    ``with_labels``)."""
     r, g, b = planes
     imin = np.minimum(np.minimum(r, g), b)
     imax = np.maximum(np.maximum(r, g), b)
@@ -195,7 +199,7 @@ def _decompose_planes(planes, height: int, width: int):
 
     processed = np.flatnonzero(imin > u)
     specular = np.zeros(height * width, dtype=np.float32)
-    labels_full = np.full(height * width, -1, dtype=np.int32)
+    labels_full = np.full(height * width, -1, dtype=np.int32) if with_labels else None
     ratios = np.zeros(0, dtype=np.float32)
     if processed.size:
         p_min, p_max, p_range = imin[processed], imax[processed], irange[processed]
@@ -206,8 +210,11 @@ def _decompose_planes(planes, height: int, width: int):
         labels = _reassign(smin, smax, _greedy_clusters(smin, smax))
         k = int(labels.max()) + 1
         ratios = _cluster_ratios(labels, p_max, p_range, mean_min, k)
-        specular[processed] = np.maximum(p_max - ratios[labels] * p_range, np.float32(0.0))
-        labels_full[processed] = labels
+        # one cluster (most portraits): its ratio as a scalar, the same products
+        ratio = ratios[0] if k == 1 else ratios[labels]
+        specular[processed] = np.maximum(p_max - ratio * p_range, np.float32(0.0))
+        if with_labels:
+            labels_full[processed] = labels
     return specular, labels_full, ratios, mean_min
 
 
@@ -251,8 +258,9 @@ def _highlights_and_shadows(rgb: np.ndarray):
     planes = _planes(rgb)
     # the planes of 1 − I are those of I inverted (the same float32 values
     # as splitting the inverted image): one split serves both
-    highlight = _decompose_planes(planes, height, width)[0]
-    shadow = _decompose_planes(tuple(1.0 - plane for plane in planes), height, width)[0]
+    highlight = _decompose_planes(planes, height, width, with_labels=False)[0]
+    shadow = _decompose_planes(tuple(1.0 - plane for plane in planes), height, width,
+                               with_labels=False)[0]
     return highlight.reshape(height, width), shadow.reshape(height, width)
 
 

@@ -24,6 +24,7 @@ Errors print one line (``pvgcl: error: …``) and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 import time
@@ -131,7 +132,9 @@ def cmd_demo(args):
     vectorize_command(ns)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``pvgcl`` parser: with ``command``, of the built-in sub-commands
+    and that one (:data:`SUBCOMMAND_MODULES`); without, of all of them."""
     parser = argparse.ArgumentParser(prog="pvgcl", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -168,27 +171,40 @@ def build_parser() -> argparse.ArgumentParser:
     _add_device(p)
     p.set_defaults(func=cmd_demo)
 
-    from .vectorization.cli import add_vectorize_parser
-    add_vectorize_parser(sub)
-    from .metrics.cli import add_metric_parser
-    add_metric_parser(sub)
-    from .benchmark.cli import add_bench_parser
-    add_bench_parser(sub)
-    from .edit.cli import add_recolor_parser, add_transfer_parser
-    add_transfer_parser(sub)
-    add_recolor_parser(sub)
-    from .dataset.cli import add_batch_parser
-    add_batch_parser(sub)
-    from .edit.deform_cli import add_deform_parsers
-    add_deform_parsers(sub)
-    from .edit.light_cli import add_light_parsers
-    add_light_parsers(sub)
+    for names, module, adders in SUBCOMMAND_MODULES:
+        if command is None or command in names:
+            owner = importlib.import_module(module, __package__)
+            for adder in adders:
+                getattr(owner, adder)(sub)
     return parser
 
 
+#: The sub-commands other modules register: (their names, the module, its
+#: functions that add them).  Importing them imports their packages (OpenCL,
+#: the pipeline, every edit): a command line builds only its own.
+SUBCOMMAND_MODULES = (
+    (("vectorize",), ".vectorization.cli", ("add_vectorize_parser",)),
+    (("metric",), ".metrics.cli", ("add_metric_parser",)),
+    (("bench",), ".benchmark.cli", ("add_bench_parser",)),
+    (("transfer", "recolor"), ".edit.cli", ("add_transfer_parser", "add_recolor_parser")),
+    (("batch",), ".dataset.cli", ("add_batch_parser",)),
+    (("deform", "smile", "landmarks"), ".edit.deform_cli", ("add_deform_parsers",)),
+    (("light", "retouch"), ".edit.light_cli", ("add_light_parsers",)),
+)
+
+
+def _command(argv) -> str | None:
+    """The sub-command ``argv`` names when another module registers it, else
+    None (a built-in command, help or a mistake: every parser is built)."""
+    first = next((a for a in argv if not a.startswith("-")), None) if argv else None
+    if argv and argv[0] != first:         # an option before the command (--help)
+        return None
+    return first if any(first in names for names, _, _ in SUBCOMMAND_MODULES) else None
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_command(argv)).parse_args(argv)
     try:
         result = args.func(args)
     except KeyboardInterrupt:

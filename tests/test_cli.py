@@ -79,3 +79,30 @@ def test_python_dash_m_entry_point(pvg_file):
     proc = subprocess.run([sys.executable, "-m", "pvgcl", "info", str(pvg_file)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and "diffusion curves" in proc.stdout
+
+
+def _commands(parser):
+    import argparse
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return set(action.choices)
+
+
+def test_a_command_line_builds_the_parsers_of_its_own_command_only():
+    """Each module registers exactly the commands SUBCOMMAND_MODULES names
+    for it, so `pvgcl NAME` finds NAME with only that module imported."""
+    from pvgcl.cli import SUBCOMMAND_MODULES, build_parser
+    everything = _commands(build_parser())
+    external = {name for names, _, _ in SUBCOMMAND_MODULES for name in names}
+    built_in = everything - external
+    assert {"devices", "render", "info", "svg", "demo"} <= built_in
+    for names, _, _ in SUBCOMMAND_MODULES:
+        for name in names:
+            assert _commands(build_parser(name)) == built_in | set(names)
+
+
+def test_batch_command_line_does_not_load_opencl_before_its_workers():
+    probe = ("import sys; from pvgcl.cli import _command, build_parser; "
+             "build_parser(_command(['batch', 'in', '-o', 'out'])); "
+             "print('pyopencl' in sys.modules, 'pvgcl.edit' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]

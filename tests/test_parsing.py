@@ -143,10 +143,12 @@ def test_parsing_model_missing_file(tmp_path):
         parsing.parse_face(np.zeros((32, 32, 3), np.float32), model=tmp_path / "none.onnx")
 
 
-@pytest.mark.parametrize("coarse_factor", [1.0, 1.5, 2.0])
-def test_grabcut_coarse_to_fine_finds_a_disc(coarse_factor):
+@pytest.mark.parametrize("coarse_factor, refine", [(1.0, True), (1.5, True), (2.0, True),
+                                                   (1.6, False), (2.0, False)])
+def test_grabcut_coarse_to_fine_finds_a_disc(coarse_factor, refine):
     # A noisy orange disc on a noisy blue ground, seeded only near its centre
-    # and in the corners: the cut (direct or coarse to fine) is the disc.
+    # and in the corners: the cut (direct, coarse to fine or coarse only, as
+    # the person cut runs) is the disc, and the seeds keep their side.
     import cv2
     from pvgcl.vectorization import face_parts
     rng = np.random.default_rng(1)
@@ -158,7 +160,7 @@ def test_grabcut_coarse_to_fine_finds_a_disc(coarse_factor):
     trimap[(yy - 84) ** 2 + (xx - 90) ** 2 < 70 ** 2] = cv2.GC_PR_FGD
     trimap[(yy - 84) ** 2 + (xx - 90) ** 2 < 10 ** 2] = cv2.GC_FGD
     trimap[:12, :12] = cv2.GC_BGD
-    cut = face_parts._grabcut(bgr, trimap, coarse_factor)
+    cut = face_parts._grabcut(bgr, trimap, coarse_factor, refine=refine)
     assert cut.shape == disc.shape and cut.dtype == bool
     assert _iou(cut, disc) > 0.97
     assert cut[trimap == cv2.GC_FGD].all() and not cut[trimap == cv2.GC_BGD].any()

@@ -78,7 +78,7 @@ FOREGROUND = (cv2.GC_FGD, cv2.GC_PR_FGD)
 SKIN_COARSE_FACTOR = 2.0
 FINE_ITERATIONS = 1
 #: The person cut runs on a copy smaller by this factor, without a fine
-#: step (2.6× fewer pixels: 0.035 s less per parse).  Its smoothness term
+#: step (2.6× fewer pixels: 0.05 s less per parse).  Its smoothness term
 #: then spans more of the head, so stray strands and background texture
 #: flip less of the hair-or-background decision (bench/parsing.py, 9
 #: portraits: YuNet hair 0.788 → 0.814, background 0.805 → 0.838; Haar

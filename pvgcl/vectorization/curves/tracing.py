@@ -63,56 +63,40 @@ def _prune_staircases(skel: np.ndarray) -> np.ndarray:
     pad = np.pad(skel, 1)
     ys, xs = np.nonzero(pad)
     corner = _RING_STAIRCASE[_ring_codes(pad, ys, xs)]
-    ys, xs = ys[corner] - 1, xs[corner] - 1
-    if len(ys) == 0:
+    if not corner.any():
         return skel.copy()
-    py, px = ys + 1, xs + 1
-    parity = (ys % 2) * 2 + (xs % 2)
+    ys, xs = ys[corner], xs[corner]
+    parity = ((ys - 1) % 2) * 2 + ((xs - 1) % 2)      # of the unpadded pixel
     for cls in range(4):
-        sel = parity == cls
-        y, x = py[sel], px[sel]
+        y, x = ys[parity == cls], xs[parity == cls]
         remove = _RING_STAIRCASE[_ring_codes(pad, y, x)]
         pad[y[remove], x[remove]] = False
     return pad[1:-1, 1:-1]
 
 
-def _crossings(skel: np.ndarray, nb=None) -> np.ndarray:
-    """Number of background→foreground transitions around each pixel's 8-ring."""
-    nb = _neighbours(skel) if nb is None else nb
-    count = np.zeros(skel.shape, np.uint8)
-    for k in range(8):
-        count += (~nb[k] & nb[(k + 1) % 8]).astype(np.uint8)
+def _component_count(bits) -> int:
+    """8-connected components of the set pixels of a ring (``bits[k]``:
+    neighbour ``OFFSETS[k]`` set): ring neighbours k, k±1 touch, and so do
+    the 4-neighbours k, k±2 (north and east are diagonal neighbours of each
+    other)."""
+    seen, count = set(), 0
+    for start in (k for k in range(8) if bits[k]):
+        if start in seen:
+            continue
+        count += 1
+        stack = [start]
+        while stack:
+            k = stack.pop()
+            if k in seen:
+                continue
+            seen.add(k)
+            steps = (1, -1, 2, -2) if k % 2 == 0 else (1, -1)
+            stack.extend((k + d) % 8 for d in steps if bits[(k + d) % 8])
     return count
 
 
-def _ring_components() -> np.ndarray:
-    """8-connected components of the set pixels of each 8-bit ring code.
-
-    Bit k of a code is the neighbour ``OFFSETS[k]``; ring neighbours k, k±1
-    touch, and so do the 4-neighbours k, k±2 (north and east are diagonal
-    neighbours of each other).
-    """
-    table = np.zeros(256, np.uint8)
-    for code in range(256):
-        on = [k for k in range(8) if code >> k & 1]
-        seen, count = set(), 0
-        for start in on:
-            if start in seen:
-                continue
-            count += 1
-            stack = [start]
-            while stack:
-                k = stack.pop()
-                if k in seen:
-                    continue
-                seen.add(k)
-                steps = (1, -1, 2, -2) if k % 2 == 0 else (1, -1)
-                stack.extend((k + d) % 8 for d in steps if (code >> ((k + d) % 8)) & 1)
-        table[code] = count
-    return table
-
-
-_RING_COMPONENTS = _ring_components()
+#: Per ring code: 8-connected components of its set pixels.
+_RING_COMPONENTS = _ring_table(_component_count)
 #: The ring-code bits of the four 4-neighbours.
 _FOUR_NEIGHBOURS = np.uint8(0b01010101)
 

@@ -129,6 +129,7 @@ def test_add_regions_sets_origin_and_unedited_render_is_unchanged():
 
 @pytest.mark.parametrize("args, message", [
     ((np.zeros((10, 10)),), "H×W×3"),
+    ((np.zeros((0, 10, 3), np.float32),), r"non-empty H×W×3 array, got shape \(0, 10, 3\)"),
     ((np.full((10, 10, 3), np.nan),), "finite"),
     ((np.pad(np.full((1, 1, 3), -np.inf), ((4, 5), (4, 5), (0, 0))),), "finite"),
     ((np.zeros((10, 10, 3)), np.zeros((9, 10), bool)), "support mask"),

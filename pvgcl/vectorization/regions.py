@@ -502,9 +502,9 @@ def _select(specs, max_regions):
 
 def _check_inputs(image, support, labels, max_regions):
     img = np.asarray(image)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise InputError(f"image must be H×W×3, got shape {img.shape}")
-    if img.dtype.kind not in "fui" or img.size == 0:
+    if img.ndim != 3 or img.shape[2] != 3 or img.size == 0:
+        raise InputError(f"image must be a non-empty H×W×3 array, got shape {img.shape}")
+    if img.dtype.kind not in "fui":
         raise InputError("image must be a finite real array")
     # NaN propagates through the minimum and maximum, and an infinity is one
     lo, hi = channel_range(img)

@@ -26,8 +26,8 @@ def parse_move(text: str):
     return (x0, y0), (x1, y1)
 
 
-def _add_outputs(p):
-    p.add_argument("-o", "--output", required=True, help="output .pvg file")
+def _add_outputs(p, required=True):
+    p.add_argument("-o", "--output", required=required, default=None, help="output .pvg file")
     p.add_argument("--render", default=None, metavar="PNG", help="also render the result here")
 
 

@@ -174,8 +174,7 @@ def add_light_parsers(subparsers):
                     "picked by --kind/--part/--at/--index (all by default), or paint a new one.")
     p.add_argument("input", help=".pvg file")
     p.add_argument("--list", action="store_true", help="print the lights and exit")
-    p.add_argument("-o", "--output", default=None, help="output .pvg file")
-    p.add_argument("--render", default=None, metavar="PNG", help="also render the result here")
+    _add_outputs(p, required=False)              # --list writes nothing
     p.add_argument("--kind", choices=("highlight", "shadow"), default=None,
                    help="pick lights of this kind (with --add: the new light's kind)")
     p.add_argument("--part", default=None,
